@@ -1,0 +1,29 @@
+# Compiler flags shared by every grasprt target.
+add_library(grasprt_warnings INTERFACE)
+target_compile_options(grasprt_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+  -Wno-missing-field-initializers)
+# GCC 12 reports -Wrestrict/-Wstringop-overflow false positives inside
+# libstdc++'s std::string at -O3 (GCC bugs 105329, 105651).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(grasprt_warnings INTERFACE -Wno-restrict -Wno-stringop-overflow)
+endif()
+if(GRASPRT_WERROR)
+  target_compile_options(grasprt_warnings INTERFACE -Werror)
+endif()
+
+if(GRASPRT_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Baseline ISA. Fast kernels for wider ISAs are compiled per function with
+# target attributes and chosen once at start-up (kernels/cpu_dispatch), so the
+# portable build still reaches AVX-512 where the CPU has it.
+function(grasprt_apply_isa_flags target)
+  if(GRASPRT_NATIVE)
+    target_compile_options(${target} PRIVATE -march=native)
+  else()
+    target_compile_options(${target} PRIVATE -march=x86-64-v2)
+  endif()
+endfunction()

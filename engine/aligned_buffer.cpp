@@ -1,0 +1,34 @@
+#include "engine/aligned_buffer.hpp"
+
+#include <cstdlib>
+#include <cstring>
+#include <new>
+#include <string>
+
+namespace grasprt {
+
+void AlignedFree::operator()(void* p) const noexcept { std::free(p); }
+
+Result<AlignedBuffer> AlignedBuffer::allocate(size_t bytes) {
+  AlignedBuffer b;
+  if (bytes == 0) return b;
+  // aligned_alloc wants a size that is a multiple of the alignment.
+  const size_t rounded = (bytes + kTensorAlignment - 1) / kTensorAlignment * kTensorAlignment;
+  if (rounded < bytes) return make_error(ErrorCode::kOutOfMemory, "allocation size overflows");
+  void* p = std::aligned_alloc(kTensorAlignment, rounded);
+  if (p == nullptr) {
+    return make_error(ErrorCode::kOutOfMemory,
+                      "cannot allocate " + std::to_string(bytes) + " bytes");
+  }
+  b.data_.reset(static_cast<std::byte*>(p));
+  b.size_ = bytes;
+  return b;
+}
+
+Result<AlignedBuffer> AlignedBuffer::allocate_zeroed(size_t bytes) {
+  GRASPRT_ASSIGN_OR_RETURN(AlignedBuffer b, allocate(bytes));
+  if (bytes > 0) std::memset(b.data(), 0, bytes);
+  return b;
+}
+
+}  // namespace grasprt

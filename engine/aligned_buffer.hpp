@@ -1,0 +1,37 @@
+// Owning, 64-byte aligned, uninitialised byte buffer. 64 bytes = one cache
+// line and one AVX-512 register, so every kernel may use aligned loads on a
+// buffer's start.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+
+#include "engine/status.hpp"
+
+namespace grasprt {
+
+inline constexpr size_t kTensorAlignment = 64;
+
+struct AlignedFree {
+  void operator()(void* p) const noexcept;
+};
+
+class AlignedBuffer {
+ public:
+  AlignedBuffer() = default;
+  // Fails with kOutOfMemory rather than throwing.
+  static Result<AlignedBuffer> allocate(size_t bytes);
+  // Same, zero-filled.
+  static Result<AlignedBuffer> allocate_zeroed(size_t bytes);
+
+  std::byte* data() { return data_.get(); }
+  const std::byte* data() const { return data_.get(); }
+  size_t size() const { return size_; }
+
+ private:
+  std::unique_ptr<std::byte, AlignedFree> data_;
+  size_t size_ = 0;
+};
+
+}  // namespace grasprt

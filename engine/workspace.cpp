@@ -1,0 +1,98 @@
+#include "engine/workspace.hpp"
+
+#include <algorithm>
+#include <numeric>
+
+namespace grasprt {
+namespace {
+size_t align_up(size_t v) { return (v + kTensorAlignment - 1) / kTensorAlignment * kTensorAlignment; }
+}  // namespace
+
+Result<Tensor> Workspace::tensor(SlotId slot, const Shape& shape, DType dtype) {
+  if (slot < 0 || static_cast<size_t>(slot) >= offsets_.size()) {
+    return make_error(ErrorCode::kOutOfRange, "workspace slot " + std::to_string(slot) + " does not exist");
+  }
+  const size_t need = static_cast<size_t>(shape.numel()) * dtype_size(dtype);
+  if (need > sizes_[static_cast<size_t>(slot)]) {
+    return make_error(ErrorCode::kOutOfRange, "workspace slot '" + names_[static_cast<size_t>(slot)] + "' holds " +
+                                                  std::to_string(sizes_[static_cast<size_t>(slot)]) + " bytes, " +
+                                                  shape.to_string() + " needs " + std::to_string(need));
+  }
+  return Tensor::borrow(static_cast<void*>(ptr(slot)), shape, dtype);
+}
+
+SlotId WorkspacePlanner::request(size_t bytes, int first, int last, std::string name) {
+  requests_.push_back({bytes, first, std::max(first, last), std::move(name)});
+  return static_cast<SlotId>(requests_.size() - 1);
+}
+
+std::vector<size_t> WorkspacePlanner::assign(size_t* peak) const {
+  std::vector<size_t> order(requests_.size());
+  std::iota(order.begin(), order.end(), size_t{0});
+  // Largest first, ties by declaration order: deterministic layout.
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t a, size_t b) { return requests_[a].bytes > requests_[b].bytes; });
+  std::vector<size_t> offsets(requests_.size(), 0);
+  std::vector<size_t> placed;
+  *peak = 0;
+  for (size_t i : order) {
+    const Request& r = requests_[i];
+    const size_t size = align_up(r.bytes);
+    // Intervals [offset, offset+size) of placed buffers that are live at the same time.
+    std::vector<std::pair<size_t, size_t>> busy;
+    for (size_t j : placed) {
+      const Request& o = requests_[j];
+      if (o.first <= r.last && r.first <= o.last) busy.emplace_back(offsets[j], offsets[j] + align_up(o.bytes));
+    }
+    std::sort(busy.begin(), busy.end());
+    size_t at = 0;
+    for (const auto& [b, e] : busy) {
+      if (at + size <= b) break;
+      at = std::max(at, e);
+    }
+    offsets[i] = at;
+    placed.push_back(i);
+    *peak = std::max(*peak, at + size);
+  }
+  return offsets;
+}
+
+size_t WorkspacePlanner::planned_bytes() const {
+  size_t peak = 0;
+  assign(&peak);
+  return peak;
+}
+
+size_t WorkspacePlanner::unshared_bytes() const {
+  size_t s = 0;
+  for (const auto& r : requests_) s += align_up(r.bytes);
+  return s;
+}
+
+Result<Workspace> WorkspacePlanner::build() const {
+  size_t peak = 0;
+  Workspace ws;
+  ws.offsets_ = assign(&peak);
+  GRASPRT_ASSIGN_OR_RETURN(ws.buffer_, AlignedBuffer::allocate(peak));
+  for (const auto& r : requests_) {
+    ws.sizes_.push_back(r.bytes);
+    ws.names_.push_back(r.name);
+  }
+  return ws;
+}
+
+ScratchArena::ScratchArena(size_t bytes) {
+  auto b = AlignedBuffer::allocate(bytes);
+  if (b.is_ok()) buffer_ = std::move(b).value();
+}
+
+std::byte* ScratchArena::take(size_t bytes) {
+  const size_t size = align_up(bytes);
+  if (size > buffer_.size() - used_) return nullptr;
+  std::byte* p = buffer_.data() + used_;
+  used_ += size;
+  high_ = std::max(high_, used_);
+  return p;
+}
+
+}  // namespace grasprt

@@ -1,0 +1,80 @@
+// Workspace planning: every intermediate buffer of a model run is declared
+// once, with the interval of plan steps during which it is live; the planner
+// packs buffers whose intervals do not overlap into the same bytes and makes
+// one 64-byte aligned allocation. Runs then take views of slots and never
+// allocate. peak_bytes() is the size of that one allocation.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/aligned_buffer.hpp"
+#include "engine/status.hpp"
+#include "engine/tensor.hpp"
+
+namespace grasprt {
+
+using SlotId = int32_t;
+
+class Workspace {
+ public:
+  Workspace() = default;
+  std::byte* ptr(SlotId slot) { return buffer_.data() + offsets_[static_cast<size_t>(slot)]; }
+  size_t slot_bytes(SlotId slot) const { return sizes_[static_cast<size_t>(slot)]; }
+  // A borrowed view of `slot`; fails if shape x dtype exceeds the slot.
+  Result<Tensor> tensor(SlotId slot, const Shape& shape, DType dtype);
+  size_t peak_bytes() const { return buffer_.size(); }
+  size_t slots() const { return offsets_.size(); }
+
+ private:
+  friend class WorkspacePlanner;
+  AlignedBuffer buffer_;
+  std::vector<size_t> offsets_;
+  std::vector<size_t> sizes_;
+  std::vector<std::string> names_;
+};
+
+class WorkspacePlanner {
+ public:
+  // Declares a buffer of `bytes` live from step `first` to step `last`
+  // inclusive (first <= last). `name` appears in error messages and dumps.
+  SlotId request(size_t bytes, int first, int last, std::string name);
+  // Assigns offsets (largest first, lowest free offset that fits) and
+  // allocates the single backing buffer.
+  Result<Workspace> build() const;
+  // Peak bytes the plan would need, without allocating.
+  size_t planned_bytes() const;
+  // Sum of all requests: what a plan without reuse would need.
+  size_t unshared_bytes() const;
+
+ private:
+  struct Request {
+    size_t bytes;
+    int first, last;
+    std::string name;
+  };
+  std::vector<size_t> assign(size_t* peak) const;
+  std::vector<Request> requests_;
+};
+
+// Bump allocator over a caller-owned block, for per-call kernel scratch.
+// reset() returns everything; nothing is freed individually.
+class ScratchArena {
+ public:
+  explicit ScratchArena(size_t bytes);
+  // 64-byte aligned; nullptr when the arena is exhausted.
+  std::byte* take(size_t bytes);
+  void reset() { used_ = 0; }
+  size_t used() const { return used_; }
+  size_t high_water() const { return high_; }
+  size_t capacity() const { return buffer_.size(); }
+
+ private:
+  AlignedBuffer buffer_;
+  size_t used_ = 0;
+  size_t high_ = 0;
+};
+
+}  // namespace grasprt

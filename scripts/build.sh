@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Configures and builds grasprt into build/<flavour>.
+# Usage: scripts/build.sh [release|asan|fuzz] [extra cmake args...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+flavour=${1:-release}
+shift || true
+jobs=${GRASPRT_JOBS:-$(nproc)}
+case "$flavour" in
+  release)
+    cmake -S . -B build/release -G Ninja -DCMAKE_BUILD_TYPE=Release -DGRASPRT_WERROR=ON "$@" ;;
+  asan)
+    # Sanitizer build: tests only, -O1 keeps it fast enough for the suite.
+    cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" -DGRASPRT_SANITIZE=ON -DGRASPRT_WERROR=ON \
+      -DGRASPRT_BUILD_BENCH=OFF "$@" ;;
+  fuzz)
+    CC=clang CXX=clang++ cmake -S . -B build/fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+      -DGRASPRT_BUILD_FUZZ=ON -DGRASPRT_BUILD_TESTS=OFF -DGRASPRT_BUILD_BENCH=OFF \
+      -DGRASPRT_BUILD_TOOLS=OFF "$@" ;;
+  *) echo "unknown flavour '$flavour' (release|asan|fuzz)" >&2; exit 2 ;;
+esac
+cmake --build "build/$flavour" -j "$jobs"

@@ -1,0 +1,21 @@
+// Sub-command registry of the `grasprt` CLI: each sub-command lives in its own
+// file and is listed once in main.cpp's table.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace grasprt::cli {
+
+// argv[0] is the sub-command's name. Returns the process exit code.
+using CommandFn = int (*)(int argc, char** argv);
+
+struct Command {
+  const char* name;
+  const char* summary;  // one line for `grasprt help`
+  CommandFn run;
+};
+
+int cmd_info(int argc, char** argv);
+
+}  // namespace grasprt::cli

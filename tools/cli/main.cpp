@@ -1,0 +1,36 @@
+// `grasprt <command> [args]`: dispatches to the sub-commands in this folder.
+#include <cstdio>
+#include <cstring>
+#include <iterator>
+
+#include "tools/cli/command.hpp"
+
+namespace grasprt::cli {
+namespace {
+
+// One line per sub-command.
+constexpr Command kCommands[] = {
+    {"info", "print the build, CPU features and selected kernel ISA", cmd_info},
+};
+
+void usage() {
+  std::printf("usage: grasprt <command> [args]\n\ncommands:\n");
+  for (const Command& c : kCommands) std::printf("  %-12s %s\n", c.name, c.summary);
+  std::printf("\n`grasprt <command> --help` describes each command.\n");
+}
+
+}  // namespace
+}  // namespace grasprt::cli
+
+int main(int argc, char** argv) {
+  using namespace grasprt::cli;
+  if (argc < 2 || !std::strcmp(argv[1], "help") || !std::strcmp(argv[1], "--help")) {
+    usage();
+    return argc < 2 ? 2 : 0;
+  }
+  for (const Command& c : kCommands) {
+    if (!std::strcmp(argv[1], c.name)) return c.run(argc - 1, argv + 1);
+  }
+  std::fprintf(stderr, "grasprt: unknown command '%s' (try `grasprt help`)\n", argv[1]);
+  return 2;
+}
