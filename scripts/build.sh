@@ -8,7 +8,8 @@ shift || true
 jobs=${GRASPRT_JOBS:-$(nproc)}
 case "$flavour" in
   release)
-    cmake -S . -B build/release -G Ninja -DCMAKE_BUILD_TYPE=Release -DGRASPRT_WERROR=ON "$@" ;;
+    cmake -S . -B build/release -G Ninja -DCMAKE_BUILD_TYPE=Release -DGRASPRT_WERROR=ON \
+      -DGRASPRT_BUILD_TESTS=ON -DGRASPRT_BUILD_BENCH=ON -DGRASPRT_BUILD_TOOLS=ON "$@" ;;
   asan)
     # Sanitizer build: tests only, -O1 keeps it fast enough for the suite.
     cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
