@@ -31,8 +31,8 @@ add_library(grasprt STATIC ${GRASPRT_SOURCES})
 add_library(grasprt::grasprt ALIAS grasprt)
 target_include_directories(grasprt PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
-  $<INSTALL_INTERFACE:include/grasprt>)
-target_link_libraries(grasprt PUBLIC grasprt_deps PRIVATE grasprt_warnings)
+  $<INSTALL_INTERFACE:include> $<INSTALL_INTERFACE:include/grasprt>)
+target_link_libraries(grasprt PUBLIC grasprt_deps PRIVATE $<BUILD_INTERFACE:grasprt_warnings>)
 grasprt_apply_isa_flags(grasprt)
 
 if(GRASPRT_BUILD_TOOLS)
@@ -49,7 +49,20 @@ if(GRASPRT_BUILD_FUZZ)
   add_subdirectory(tests/fuzz)
 endif()
 
+# Install: static library, public headers, and a CMake package so a robot
+# controller can `find_package(grasprt)` and link `grasprt::grasprt`.
 include(GNUInstallDirs)
-install(TARGETS grasprt EXPORT grasprtTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+include(CMakePackageConfigHelpers)
+install(TARGETS grasprt grasprt_deps EXPORT grasprtTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION include/grasprt)
+install(FILES engine/grasprt.h DESTINATION include)
 install(DIRECTORY engine kernels weights models DESTINATION include/grasprt
   FILES_MATCHING PATTERN "*.hpp" PATTERN "*.h")
+install(EXPORT grasprtTargets NAMESPACE grasprt:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/grasprt)
+configure_package_config_file(cmake/grasprtConfig.cmake.in
+  ${PROJECT_BINARY_DIR}/grasprtConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/grasprt)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/grasprtConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/grasprtConfig.cmake ${PROJECT_BINARY_DIR}/grasprtConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/grasprt)

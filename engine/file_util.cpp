@@ -12,7 +12,8 @@ namespace grasprt {
 Status write_file_atomically(const std::string& path, const void* bytes, size_t size) {
   const std::string tmp = path + ".tmp." + std::to_string(::getpid());
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return make_error(ErrorCode::kIo, "cannot create '" + tmp + "': " + std::strerror(errno));
+  if (fd < 0)
+    return make_error(ErrorCode::kIo, "cannot create '" + tmp + "': " + std::strerror(errno));
   const auto* p = static_cast<const char*>(bytes);
   size_t left = size;
   while (left > 0) {

@@ -15,7 +15,8 @@ namespace grasprt {
 
 class Philox {
  public:
-  explicit Philox(uint64_t seed, uint64_t stream = 0) : key_{static_cast<uint32_t>(seed), static_cast<uint32_t>(seed >> 32)}, stream_(stream) {}
+  explicit Philox(uint64_t seed, uint64_t stream = 0)
+      : key_{static_cast<uint32_t>(seed), static_cast<uint32_t>(seed >> 32)}, stream_(stream) {}
 
   // Four 32-bit words for block `counter`.
   std::array<uint32_t, 4> block(uint64_t counter) const;
@@ -26,7 +27,9 @@ class Philox {
   // Uniform in [0, 1) with 24 random bits (exactly representable in f32).
   float uniform() { return static_cast<float>(next_u32() >> 8) * (1.0f / 16777216.0f); }
   // Uniform in [0, 1) with 53 random bits.
-  double uniform_f64() { return static_cast<double>(next_u64() >> 11) * (1.0 / 9007199254740992.0); }
+  double uniform_f64() {
+    return static_cast<double>(next_u64() >> 11) * (1.0 / 9007199254740992.0);
+  }
   // Uniform integer in [0, n), n > 0 (Lemire's unbiased multiply-shift).
   uint32_t below(uint32_t n);
   // Standard normal (Box-Muller on two 53-bit uniforms).

@@ -11,13 +11,14 @@ Shape::Shape(std::initializer_list<int64_t> dims) {
 
 Result<Shape> Shape::from(const int64_t* dims, int rank) {
   if (rank < 0 || rank > kMaxRank) {
-    return make_error(ErrorCode::kOutOfRange,
-                      "rank " + std::to_string(rank) + " outside [0, " + std::to_string(kMaxRank) + "]");
+    return make_error(ErrorCode::kOutOfRange, "rank " + std::to_string(rank) + " outside [0, " +
+                                                  std::to_string(kMaxRank) + "]");
   }
   Shape s;
   s.rank_ = rank;
   for (int i = 0; i < rank; ++i) {
-    if (dims[i] < 0) return make_error(ErrorCode::kOutOfRange, "negative dimension " + std::to_string(dims[i]));
+    if (dims[i] < 0)
+      return make_error(ErrorCode::kOutOfRange, "negative dimension " + std::to_string(dims[i]));
     s.dims_[static_cast<size_t>(i)] = dims[i];
   }
   return s;
@@ -33,7 +34,8 @@ Result<int64_t> Shape::checked_numel() const {
   int64_t n = 1;
   for (int i = 0; i < rank_; ++i) {
     if (__builtin_mul_overflow(n, dims_[static_cast<size_t>(i)], &n)) {
-      return make_error(ErrorCode::kOutOfRange, "element count of " + to_string() + " overflows int64");
+      return make_error(ErrorCode::kOutOfRange,
+                        "element count of " + to_string() + " overflows int64");
     }
   }
   return n;

@@ -82,10 +82,10 @@ Status make_error(ErrorCode code, std::string message);
 }  // namespace grasprt
 
 // Propagates a failed Status (or the Status of a failed Result) to the caller.
-#define GRASPRT_RETURN_IF_ERROR(expr)                   \
-  do {                                                  \
-    auto _grasprt_st = (expr);                          \
-    if (!_grasprt_st.is_ok()) return _grasprt_st;       \
+#define GRASPRT_RETURN_IF_ERROR(expr)             \
+  do {                                            \
+    auto _grasprt_st = (expr);                    \
+    if (!_grasprt_st.is_ok()) return _grasprt_st; \
   } while (0)
 
 #define GRASPRT_CONCAT_INNER(a, b) a##b

@@ -10,30 +10,84 @@ namespace {
 // which Tensor::to() documents.
 double load_as_double(const std::byte* p, DType t) {
   switch (t) {
-    case DType::kF32: { float v; std::memcpy(&v, p, 4); return v; }
-    case DType::kF64: { double v; std::memcpy(&v, p, 8); return v; }
-    case DType::kBF16: { uint16_t v; std::memcpy(&v, p, 2); return bf16_to_f32(v); }
-    case DType::kF16: { uint16_t v; std::memcpy(&v, p, 2); return f16_to_f32(v); }
-    case DType::kI32: { int32_t v; std::memcpy(&v, p, 4); return v; }
-    case DType::kI64: { int64_t v; std::memcpy(&v, p, 8); return static_cast<double>(v); }
-    case DType::kI8: return static_cast<double>(static_cast<int8_t>(*p));
+    case DType::kF32: {
+      float v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case DType::kF64: {
+      double v;
+      std::memcpy(&v, p, 8);
+      return v;
+    }
+    case DType::kBF16: {
+      uint16_t v;
+      std::memcpy(&v, p, 2);
+      return bf16_to_f32(v);
+    }
+    case DType::kF16: {
+      uint16_t v;
+      std::memcpy(&v, p, 2);
+      return f16_to_f32(v);
+    }
+    case DType::kI32: {
+      int32_t v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case DType::kI64: {
+      int64_t v;
+      std::memcpy(&v, p, 8);
+      return static_cast<double>(v);
+    }
+    case DType::kI8:
+      return static_cast<double>(static_cast<int8_t>(*p));
     case DType::kU8:
-    case DType::kBool: return static_cast<double>(static_cast<uint8_t>(*p));
+    case DType::kBool:
+      return static_cast<double>(static_cast<uint8_t>(*p));
   }
   return 0;
 }
 
 void store_from_double(std::byte* p, DType t, double x) {
   switch (t) {
-    case DType::kF32: { float v = static_cast<float>(x); std::memcpy(p, &v, 4); return; }
-    case DType::kF64: std::memcpy(p, &x, 8); return;
-    case DType::kBF16: { uint16_t v = f32_to_bf16(static_cast<float>(x)); std::memcpy(p, &v, 2); return; }
-    case DType::kF16: { uint16_t v = f32_to_f16(static_cast<float>(x)); std::memcpy(p, &v, 2); return; }
-    case DType::kI32: { int32_t v = static_cast<int32_t>(x); std::memcpy(p, &v, 4); return; }
-    case DType::kI64: { int64_t v = static_cast<int64_t>(x); std::memcpy(p, &v, 8); return; }
-    case DType::kI8: *p = static_cast<std::byte>(static_cast<int8_t>(x)); return;
-    case DType::kU8: *p = static_cast<std::byte>(static_cast<uint8_t>(x)); return;
-    case DType::kBool: *p = static_cast<std::byte>(x != 0 ? 1 : 0); return;
+    case DType::kF32: {
+      float v = static_cast<float>(x);
+      std::memcpy(p, &v, 4);
+      return;
+    }
+    case DType::kF64:
+      std::memcpy(p, &x, 8);
+      return;
+    case DType::kBF16: {
+      uint16_t v = f32_to_bf16(static_cast<float>(x));
+      std::memcpy(p, &v, 2);
+      return;
+    }
+    case DType::kF16: {
+      uint16_t v = f32_to_f16(static_cast<float>(x));
+      std::memcpy(p, &v, 2);
+      return;
+    }
+    case DType::kI32: {
+      int32_t v = static_cast<int32_t>(x);
+      std::memcpy(p, &v, 4);
+      return;
+    }
+    case DType::kI64: {
+      int64_t v = static_cast<int64_t>(x);
+      std::memcpy(p, &v, 8);
+      return;
+    }
+    case DType::kI8:
+      *p = static_cast<std::byte>(static_cast<int8_t>(x));
+      return;
+    case DType::kU8:
+      *p = static_cast<std::byte>(static_cast<uint8_t>(x));
+      return;
+    case DType::kBool:
+      *p = static_cast<std::byte>(x != 0 ? 1 : 0);
+      return;
   }
 }
 
@@ -113,10 +167,13 @@ bool Tensor::is_contiguous() const {
   return true;
 }
 
-void Tensor::check_type([[maybe_unused]] DType t) const { assert(t == dtype_ && "tensor dtype mismatch"); }
+void Tensor::check_type([[maybe_unused]] DType t) const {
+  assert(t == dtype_ && "tensor dtype mismatch");
+}
 
 Result<Tensor> Tensor::reshape(const Shape& shape) const {
-  if (!is_contiguous()) return make_error(ErrorCode::kInvalidArgument, "reshape of a non-contiguous " + describe());
+  if (!is_contiguous())
+    return make_error(ErrorCode::kInvalidArgument, "reshape of a non-contiguous " + describe());
   GRASPRT_ASSIGN_OR_RETURN(int64_t n, shape.checked_numel());
   if (n != numel()) {
     return make_error(ErrorCode::kShapeMismatch,
@@ -130,10 +187,12 @@ Result<Tensor> Tensor::reshape(const Shape& shape) const {
 
 Result<Tensor> Tensor::narrow(int axis, int64_t start, int64_t length) const {
   if (axis < 0) axis += rank();
-  if (axis < 0 || axis >= rank()) return make_error(ErrorCode::kOutOfRange, "narrow axis out of range for " + describe());
+  if (axis < 0 || axis >= rank())
+    return make_error(ErrorCode::kOutOfRange, "narrow axis out of range for " + describe());
   if (start < 0 || length < 0 || start > shape_[axis] - length) {
-    return make_error(ErrorCode::kOutOfRange, "narrow [" + std::to_string(start) + ", +" + std::to_string(length) +
-                                                  ") outside axis " + std::to_string(axis) + " of " + describe());
+    return make_error(ErrorCode::kOutOfRange, "narrow [" + std::to_string(start) + ", +" +
+                                                  std::to_string(length) + ") outside axis " +
+                                                  std::to_string(axis) + " of " + describe());
   }
   Tensor t = *this;
   t.shape_[axis] = length;
@@ -160,12 +219,15 @@ Result<Tensor> Tensor::select(int64_t index) const {
 }
 
 Result<Tensor> Tensor::permute(const std::array<int, kMaxRank>& perm, int r) const {
-  if (r != rank()) return make_error(ErrorCode::kInvalidArgument, "permute needs " + std::to_string(rank()) + " axes");
+  if (r != rank())
+    return make_error(ErrorCode::kInvalidArgument,
+                      "permute needs " + std::to_string(rank()) + " axes");
   Tensor t = *this;
   unsigned seen = 0;
   for (int i = 0; i < r; ++i) {
     const int p = perm[static_cast<size_t>(i)];
-    if (p < 0 || p >= r || (seen >> p) & 1u) return make_error(ErrorCode::kInvalidArgument, "permute: not a permutation");
+    if (p < 0 || p >= r || (seen >> p) & 1u)
+      return make_error(ErrorCode::kInvalidArgument, "permute: not a permutation");
     seen |= 1u << p;
     t.shape_[i] = shape_[p];
     t.strides_[static_cast<size_t>(i)] = strides_[static_cast<size_t>(p)];
@@ -174,9 +236,11 @@ Result<Tensor> Tensor::permute(const std::array<int, kMaxRank>& perm, int r) con
 }
 
 Status Tensor::copy_from(const Tensor& src) {
-  if (read_only_) return make_error(ErrorCode::kInvalidArgument, "copy into a read-only " + describe());
+  if (read_only_)
+    return make_error(ErrorCode::kInvalidArgument, "copy into a read-only " + describe());
   if (!(src.shape_ == shape_) || src.dtype_ != dtype_) {
-    return make_error(ErrorCode::kShapeMismatch, "copy from " + src.describe() + " into " + describe());
+    return make_error(ErrorCode::kShapeMismatch,
+                      "copy from " + src.describe() + " into " + describe());
   }
   const size_t es = dtype_size(dtype_);
   if (is_contiguous() && src.is_contiguous()) {
@@ -187,7 +251,8 @@ Status Tensor::copy_from(const Tensor& src) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor tmp, src.clone());
   const auto* s = static_cast<const std::byte*>(tmp.data_);
   auto* d = static_cast<std::byte*>(data_);
-  for_each_element(shape_, strides_, es, [&](size_t dst_strided, size_t k) { std::memcpy(d + dst_strided, s + k, es); });
+  for_each_element(shape_, strides_, es,
+                   [&](size_t dst_strided, size_t k) { std::memcpy(d + dst_strided, s + k, es); });
   return Status::ok();
 }
 
@@ -199,7 +264,8 @@ Result<Tensor> Tensor::clone() const {
   if (is_contiguous()) {
     if (nbytes()) std::memcpy(d, s, nbytes());
   } else {
-    for_each_element(shape_, strides_, es, [&](size_t so, size_t dof) { std::memcpy(d + dof, s + so, es); });
+    for_each_element(shape_, strides_, es,
+                     [&](size_t so, size_t dof) { std::memcpy(d + dof, s + so, es); });
   }
   return t;
 }

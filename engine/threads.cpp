@@ -5,9 +5,13 @@
 
 namespace grasprt {
 
-void set_num_threads(int n) { omp_set_num_threads(n < 1 ? 1 : n); }
+void set_num_threads(int n) {
+  omp_set_num_threads(n < 1 ? 1 : n);
+}
 
-int num_threads() { return omp_get_max_threads(); }
+int num_threads() {
+  return omp_get_max_threads();
+}
 
 bool pin_to_cores(int cores) {
   cpu_set_t have;

@@ -28,7 +28,8 @@ template <typename Fn>
 void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
   if (total <= 0) return;
   int t = num_threads();
-  if (min_grain > 1 && total / min_grain < t) t = static_cast<int>(total / min_grain > 0 ? total / min_grain : 1);
+  if (min_grain > 1 && total / min_grain < t)
+    t = static_cast<int>(total / min_grain > 0 ? total / min_grain : 1);
   if (t <= 1) {
     fn(int64_t{0}, total);
     return;

@@ -5,18 +5,22 @@
 
 namespace grasprt {
 namespace {
-size_t align_up(size_t v) { return (v + kTensorAlignment - 1) / kTensorAlignment * kTensorAlignment; }
+size_t align_up(size_t v) {
+  return (v + kTensorAlignment - 1) / kTensorAlignment * kTensorAlignment;
+}
 }  // namespace
 
 Result<Tensor> Workspace::tensor(SlotId slot, const Shape& shape, DType dtype) {
   if (slot < 0 || static_cast<size_t>(slot) >= offsets_.size()) {
-    return make_error(ErrorCode::kOutOfRange, "workspace slot " + std::to_string(slot) + " does not exist");
+    return make_error(ErrorCode::kOutOfRange,
+                      "workspace slot " + std::to_string(slot) + " does not exist");
   }
   const size_t need = static_cast<size_t>(shape.numel()) * dtype_size(dtype);
   if (need > sizes_[static_cast<size_t>(slot)]) {
-    return make_error(ErrorCode::kOutOfRange, "workspace slot '" + names_[static_cast<size_t>(slot)] + "' holds " +
-                                                  std::to_string(sizes_[static_cast<size_t>(slot)]) + " bytes, " +
-                                                  shape.to_string() + " needs " + std::to_string(need));
+    return make_error(ErrorCode::kOutOfRange,
+                      "workspace slot '" + names_[static_cast<size_t>(slot)] + "' holds " +
+                          std::to_string(sizes_[static_cast<size_t>(slot)]) + " bytes, " +
+                          shape.to_string() + " needs " + std::to_string(need));
   }
   return Tensor::borrow(static_cast<void*>(ptr(slot)), shape, dtype);
 }
@@ -42,7 +46,8 @@ std::vector<size_t> WorkspacePlanner::assign(size_t* peak) const {
     std::vector<std::pair<size_t, size_t>> busy;
     for (size_t j : placed) {
       const Request& o = requests_[j];
-      if (o.first <= r.last && r.first <= o.last) busy.emplace_back(offsets[j], offsets[j] + align_up(o.bytes));
+      if (o.first <= r.last && r.first <= o.last)
+        busy.emplace_back(offsets[j], offsets[j] + align_up(o.bytes));
     }
     std::sort(busy.begin(), busy.end());
     size_t at = 0;

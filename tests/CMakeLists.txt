@@ -34,3 +34,11 @@ foreach(area_dir ${GRASPRT_TEST_AREAS})
   gtest_discover_tests(test_${area} WORKING_DIRECTORY ${PROJECT_BINARY_DIR} DISCOVERY_TIMEOUT 60
     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
 endforeach()
+
+# Embedding: install + find_package(grasprt) + link from a C program. Skipped
+# in sanitizer builds (the consumer would need the sanitizer runtime).
+if(NOT GRASPRT_SANITIZE)
+  add_test(NAME Embed.InstalledStaticLibraryLinksFromC
+    COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DSRC=${CMAKE_CURRENT_SOURCE_DIR}/embed_consumer
+      -DWORK=${PROJECT_BINARY_DIR}/embed_consumer -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_consumer/run.cmake)
+endif()

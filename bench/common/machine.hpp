@@ -12,7 +12,7 @@ struct MachinePeak {
   double fma_gflops_2core = 0;
   double stream_gbs_1core = 0;  // triad a = b + s*c, 12 bytes per element (STREAM convention)
   double stream_gbs_2core = 0;
-  std::string isa;              // the vector ISA the FMA loop used
+  std::string isa;  // the vector ISA the FMA loop used
 };
 
 // Pins the process to 2 cores (first two of its affinity mask) and sets the

@@ -39,7 +39,8 @@ std::string temp_dir() {
   std::string name = info ? std::string(info->test_suite_name()) + "." + info->name() : "anon";
   for (char& c : name)
     if (c == '/') c = '_';
-  const std::filesystem::path p = std::filesystem::path(GRASPRT_BINARY_DIR) / "test_tmp" / (name + "." + std::to_string(::getpid()));
+  const std::filesystem::path p = std::filesystem::path(GRASPRT_BINARY_DIR) / "test_tmp" /
+                                  (name + "." + std::to_string(::getpid()));
   std::filesystem::remove_all(p);
   std::filesystem::create_directories(p);
   return p.string();
@@ -58,7 +59,8 @@ int run_command(const std::string& cmd, std::string* out) {
 }
 
 int run_python(const std::string& script, const std::vector<std::string>& args, std::string* out) {
-  std::string cmd = std::string("OMP_NUM_THREADS=2 ") + GRASPRT_PYTHON + " " + GRASPRT_SOURCE_DIR + "/" + script;
+  std::string cmd =
+      std::string("OMP_NUM_THREADS=2 ") + GRASPRT_PYTHON + " " + GRASPRT_SOURCE_DIR + "/" + script;
   for (const auto& a : args) cmd += " '" + a + "'";
   return run_command(cmd, out);
 }

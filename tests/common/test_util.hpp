@@ -17,7 +17,8 @@ double rel_l2(const Tensor& a, const Tensor& b);
 std::string temp_dir();
 // Runs /usr/bin/python3 (Debian's, with torch) on `script` (relative to the
 // repository root) with `args`; returns its exit code, output in *out.
-int run_python(const std::string& script, const std::vector<std::string>& args, std::string* out = nullptr);
+int run_python(const std::string& script, const std::vector<std::string>& args,
+               std::string* out = nullptr);
 // Runs a shell command line; returns its exit status and captured stdout+stderr.
 int run_command(const std::string& cmd, std::string* out = nullptr);
 // True if Debian's python3 can import torch (tests that need it fail, not

@@ -16,8 +16,8 @@ namespace {
 TEST(Workspace, DisjointLifetimesShareBytes) {
   WorkspacePlanner p;
   const SlotId a = p.request(1000, 0, 1, "a");
-  const SlotId b = p.request(1000, 2, 3, "b");   // reuses a's bytes
-  const SlotId c = p.request(500, 1, 2, "c");    // overlaps both
+  const SlotId b = p.request(1000, 2, 3, "b");  // reuses a's bytes
+  const SlotId c = p.request(500, 1, 2, "c");   // overlaps both
   EXPECT_EQ(p.unshared_bytes(), 1024u + 1024u + 512u);
   EXPECT_EQ(p.planned_bytes(), 1024u + 512u);
   Workspace ws = p.build().value();
@@ -88,10 +88,10 @@ TEST(Npy, RoundTripThroughNumpy) {
   Tensor t = testing::random_tensor({2, 3, 4}, 9);
   ASSERT_TRUE(write_npy(dir + "/a.npy", t).is_ok());
   std::string out;
-  const int rc = testing::run_command(std::string(GRASPRT_PYTHON) +
-                                          " -c \"import numpy as n; a=n.load('" + dir +
-                                          "/a.npy'); n.save('" + dir + "/b.npy', (a*2).astype(n.float64))\"",
-                                      &out);
+  const int rc = testing::run_command(
+      std::string(GRASPRT_PYTHON) + " -c \"import numpy as n; a=n.load('" + dir +
+          "/a.npy'); n.save('" + dir + "/b.npy', (a*2).astype(n.float64))\"",
+      &out);
   ASSERT_EQ(rc, 0) << out;
   Tensor b = read_npy(dir + "/b.npy").value();
   ASSERT_EQ(b.dtype(), DType::kF64);

@@ -36,7 +36,8 @@ TEST(Tensor, NarrowAndSelectAreViews) {
   EXPECT_EQ(row.data<float>(), t.data<float>() + 18);
   Tensor c = n.clone().value();
   for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 3; ++j) EXPECT_EQ(c.data<float>()[i * 3 + j], t.data<float>()[i * 6 + 2 + j]);
+    for (int j = 0; j < 3; ++j)
+      EXPECT_EQ(c.data<float>()[i * 3 + j], t.data<float>()[i * 6 + 2 + j]);
   EXPECT_EQ(t.narrow(1, 4, 3).status().code(), ErrorCode::kOutOfRange);
 }
 
@@ -90,10 +91,10 @@ TEST(DType, F16KnownValues) {
   EXPECT_EQ(f32_to_f16(1.0f), 0x3c00);
   EXPECT_EQ(f32_to_f16(-2.0f), 0xc000);
   EXPECT_EQ(f32_to_f16(65504.0f), 0x7bff);
-  EXPECT_EQ(f32_to_f16(65520.0f), 0x7c00);            // rounds to +Inf
-  EXPECT_EQ(f32_to_f16(5.9604644775390625e-8f), 0x0001);  // smallest subnormal
+  EXPECT_EQ(f32_to_f16(65520.0f), 0x7c00);                 // rounds to +Inf
+  EXPECT_EQ(f32_to_f16(5.9604644775390625e-8f), 0x0001);   // smallest subnormal
   EXPECT_EQ(f32_to_f16(2.98023223876953125e-8f), 0x0000);  // half of it: ties to even
-  EXPECT_EQ(f32_to_f16(6.103515625e-05f), 0x0400);    // smallest normal
+  EXPECT_EQ(f32_to_f16(6.103515625e-05f), 0x0400);         // smallest normal
   EXPECT_EQ(f16_to_f32(0x0001), 5.9604644775390625e-8f);
   EXPECT_EQ(f16_to_f32(0x03ff), 6.097555160522461e-05f);
   EXPECT_TRUE(std::isinf(f16_to_f32(0x7c00)));

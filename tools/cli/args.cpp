@@ -22,11 +22,13 @@ Result<Args> Args::parse(int argc, char** argv, const std::set<std::string>& val
       name = name.substr(0, eq);
     }
     if (switches.count(name)) {
-      if (inline_value) return make_error(ErrorCode::kInvalidArgument, "flag --" + name + " takes no value");
+      if (inline_value)
+        return make_error(ErrorCode::kInvalidArgument, "flag --" + name + " takes no value");
       a.values_[name] = "1";
     } else if (valued.count(name)) {
       if (!inline_value) {
-        if (i + 1 >= argc) return make_error(ErrorCode::kInvalidArgument, "flag --" + name + " needs a value");
+        if (i + 1 >= argc)
+          return make_error(ErrorCode::kInvalidArgument, "flag --" + name + " needs a value");
         value = argv[++i];
       }
       a.values_[name] = value;
@@ -52,7 +54,9 @@ Result<int64_t> Args::get_int(const std::string& name, int64_t fallback) const {
   if (!v) return fallback;
   char* end = nullptr;
   const long long x = std::strtoll(v->c_str(), &end, 10);
-  if (v->empty() || *end != '\0') return make_error(ErrorCode::kInvalidArgument, "--" + name + " expects an integer, got '" + *v + "'");
+  if (v->empty() || *end != '\0')
+    return make_error(ErrorCode::kInvalidArgument,
+                      "--" + name + " expects an integer, got '" + *v + "'");
   return static_cast<int64_t>(x);
 }
 
@@ -61,7 +65,9 @@ Result<double> Args::get_double(const std::string& name, double fallback) const 
   if (!v) return fallback;
   char* end = nullptr;
   const double x = std::strtod(v->c_str(), &end);
-  if (v->empty() || *end != '\0') return make_error(ErrorCode::kInvalidArgument, "--" + name + " expects a number, got '" + *v + "'");
+  if (v->empty() || *end != '\0')
+    return make_error(ErrorCode::kInvalidArgument,
+                      "--" + name + " expects a number, got '" + *v + "'");
   return x;
 }
 

@@ -8,7 +8,8 @@
 namespace grasprt::cli {
 
 int cmd_info(int, char**) {
-  std::printf("grasprt %s\ncpu: %s\nthreads: %d\n", kVersion, cpu_features_string().c_str(), num_threads());
+  std::printf("grasprt %s\ncpu: %s\nthreads: %d\n", kVersion, cpu_features_string().c_str(),
+              num_threads());
   return 0;
 }
 
