@@ -17,5 +17,9 @@ struct Command {
 };
 
 int cmd_info(int argc, char** argv);
+int cmd_convert(int argc, char** argv);
+int cmd_inspect(int argc, char** argv);
+int cmd_verify(int argc, char** argv);
+int cmd_make_sample(int argc, char** argv);
 
 }  // namespace grasprt::cli

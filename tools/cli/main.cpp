@@ -11,6 +11,10 @@ namespace {
 // One line per sub-command.
 constexpr Command kCommands[] = {
     {"info", "print the build, CPU features and selected kernel ISA", cmd_info},
+    {"convert", "convert safetensors files (merged, renamed, retyped) to one .grw", cmd_convert},
+    {"inspect", "print a .grw file's metadata, tensors and checksum status", cmd_inspect},
+    {"verify", "check every checksum of a .grw file (exit 0 = intact)", cmd_verify},
+    {"make-sample", "write a small sample .grw weights file", cmd_make_sample},
 };
 
 void usage() {
