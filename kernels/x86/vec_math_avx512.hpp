@@ -5,6 +5,13 @@
 // error < 3e-7. NaN propagates; +-Inf give the IEEE limits.
 #pragma once
 
+// GCC 12 reports the _mm512_undefined_* idiom inside its own intrinsics
+// headers as maybe-uninitialized (a known false positive); the warning is
+// attributed to header lines, so it is silenced before they are read. Every
+// AVX-512 kernel file includes this header first.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include <immintrin.h>
 
 #define GRASPRT_AVX512 \

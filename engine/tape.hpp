@@ -1,0 +1,179 @@
+// Reverse-mode tape: records ops during a forward pass when gradients are
+// requested, then runs their vector-Jacobian products (VJPs) from a scalar
+// loss back to chosen inputs. Input gradients only (no weight gradients).
+//
+// Usage (the taped op wrappers in kernels/autodiff.hpp do the recording):
+//
+//   Tape tape;
+//   tape.begin();                                // new pass; keeps capacity
+//   Var z = tape.input(latent);                  // gradients may flow to z
+//   Var h = ad::group_norm_silu(tape, z, gamma, beta, groups, eps, h_buf).value();
+//   ...                                          // more taped ops
+//   Var loss = ad::sum(tape, ..., loss_buf).value();   // numel 1
+//   tape.backward(loss, {&z, 1}, {&grad_z, 1});  // grad_z: caller's tensor
+//
+// Design:
+//  - A Var is a tensor view plus a tape id; id -1 marks a constant (weights,
+//    text embeddings, anything no chosen input influences). An op whose
+//    inputs are all constants is not recorded and its outputs are constants,
+//    so the tape only holds the part of the graph between the inputs and the
+//    loss.
+//  - Forward outputs live wherever the caller put them (its own workspace);
+//    a node keeps only what its VJP reads, copied into the tape's saved-tensor
+//    arena with save() (or borrowed with save_borrowed() for tensors the
+//    caller keeps alive, e.g. weights). The arena is a bump allocator: after
+//    the first pass (warm-up) it is one block of the high-water size and
+//    later passes of the same graph allocate nothing.
+//  - Backward memory is planned like the forward's: each gradient buffer is
+//    live from the backward step of its last consumer to the step of its
+//    producer; WorkspacePlanner packs them into one block, cached while the
+//    graph's shape (sizes and lifetimes) stays the same.
+//  - Gradients of a Var used several times are accumulated: a VJP always
+//    overwrites the buffer grad_input() gives it; the tape adds temporaries.
+//  - Only nodes on a path from a chosen input to the loss run their VJP.
+//  - Deterministic: nodes run in reverse recording order on the calling
+//    thread; kernels inside use static chunking.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <initializer_list>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "engine/aligned_buffer.hpp"
+#include "engine/status.hpp"
+#include "engine/tensor.hpp"
+#include "engine/workspace.hpp"
+
+namespace grasprt {
+
+struct Var {
+  Tensor value;
+  int32_t id = -1;  // -1: constant
+  bool tracked() const { return id >= 0; }
+  static Var constant(Tensor t) { return Var{std::move(t), -1}; }
+};
+
+class Tape;
+class BackwardContext;
+// A node's VJP. Reads ctx.grad_output(k) (undefined Tensor: no gradient
+// reached output k, treat it as zero), writes ctx.grad_input(i) for every i
+// with ctx.wants(i).
+using BackwardFn = Status (*)(BackwardContext& ctx);
+
+inline constexpr int kTapeMaxInputs = 4;
+inline constexpr int kTapeMaxOutputs = 2;
+inline constexpr int kTapeMaxSaved = 8;
+inline constexpr int kTapeMaxParams = 8;
+
+struct TapeNode {
+  const char* name = "";
+  BackwardFn backward = nullptr;
+  std::array<int32_t, kTapeMaxInputs> in{};
+  std::array<int32_t, kTapeMaxOutputs> out{};
+  int n_in = 0, n_out = 0, n_saved = 0;
+  std::array<Tensor, kTapeMaxSaved> saved;
+  std::array<double, kTapeMaxParams> params{};
+};
+
+class BackwardContext {
+ public:
+  const TapeNode& node() const { return *node_; }
+  const Tensor& saved(int i) const { return node_->saved[static_cast<size_t>(i)]; }
+  double param(int i) const { return node_->params[static_cast<size_t>(i)]; }
+  // Shape/dtype of input i are those of grad_input(i).
+  bool wants(int i) const;
+  const Tensor& grad_output(int k) const { return grad_out_[static_cast<size_t>(k)]; }
+  // The buffer for input i's gradient (overwrite it completely). Call once
+  // per input; fails with kInvalidArgument if !wants(i).
+  Result<Tensor> grad_input(int i);
+
+ private:
+  friend class Tape;
+  Tape* tape_ = nullptr;
+  const TapeNode* node_ = nullptr;
+  std::array<Tensor, kTapeMaxOutputs> grad_out_;
+  std::array<int8_t, kTapeMaxInputs> pending_{};  // 0 none, 1 direct, 2 via temporary
+  std::array<Tensor, kTapeMaxInputs> temp_;
+};
+
+class Tape {
+ public:
+  Tape() = default;
+  Tape(const Tape&) = delete;
+  Tape& operator=(const Tape&) = delete;
+
+  // Starts a new pass: forgets nodes and variables, keeps every buffer.
+  void begin();
+  // While false, taped ops compute forwards only (inference).
+  bool recording() const { return recording_; }
+  void set_recording(bool on) { recording_ = on; }
+
+  // A leaf whose gradient backward() may return (aliases `t`).
+  Var input(Tensor t);
+
+  // Records a node with inputs `in` and outputs `out` (Vars whose .value the
+  // op has already written). If no input is tracked (or the tape is not
+  // recording) nothing is recorded, outputs stay constants and the result is
+  // nullptr. Otherwise each output gets a new id and the node is returned so
+  // the op can save what its VJP needs.
+  TapeNode* record(const char* name, BackwardFn vjp, std::initializer_list<const Var*> in,
+                   std::initializer_list<Var*> out);
+  // Copies `t` into the saved-tensor arena and keeps the copy on `node`.
+  Status save(TapeNode* node, const Tensor& t);
+  // Keeps a view of `t` on `node` without copying: the caller keeps the
+  // memory alive and unchanged until backward() returns.
+  Status save_borrowed(TapeNode* node, const Tensor& t);
+
+  // Backpropagates from `out` with cotangent `seed` (shape of out) or, with
+  // the 1-element overload, from a scalar loss with seed 1. grads[i]
+  // (caller-allocated, shape and dtype of wrt[i]) receives d loss / d wrt[i];
+  // zeros where the loss does not depend on it. Errors: kInvalidArgument for
+  // untracked wrt or mismatched grads, or whatever a VJP returns.
+  Status backward(const Var& loss, std::span<const Var> wrt, std::span<Tensor> grads);
+  Status backward(const Var& out, const Tensor& seed, std::span<const Var> wrt,
+                  std::span<Tensor> grads);
+
+  // Introspection (tests, memory reports).
+  size_t nodes() const { return nodes_.size(); }
+  size_t saved_bytes() const { return saved_used_; }         // this pass
+  size_t saved_capacity() const { return saved_capacity_; }  // arena size
+  size_t grad_workspace_bytes() const { return grad_ws_.peak_bytes(); }
+  // Allocations made by the arena and the gradient planner so far; stays
+  // constant once a graph has been run once (tests assert that).
+  int64_t allocations() const { return allocations_; }
+
+ private:
+  friend class BackwardContext;
+  struct VarInfo {
+    Shape shape;
+    DType dtype = DType::kF32;
+    int32_t producer = -1;  // node index; -1 for an input
+  };
+  Result<std::byte*> arena_take(size_t bytes);
+  Status plan_gradients(int32_t root, const std::vector<uint8_t>& needed);
+  Result<Tensor> grad_tensor(int32_t id);
+
+  bool recording_ = true;
+  std::vector<TapeNode> nodes_;
+  std::vector<VarInfo> vars_;
+  // saved-tensor arena
+  std::vector<AlignedBuffer> chunks_;
+  size_t chunk_used_ = 0;  // bytes used in chunks_.back()
+  size_t saved_used_ = 0, saved_high_ = 0, saved_capacity_ = 0;
+  // gradient plan (cached by key)
+  std::vector<size_t> plan_key_;
+  std::vector<SlotId> grad_slot_;
+  std::array<SlotId, kTapeMaxInputs> temp_slot_{};
+  Workspace grad_ws_;
+  std::vector<uint8_t> grad_ready_;
+  std::vector<uint8_t> needed_;
+  std::vector<int32_t> last_use_;
+  std::vector<size_t> key_scratch_;
+  int64_t allocations_ = 0;
+};
+
+}  // namespace grasprt

@@ -1,0 +1,39 @@
+// Group norm (optionally fused with SiLU) and layer norm, forward and VJP
+// w.r.t. the input (gamma/beta are weights: no gradient).
+//
+// group_norm: x (N, C, *spatial) contiguous NCHW/NCDHW; C % groups == 0;
+//   statistics over each (n, group) of C/groups channels x spatial elements
+//   (biased variance, as torch.nn.GroupNorm); y = gamma[c] * xhat + beta[c],
+//   then SiLU when `silu` (the ResNet blocks' GN -> SiLU pair in one pass).
+// layer_norm: x (..., C); statistics over the last axis; gamma/beta (C).
+// gamma/beta: (C) f32 (f64 with f64 x) or undefined Tensor() for 1 / 0.
+// The VJPs recompute the per-row statistics from x (nothing else to save).
+// Errors: kShapeMismatch (naming the tensor), kInvalidArgument (dtype,
+// groups, eps < 0). Fast paths: AVX-512/AVX2, rows split over threads.
+#pragma once
+
+#include "engine/status.hpp"
+#include "engine/tensor.hpp"
+#include "kernels/kernel_path.hpp"
+
+namespace grasprt::kernels {
+
+struct GroupNormParams {
+  int64_t groups = 32;
+  double eps = 1e-5;
+  bool silu = false;
+};
+
+Status group_norm(const Tensor& x, const Tensor& gamma, const Tensor& beta,
+                  const GroupNormParams& p, Tensor& y, KernelPath path = KernelPath::kBest);
+// dx = d<dy, group_norm(x)>/dx; dx must not alias dy.
+Status group_norm_vjp(const Tensor& x, const Tensor& gamma, const Tensor& beta,
+                      const GroupNormParams& p, const Tensor& dy, Tensor& dx,
+                      KernelPath path = KernelPath::kBest);
+
+Status layer_norm(const Tensor& x, const Tensor& gamma, const Tensor& beta, double eps, Tensor& y,
+                  KernelPath path = KernelPath::kBest);
+Status layer_norm_vjp(const Tensor& x, const Tensor& gamma, const Tensor& beta, double eps,
+                      const Tensor& dy, Tensor& dx, KernelPath path = KernelPath::kBest);
+
+}  // namespace grasprt::kernels

@@ -1,0 +1,21 @@
+// ISA entry points of the group/layer-norm kernels (kernels/norm.hpp).
+// Rows [r0, r1) of Cg channels x S elements; gamma/beta may be null.
+#pragma once
+
+#include <cstdint>
+
+namespace grasprt::kernels::x86 {
+#define GRASPRT_NORM_DECLS                                                                     \
+  void norm_rows(const float* x, float* y, const float* gamma, const float* beta, int64_t r0,  \
+                 int64_t r1, int64_t groups, int64_t cg, int64_t s, float eps, bool silu);     \
+  void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const float* dy,   \
+                     float* dx, int64_t r0, int64_t r1, int64_t groups, int64_t cg, int64_t s, \
+                     float eps, bool silu);
+namespace avx512 {
+GRASPRT_NORM_DECLS
+}
+namespace avx2 {
+GRASPRT_NORM_DECLS
+}
+#undef GRASPRT_NORM_DECLS
+}  // namespace grasprt::kernels::x86

@@ -1,0 +1,39 @@
+// Minimal SIMD vocabulary, AVX2+FMA: 8 f32 lanes (see simd_avx512.hpp).
+#pragma once
+
+#include <cstdint>
+
+#include "kernels/x86/vec_math_avx2.hpp"
+
+namespace grasprt::kernels::x86::avx2 {
+
+struct Simd {
+  using V = __m256;
+  static constexpr int kW = 8;
+  static GRASPRT_AVX2 __m256i mask(int64_t n) {
+    const int k = n >= 8 ? 8 : static_cast<int>(n);
+    return _mm256_cmpgt_epi32(_mm256_set1_epi32(k), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  }
+  static GRASPRT_AVX2 V load(const float* p) { return _mm256_loadu_ps(p); }
+  static GRASPRT_AVX2 V load(const float* p, int64_t n) { return _mm256_maskload_ps(p, mask(n)); }
+  static GRASPRT_AVX2 void store(float* p, V v) { _mm256_storeu_ps(p, v); }
+  static GRASPRT_AVX2 void store(float* p, V v, int64_t n) { _mm256_maskstore_ps(p, mask(n), v); }
+  static GRASPRT_AVX2 V set1(float x) { return _mm256_set1_ps(x); }
+  static GRASPRT_AVX2 V zero() { return _mm256_setzero_ps(); }
+  static GRASPRT_AVX2 V add(V a, V b) { return _mm256_add_ps(a, b); }
+  static GRASPRT_AVX2 V sub(V a, V b) { return _mm256_sub_ps(a, b); }
+  static GRASPRT_AVX2 V mul(V a, V b) { return _mm256_mul_ps(a, b); }
+  static GRASPRT_AVX2 V div(V a, V b) { return _mm256_div_ps(a, b); }
+  static GRASPRT_AVX2 V fmadd(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
+  static GRASPRT_AVX2 V max(V a, V b) { return _mm256_max_ps(a, b); }
+  static GRASPRT_AVX2 float hsum(V v) { return hsum256(v); }
+  static GRASPRT_AVX2 float hmax(V v) { return hmax256(v); }
+  static GRASPRT_AVX2 V exp(V v) { return exp256(v); }
+  static GRASPRT_AVX2 V sigmoid(V v) { return sigmoid256(v); }
+  static GRASPRT_AVX2 V load_fill(const float* p, int64_t n, float fill) {
+    const __m256i m = mask(n);
+    return _mm256_blendv_ps(_mm256_set1_ps(fill), _mm256_maskload_ps(p, m), _mm256_castsi256_ps(m));
+  }
+};
+
+}  // namespace grasprt::kernels::x86::avx2

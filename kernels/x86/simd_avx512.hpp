@@ -1,0 +1,43 @@
+// Minimal SIMD vocabulary for kernels written once and compiled per ISA
+// (see *_body.inc files): 16 f32 lanes, masked partial loads/stores.
+#pragma once
+
+#include <cstdint>
+
+#include "kernels/x86/vec_math_avx512.hpp"
+
+namespace grasprt::kernels::x86::avx512 {
+
+struct Simd {
+  using V = __m512;
+  static constexpr int kW = 16;
+  static GRASPRT_AVX512 __mmask16 mask(int64_t n) {
+    return n >= 16 ? kAll16 : static_cast<__mmask16>((1u << n) - 1u);
+  }
+  static GRASPRT_AVX512 V load(const float* p) { return _mm512_loadu_ps(p); }
+  static GRASPRT_AVX512 V load(const float* p, int64_t n) {
+    return _mm512_maskz_loadu_ps(mask(n), p);
+  }
+  static GRASPRT_AVX512 void store(float* p, V v) { _mm512_storeu_ps(p, v); }
+  static GRASPRT_AVX512 void store(float* p, V v, int64_t n) {
+    _mm512_mask_storeu_ps(p, mask(n), v);
+  }
+  static GRASPRT_AVX512 V set1(float x) { return _mm512_set1_ps(x); }
+  static GRASPRT_AVX512 V zero() { return _mm512_setzero_ps(); }
+  static GRASPRT_AVX512 V add(V a, V b) { return _mm512_add_ps(a, b); }
+  static GRASPRT_AVX512 V sub(V a, V b) { return _mm512_sub_ps(a, b); }
+  static GRASPRT_AVX512 V mul(V a, V b) { return _mm512_mul_ps(a, b); }
+  static GRASPRT_AVX512 V div(V a, V b) { return _mm512_div_ps(a, b); }
+  static GRASPRT_AVX512 V fmadd(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+  static GRASPRT_AVX512 V max(V a, V b) { return max512(a, b); }
+  static GRASPRT_AVX512 float hsum(V v) { return hsum512(v); }
+  static GRASPRT_AVX512 float hmax(V v) { return hmax512(v); }
+  static GRASPRT_AVX512 V exp(V v) { return exp512(v); }
+  static GRASPRT_AVX512 V sigmoid(V v) { return sigmoid512(v); }
+  // Lanes past n become `fill` (for max reductions over partial vectors).
+  static GRASPRT_AVX512 V load_fill(const float* p, int64_t n, float fill) {
+    return _mm512_mask_loadu_ps(_mm512_set1_ps(fill), mask(n), p);
+  }
+};
+
+}  // namespace grasprt::kernels::x86::avx512

@@ -1,0 +1,114 @@
+// Harness cases for kernels/norm.hpp plus argument-error checks.
+#include <gtest/gtest.h>
+
+#include "kernels/norm.hpp"
+#include "tests/common/op_harness.hpp"
+
+namespace grasprt::testing {
+namespace {
+
+using kernels::KernelPath;
+
+std::string dims(const Shape& s) {
+  std::string l;
+  for (int i = 0; i < s.rank(); ++i) l += (i ? "x" : "") + std::to_string(s[i]);
+  return l;
+}
+
+GRASPRT_OP_CASES(group_norm_cases) {
+  struct G {
+    Shape x;
+    int64_t groups;
+  };
+  // odd spatial sizes (7x5, 1x1, 1-D, 3-D), channels per group 1..20, the
+  // U-Net's 32 groups of 320 channels.
+  const std::vector<G> gs = {{{1, 32, 7, 5}, 8}, {{2, 64, 1, 1}, 32},    {{1, 320, 8, 8}, 32},
+                             {{1, 6, 5}, 3},     {{1, 64, 4, 4, 4}, 32}, {{1, 40, 3, 17}, 2},
+                             {{1, 3, 2, 2}, 3}};
+  std::vector<OpCase> v;
+  uint64_t seed = 2000;
+  for (bool silu : {false, true}) {
+    for (const G& g : gs) {
+      OpCase c;
+      c.op = "group_norm";
+      c.label = dims(g.x) + "_g" + std::to_string(g.groups) + (silu ? "_silu" : "");
+      const int64_t ch = g.x[1];
+      c.inputs = {case_input(g.x, ++seed, 2.0f), case_input({ch}, ++seed),
+                  case_input({ch}, ++seed)};
+      // a non-zero mean per channel so the mean subtraction matters
+      for (int64_t i = 0; i < c.inputs[0].numel(); ++i) c.inputs[0].data<float>()[i] += 1.5f;
+      c.differentiable = {true, false, false};
+      c.output_shapes = {g.x};
+      c.seed = seed;
+      const kernels::GroupNormParams p{g.groups, 1e-5, silu};
+      c.attrs = {{"groups", g.groups}, {"eps", p.eps}, {"silu", silu}};
+      c.forward = [p](std::span<const Tensor> in, std::span<Tensor> out, KernelPath k) {
+        return kernels::group_norm(in[0], in[1], in[2], p, out[0], k);
+      };
+      c.vjp = [p](std::span<const Tensor> in, std::span<const Tensor>, std::span<const Tensor> cot,
+                  std::span<Tensor> gr, KernelPath k) {
+        return kernels::group_norm_vjp(in[0], in[1], in[2], p, cot[0], gr[0], k);
+      };
+      v.push_back(std::move(c));
+    }
+  }
+  return v;
+}
+
+GRASPRT_OP_CASES(layer_norm_cases) {
+  std::vector<OpCase> v;
+  uint64_t seed = 3000;
+  for (const Shape& s :
+       std::vector<Shape>{{3, 7}, {1, 17}, {5, 320}, {2, 77, 64}, {4, 16}, {1, 1, 33}}) {
+    OpCase c;
+    c.op = "layer_norm";
+    c.label = dims(s);
+    const int64_t ch = s[s.rank() - 1];
+    c.inputs = {case_input(s, ++seed, 1.5f), case_input({ch}, ++seed), case_input({ch}, ++seed)};
+    c.differentiable = {true, false, false};
+    c.output_shapes = {s};
+    c.seed = seed;
+    c.attrs = {{"eps", 1e-5}};
+    c.forward = [](std::span<const Tensor> in, std::span<Tensor> out, KernelPath k) {
+      return kernels::layer_norm(in[0], in[1], in[2], 1e-5, out[0], k);
+    };
+    c.vjp = [](std::span<const Tensor> in, std::span<const Tensor>, std::span<const Tensor> cot,
+               std::span<Tensor> gr, KernelPath k) {
+      return kernels::layer_norm_vjp(in[0], in[1], in[2], 1e-5, cot[0], gr[0], k);
+    };
+    v.push_back(std::move(c));
+  }
+  return v;
+}
+
+TEST(Norm, RejectsGroupsThatDoNotDivideChannels) {
+  Tensor x = case_input({1, 10, 2, 2}, 1), y = case_input({1, 10, 2, 2}, 2);
+  const Status st = kernels::group_norm(x, Tensor(), Tensor(), {3, 1e-5, false}, y);
+  EXPECT_EQ(st.code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("10 channels do not split into 3 groups"), std::string::npos)
+      << st.message();
+}
+
+TEST(Norm, RejectsWrongGammaShape) {
+  Tensor x = case_input({2, 8}, 1), y = case_input({2, 8}, 2), g = case_input({7}, 3);
+  const Status st = kernels::layer_norm(x, g, Tensor(), 1e-5, y);
+  EXPECT_EQ(st.code(), ErrorCode::kShapeMismatch);
+  EXPECT_NE(st.message().find("'gamma' has shape [7], expected [8]"), std::string::npos)
+      << st.message();
+}
+
+TEST(Norm, WithoutAffineNormalisesToZeroMeanUnitVariance) {
+  Tensor x = case_input({1, 4, 8, 8}, 5, 3.0f),
+         y = Tensor::empty({1, 4, 8, 8}, DType::kF32).value();
+  ASSERT_TRUE(kernels::group_norm(x, Tensor(), Tensor(), {2, 0.0, false}, y).is_ok());
+  double s = 0, sq = 0;
+  for (int64_t i = 0; i < 128; ++i) {
+    s += y.data<float>()[i];
+    sq += y.data<float>()[i] * y.data<float>()[i];
+  }
+  EXPECT_NEAR(s / 128, 0.0, 1e-6);
+  EXPECT_NEAR(sq / 128, 1.0, 1e-5);
+}
+
+}  // namespace
+}  // namespace grasprt::testing
