@@ -1,0 +1,284 @@
+#include "kernels/elementwise.hpp"
+
+#include <array>
+#include <cstring>
+#include <string>
+
+#include "engine/threads.hpp"
+#include "kernels/op_checks.hpp"
+
+namespace grasprt::kernels {
+namespace {
+
+// Output dims with per-operand element strides (0 where broadcast),
+// adjacent dims merged when both operands allow it.
+struct Plan {
+  int rank = 0;
+  std::array<int64_t, kMaxRank> n{}, sa{}, sb{};
+};
+
+Plan make_plan(const Shape& out, const Shape& a, const Shape& b) {
+  Plan raw;
+  raw.rank = out.rank();
+  int64_t ra = 1, rb = 1;
+  for (int i = out.rank() - 1; i >= 0; --i) {
+    const int ia = i - (out.rank() - a.rank()), ib = i - (out.rank() - b.rank());
+    const int64_t da = ia >= 0 ? a[ia] : 1, db = ib >= 0 ? b[ib] : 1;
+    raw.n[static_cast<size_t>(i)] = out[i];
+    raw.sa[static_cast<size_t>(i)] = da == 1 ? 0 : ra;
+    raw.sb[static_cast<size_t>(i)] = db == 1 ? 0 : rb;
+    ra *= da;
+    rb *= db;
+  }
+  Plan p;  // merge dims (from the right) whose strides continue each other
+  for (int i = 0; i < raw.rank; ++i) {
+    const size_t s = static_cast<size_t>(i);
+    if (raw.n[s] == 1) continue;
+    if (p.rank > 0) {
+      const size_t l = static_cast<size_t>(p.rank - 1);
+      const bool ca = p.sa[l] == raw.sa[s] * raw.n[s];
+      const bool cb = p.sb[l] == raw.sb[s] * raw.n[s];
+      if (ca && cb) {
+        p.n[l] *= raw.n[s];
+        p.sa[l] = raw.sa[s];
+        p.sb[l] = raw.sb[s];
+        continue;
+      }
+    }
+    p.n[static_cast<size_t>(p.rank)] = raw.n[s];
+    p.sa[static_cast<size_t>(p.rank)] = raw.sa[s];
+    p.sb[static_cast<size_t>(p.rank)] = raw.sb[s];
+    ++p.rank;
+  }
+  if (p.rank == 0) {
+    p.rank = 1;
+    p.n[0] = 1;
+  }
+  return p;
+}
+
+// Offsets of row `r` (all dims but the last) in a and b.
+inline void row_offsets(const Plan& p, int64_t r, int64_t* oa, int64_t* ob) {
+  *oa = 0;
+  *ob = 0;
+  for (int i = p.rank - 2; i >= 0; --i) {
+    const size_t s = static_cast<size_t>(i);
+    const int64_t idx = r % p.n[s];
+    r /= p.n[s];
+    *oa += idx * p.sa[s];
+    *ob += idx * p.sb[s];
+  }
+}
+
+template <typename T>
+void run_rows(BinaryOp op, const Plan& p, const T* a, const T* b, T* o, int64_t r0, int64_t r1) {
+  const size_t l = static_cast<size_t>(p.rank - 1);
+  const int64_t n = p.n[l], sa = p.sa[l], sb = p.sb[l];
+  for (int64_t r = r0; r < r1; ++r) {
+    int64_t oa, ob;
+    row_offsets(p, r, &oa, &ob);
+    const T* ar = a + oa;
+    const T* br = b + ob;
+    T* orow = o + r * n;
+    // separate loops per stride pattern so each one vectorises
+    if (op == BinaryOp::kAdd) {
+      if (sa == 1 && sb == 1)
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[i] + br[i];
+      else if (sa == 1)
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[i] + br[0];
+      else if (sb == 1)
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[0] + br[i];
+      else
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[0] + br[0];
+    } else {
+      if (sa == 1 && sb == 1)
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[i] * br[i];
+      else if (sa == 1)
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[i] * br[0];
+      else if (sb == 1)
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[0] * br[i];
+      else
+        for (int64_t i = 0; i < n; ++i) orow[i] = ar[0] * br[0];
+    }
+  }
+}
+
+// Reference: one multi-index walk over the output, no merging.
+template <typename T>
+void ref_binary(BinaryOp op, const Shape& os, const Shape& as, const Shape& bs, const T* a,
+                const T* b, T* o) {
+  const int64_t total = os.numel();
+  for (int64_t e = 0; e < total; ++e) {
+    int64_t rem = e, ia = 0, ib = 0, ma = 1, mb = 1;
+    for (int i = os.rank() - 1; i >= 0; --i) {
+      const int64_t idx = rem % os[i];
+      rem /= os[i];
+      const int ka = i - (os.rank() - as.rank()), kb = i - (os.rank() - bs.rank());
+      if (ka >= 0) {
+        ia += (as[ka] == 1 ? 0 : idx) * ma;
+        ma *= as[ka];
+      }
+      if (kb >= 0) {
+        ib += (bs[kb] == 1 ? 0 : idx) * mb;
+        mb *= bs[kb];
+      }
+    }
+    o[e] = op == BinaryOp::kAdd ? a[ia] + b[ib] : a[ia] * b[ib];
+  }
+}
+
+// d(operand x) = sum over broadcast positions of dout (* other) (reference
+// order: output order, accumulate in the tensor's precision).
+template <typename T>
+void ref_reduce_grad(BinaryOp op, const Shape& os, const Shape& xs, const Shape& ys, const T* y,
+                     const T* dout, T* dx) {
+  std::memset(dx, 0, sizeof(T) * static_cast<size_t>(xs.numel()));
+  const int64_t total = os.numel();
+  for (int64_t e = 0; e < total; ++e) {
+    int64_t rem = e, ix = 0, iy = 0, mx = 1, my = 1;
+    for (int i = os.rank() - 1; i >= 0; --i) {
+      const int64_t idx = rem % os[i];
+      rem /= os[i];
+      const int kx = i - (os.rank() - xs.rank()), ky = i - (os.rank() - ys.rank());
+      if (kx >= 0) {
+        ix += (xs[kx] == 1 ? 0 : idx) * mx;
+        mx *= xs[kx];
+      }
+      if (ky >= 0) {
+        iy += (ys[ky] == 1 ? 0 : idx) * my;
+        my *= ys[ky];
+      }
+    }
+    dx[ix] += op == BinaryOp::kAdd ? dout[e] : dout[e] * y[iy];
+  }
+}
+
+Status check_operands(const char* op, const Tensor& a, const Tensor& b, const Tensor& out,
+                      const char* out_name, Shape* os) {
+  GRASPRT_RETURN_IF_ERROR(detail::check_float(op, "a", a));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float(op, "b", b));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float(op, out_name, out));
+  if (a.dtype() != b.dtype() || a.dtype() != out.dtype())
+    return make_error(ErrorCode::kInvalidArgument,
+                      std::string(op) + ": 'a', 'b' and '" + out_name + "' must have one dtype");
+  GRASPRT_ASSIGN_OR_RETURN(*os, broadcast_shape(a.shape(), b.shape()));
+  return detail::check_shape(op, out_name, out, *os);
+}
+
+template <typename T>
+Status binary_t(BinaryOp op, const Tensor& a, const Tensor& b, Tensor& out, KernelPath p,
+                const Shape& os) {
+  const T* ap = a.data<T>();
+  const T* bp = b.data<T>();
+  T* op_ = out.data<T>();
+  if (p == KernelPath::kReference) {
+    ref_binary(op, os, a.shape(), b.shape(), ap, bp, op_);
+    return Status::ok();
+  }
+  const Plan plan = make_plan(os, a.shape(), b.shape());
+  const int64_t inner = plan.n[static_cast<size_t>(plan.rank - 1)];
+  const int64_t rows = inner == 0 ? 0 : os.numel() / inner;
+  parallel_for(
+      rows, [&](int64_t r0, int64_t r1) { run_rows(op, plan, ap, bp, op_, r0, r1); },
+      std::max<int64_t>(1, (1 << 15) / std::max<int64_t>(inner, 1)));
+  return Status::ok();
+}
+
+template <typename T>
+void grad_for(BinaryOp op, const Shape& os, const Tensor& x, const Tensor& y, const Tensor& dout,
+              Tensor& dx, KernelPath p) {
+  const T* g = dout.data<T>();
+  T* d = dx.data<T>();
+  const int64_t n = os.numel();
+  if (p != KernelPath::kReference && x.shape() == os && (op == BinaryOp::kAdd || y.shape() == os)) {
+    // no reduction: the residual-add and same-shape-mul cases, in parallel
+    const T* yp = y.data<T>();
+    parallel_for(
+        n,
+        [&](int64_t b0, int64_t b1) {
+          if (op == BinaryOp::kAdd)
+            std::memcpy(d + b0, g + b0, sizeof(T) * static_cast<size_t>(b1 - b0));
+          else
+            for (int64_t i = b0; i < b1; ++i) d[i] = g[i] * yp[i];
+        },
+        1 << 15);
+    return;
+  }
+  ref_reduce_grad(op, os, x.shape(), y.shape(), y.data<T>(), g, d);
+}
+
+}  // namespace
+
+Result<Shape> broadcast_shape(const Shape& a, const Shape& b) {
+  const int r = std::max(a.rank(), b.rank());
+  Shape s = a.rank() >= b.rank() ? a : b;
+  for (int i = 0; i < r; ++i) {
+    const int ia = i - (r - a.rank()), ib = i - (r - b.rank());
+    const int64_t da = ia >= 0 ? a[ia] : 1, db = ib >= 0 ? b[ib] : 1;
+    if (da != db && da != 1 && db != 1)
+      return make_error(ErrorCode::kShapeMismatch,
+                        "shapes " + a.to_string() + " and " + b.to_string() +
+                            " do not broadcast (dim " + std::to_string(i) + ": " +
+                            std::to_string(da) + " vs " + std::to_string(db) + ")");
+    s[i] = da == 1 ? db : da;
+  }
+  return s;
+}
+
+Status binary(BinaryOp op, const Tensor& a, const Tensor& b, Tensor& out, KernelPath path) {
+  const char* name = op == BinaryOp::kAdd ? "add" : "mul";
+  Shape os;
+  GRASPRT_RETURN_IF_ERROR(check_operands(name, a, b, out, "out", &os));
+  if (out.read_only())
+    return make_error(ErrorCode::kInvalidArgument,
+                      std::string(name) + ": output 'out' is read-only");
+  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, detail::path_for(a.dtype(), path));
+  return a.dtype() == DType::kF64 ? binary_t<double>(op, a, b, out, p, os)
+                                  : binary_t<float>(op, a, b, out, p, os);
+}
+
+Status binary_vjp(BinaryOp op, const Tensor& a, const Tensor& b, const Tensor& dout, Tensor* da,
+                  Tensor* db, KernelPath path) {
+  const char* name = op == BinaryOp::kAdd ? "add" : "mul";
+  Shape os;
+  GRASPRT_RETURN_IF_ERROR(check_operands(name, a, b, dout, "dout", &os));
+  if (da) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape(name, "a", a, "da", *da));
+  if (db) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape(name, "b", b, "db", *db));
+  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, detail::path_for(a.dtype(), path));
+  if (a.dtype() == DType::kF64) {
+    if (da) grad_for<double>(op, os, a, b, dout, *da, p);
+    if (db) grad_for<double>(op, os, b, a, dout, *db, p);
+  } else {
+    if (da) grad_for<float>(op, os, a, b, dout, *da, p);
+    if (db) grad_for<float>(op, os, b, a, dout, *db, p);
+  }
+  return Status::ok();
+}
+
+Status scale(const Tensor& x, double s, Tensor& y, KernelPath path) {
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("scale", "x", x));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("scale", "y", y, true));
+  GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("scale", "x", x, "y", y));
+  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, detail::path_for(x.dtype(), path));
+  const int64_t n = x.numel();
+  if (x.dtype() == DType::kF64) {
+    for (int64_t i = 0; i < n; ++i) y.data<double>()[i] = s * x.data<double>()[i];
+    return Status::ok();
+  }
+  const float* xp = x.data<float>();
+  float* yp = y.data<float>();
+  const float sf = static_cast<float>(s);
+  if (p == KernelPath::kReference) {
+    for (int64_t i = 0; i < n; ++i) yp[i] = sf * xp[i];
+  } else {
+    parallel_for(
+        n,
+        [&](int64_t b0, int64_t b1) {
+          for (int64_t i = b0; i < b1; ++i) yp[i] = sf * xp[i];
+        },
+        1 << 15);
+  }
+  return Status::ok();
+}
+
+}  // namespace grasprt::kernels

@@ -1,0 +1,14 @@
+// Softmax, avx2: softmax_body.inc compiled for this ISA.
+#include "kernels/x86/simd_avx2.hpp"  // first: see vec_math_avx512.hpp
+
+#include <algorithm>
+#include <cmath>
+
+#include "kernels/x86/softmax_x86.hpp"
+
+#pragma GCC push_options
+#pragma GCC target("avx2,fma")
+namespace grasprt::kernels::x86::avx2 {
+#include "kernels/x86/softmax_body.inc"
+}  // namespace grasprt::kernels::x86::avx2
+#pragma GCC pop_options

@@ -1,0 +1,161 @@
+// Harness cases for add/mul (broadcasting), scale, softmax and reductions.
+#include <gtest/gtest.h>
+
+#include "kernels/elementwise.hpp"
+#include "kernels/reduce.hpp"
+#include "kernels/softmax.hpp"
+#include "tests/common/op_harness.hpp"
+
+namespace grasprt::testing {
+namespace {
+
+using kernels::BinaryOp;
+using kernels::KernelPath;
+
+std::string dims(const Shape& s) {
+  std::string l;
+  for (int i = 0; i < s.rank(); ++i) l += (i ? "x" : "") + std::to_string(s[i]);
+  return l.empty() ? "scalar" : l;
+}
+
+std::vector<OpCase> binary_cases(BinaryOp op) {
+  const std::vector<std::pair<Shape, Shape>> pairs = {{{7, 5}, {7, 5}},
+                                                      {{2, 320, 8, 8}, {2, 320, 1, 1}},
+                                                      {{2, 77, 64}, {64}},
+                                                      {{3, 1, 5}, {1, 4, 1}},
+                                                      {{1}, {6, 3}},
+                                                      {{4, 33}, {4, 1}},
+                                                      {{1, 2, 3, 4, 5}, {2, 1, 4, 1}},
+                                                      {{100000}, {100000}}};
+  std::vector<OpCase> v;
+  uint64_t seed = op == BinaryOp::kAdd ? 4000 : 4500;
+  for (const auto& [a, b] : pairs) {
+    OpCase c;
+    c.op = op == BinaryOp::kAdd ? "add" : "mul";
+    c.label = dims(a) + "_" + dims(b);
+    c.inputs = {case_input(a, ++seed), case_input(b, ++seed)};
+    c.output_shapes = {kernels::broadcast_shape(a, b).value()};
+    c.seed = seed;
+    c.forward = [op](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+      return kernels::binary(op, in[0], in[1], out[0], p);
+    };
+    c.vjp = [op](std::span<const Tensor> in, std::span<const Tensor>, std::span<const Tensor> cot,
+                 std::span<Tensor> g, KernelPath p) {
+      return kernels::binary_vjp(op, in[0], in[1], cot[0], &g[0], &g[1], p);
+    };
+    v.push_back(std::move(c));
+  }
+  return v;
+}
+GRASPRT_OP_CASES(add_cases) {
+  return binary_cases(BinaryOp::kAdd);
+}
+GRASPRT_OP_CASES(mul_cases) {
+  return binary_cases(BinaryOp::kMul);
+}
+
+GRASPRT_OP_CASES(scale_cases) {
+  OpCase c;
+  c.op = "scale";
+  c.label = "3x17";
+  c.inputs = {case_input({3, 17}, 4900)};
+  c.output_shapes = {{3, 17}};
+  c.attrs = {{"s", -0.37}};
+  c.forward = [](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+    return kernels::scale(in[0], -0.37, out[0], p);
+  };
+  c.vjp = [](std::span<const Tensor>, std::span<const Tensor>, std::span<const Tensor> cot,
+             std::span<Tensor> g, KernelPath p) { return kernels::scale(cot[0], -0.37, g[0], p); };
+  return {c};
+}
+
+GRASPRT_OP_CASES(softmax_cases) {
+  std::vector<OpCase> v;
+  uint64_t seed = 5000;
+  const std::vector<std::pair<Shape, double>> cs = {
+      {{1}, 1.0},       {{3, 7}, 1.0},      {{4, 16}, 1.0},     {{2, 17}, 1.0},
+      {{256, 77}, 1.0}, {{256, 75}, 100.0}, {{2, 8, 33}, 0.125}};
+  for (const auto& [s, sc] : cs) {
+    OpCase c;
+    c.op = "softmax";
+    c.label = dims(s) + (sc == 1.0 ? "" : "_scaled");
+    // A&E's token softmax sees mean attention probabilities in [0, 1]
+    c.inputs = {case_input(s, ++seed, sc == 100.0 ? 0.02f : 2.0f)};
+    c.output_shapes = {s};
+    c.seed = seed;
+    c.attrs = {{"scale", sc}};
+    c.forward = [sc](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+      return kernels::softmax(in[0], sc, out[0], p);
+    };
+    c.vjp = [sc](std::span<const Tensor>, std::span<const Tensor> out, std::span<const Tensor> cot,
+                 std::span<Tensor> g,
+                 KernelPath p) { return kernels::softmax_vjp(out[0], sc, cot[0], g[0], p); };
+    v.push_back(std::move(c));
+  }
+  return v;
+}
+
+std::vector<OpCase> reduce_cases(kernels::ReduceOp op) {
+  std::vector<OpCase> v;
+  uint64_t seed = op == kernels::ReduceOp::kSum ? 5500 : 5600;
+  const std::vector<std::pair<Shape, int>> cs = {{{7}, 0},       {{3, 5}, 1},       {{3, 5}, 0},
+                                                 {{75, 256}, 1}, {{2, 3, 4, 5}, 2}, {{1, 1}, -1}};
+  for (const auto& [s, ax] : cs) {
+    OpCase c;
+    c.op = op == kernels::ReduceOp::kSum ? "reduce_sum" : "reduce_max";
+    c.label = dims(s) + "_axis" + std::to_string(ax < 0 ? ax + s.rank() : ax);
+    c.inputs = {case_input(s, ++seed)};
+    const Shape ys = kernels::reduced_shape(s, ax).value();
+    c.output_shapes = {ys};
+    c.seed = seed;
+    std::vector<int64_t> os(ys.data(), ys.data() + ys.rank());
+    c.attrs = {{"axis", ax}, {"out_shape", os}};
+    c.forward = [op, ax](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+      return kernels::reduce(op, in[0], ax, out[0], p);
+    };
+    c.vjp = [op, ax](std::span<const Tensor> in, std::span<const Tensor> out,
+                     std::span<const Tensor> cot, std::span<Tensor> g, KernelPath p) {
+      return kernels::reduce_vjp(op, in[0], ax, out[0], cot[0], g[0], p);
+    };
+    v.push_back(std::move(c));
+  }
+  return v;
+}
+GRASPRT_OP_CASES(reduce_sum_cases) {
+  return reduce_cases(kernels::ReduceOp::kSum);
+}
+GRASPRT_OP_CASES(reduce_max_cases) {
+  return reduce_cases(kernels::ReduceOp::kMax);
+}
+
+TEST(Elementwise, RejectsShapesThatDoNotBroadcast) {
+  Tensor a = case_input({3, 4}, 1), b = case_input({5}, 2), o = case_input({3, 4}, 3);
+  const Status st = kernels::binary(BinaryOp::kAdd, a, b, o);
+  EXPECT_EQ(st.code(), ErrorCode::kShapeMismatch);
+  EXPECT_NE(st.message().find("do not broadcast (dim 1: 4 vs 5)"), std::string::npos)
+      << st.message();
+}
+
+TEST(Elementwise, RejectsWrongOutputShape) {
+  Tensor a = case_input({3, 4}, 1), b = case_input({4}, 2), o = case_input({4, 3}, 3);
+  EXPECT_EQ(kernels::binary(BinaryOp::kMul, a, b, o).code(), ErrorCode::kShapeMismatch);
+}
+
+TEST(Reduce, RejectsAxisOutOfRange) {
+  Tensor x = case_input({3, 4}, 1), y = case_input({3}, 2);
+  const Status st = kernels::reduce(kernels::ReduceOp::kMax, x, 2, y);
+  EXPECT_EQ(st.code(), ErrorCode::kOutOfRange);
+}
+
+TEST(Softmax, RowsSumToOne) {
+  Tensor x = case_input({5, 77}, 9, 4.0f), y = case_input({5, 77}, 10);
+  ASSERT_TRUE(kernels::softmax(x, 1.0, y).is_ok());
+  for (int r = 0; r < 5; ++r) {
+    double s = 0;
+    for (int i = 0; i < 77; ++i) s += y.data<float>()[r * 77 + i];
+    EXPECT_NEAR(s, 1.0, 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace grasprt::testing
