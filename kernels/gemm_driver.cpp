@@ -1,0 +1,162 @@
+#include "kernels/gemm_driver.hpp"
+
+#include <algorithm>
+#include <cstring>
+
+#include "engine/threads.hpp"
+
+namespace grasprt::kernels {
+namespace {
+
+int64_t round_up(int64_t v, int64_t m) {
+  return (v + m - 1) / m * m;
+}
+size_t align64(size_t b) {
+  return (b + 63) / 64 * 64;
+}
+
+// Pointer to the packed block (k block starting at k0, panels from x0) of a
+// prepacked operand: blocks of kGemmKc depths, each padded_outer x kcb.
+const float* prepacked_block(const OperandSource& s, int64_t x0, int64_t k0, int64_t kcb, int w) {
+  return s.prepacked + k0 * s.padded_outer + (x0 / w) * kcb * w;
+}
+
+}  // namespace
+
+void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                  float* dst) {
+  const auto* s = static_cast<const StridedX*>(ctx);
+  for (int64_t p = 0; p * w < xc; ++p) {
+    float* d = dst + p * kc * w;
+    const int64_t xb = x0 + p * w;
+    const int n = static_cast<int>(std::min<int64_t>(w, xc - p * w));
+    const float* src = s->data + xb * s->x_stride + k0 * s->k_stride;
+    if (s->x_stride == 1) {
+      for (int64_t k = 0; k < kc; ++k) {
+        std::memcpy(d + k * w, src + k * s->k_stride, sizeof(float) * static_cast<size_t>(n));
+        for (int i = n; i < w; ++i) d[k * w + i] = 0.0f;
+      }
+    } else if (s->k_stride == 1) {
+      for (int i = 0; i < n; ++i) {
+        const float* row = src + i * s->x_stride;
+        for (int64_t k = 0; k < kc; ++k) d[k * w + i] = row[k];
+      }
+      for (int i = n; i < w; ++i)
+        for (int64_t k = 0; k < kc; ++k) d[k * w + i] = 0.0f;
+    } else {
+      for (int64_t k = 0; k < kc; ++k)
+        for (int i = 0; i < w; ++i)
+          d[k * w + i] = i < n ? src[i * s->x_stride + k * s->k_stride] : 0.0f;
+    }
+  }
+}
+
+GemmBlocking gemm_blocking(const GemmUkernel& uk) {
+  return {round_up(240, uk.mr), round_up(1024, uk.nr), kGemmKc};
+}
+
+size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k,
+                                 bool a_packed, bool b_packed, int threads) {
+  const GemmBlocking bl = gemm_blocking(uk);
+  const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
+  const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), uk.mr));
+  const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
+  size_t per = 0;
+  if (!a_packed) per += align64(sizeof(float) * static_cast<size_t>(mc * kc));
+  if (!b_packed) per += align64(sizeof(float) * static_cast<size_t>(nc * kc));
+  return per * static_cast<size_t>(std::max(threads, 1));
+}
+
+void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
+                      int64_t k, const OperandSource& a, const OperandSource& b,
+                      const GemmOutput& c, float* a_buf, float* b_buf) {
+  if (m0 >= m1 || n0 >= n1) return;
+  const GemmBlocking bl = gemm_blocking(uk);
+  const int MR = uk.mr, NR = uk.nr;
+  if (k == 0) {  // empty reduction: C = bias (or unchanged when accumulating)
+    if (c.accumulate) return;
+    for (int64_t i = m0; i < m1; ++i)
+      for (int64_t j = n0; j < n1; ++j)
+        c.data[i * c.ldc + j] =
+            (c.row_bias ? c.row_bias[i] : 0.0f) + (c.col_bias ? c.col_bias[j] : 0.0f);
+    return;
+  }
+  for (int64_t jc = n0; jc < n1; jc += bl.nc) {
+    const int64_t nc = std::min(bl.nc, n1 - jc);
+    for (int64_t pc = 0; pc < k; pc += bl.kc) {
+      const int64_t kc = std::min(bl.kc, k - pc);
+      const float* bblk;
+      if (b.prepacked) {
+        bblk = prepacked_block(b, jc, pc, kc, NR);
+      } else {
+        b.pack(b.ctx, jc, nc, pc, kc, NR, b_buf);
+        bblk = b_buf;
+      }
+      for (int64_t ic = m0; ic < m1; ic += bl.mc) {
+        const int64_t mc = std::min(bl.mc, m1 - ic);
+        const float* ablk;
+        if (a.prepacked) {
+          ablk = prepacked_block(a, ic, pc, kc, MR);
+        } else {
+          a.pack(a.ctx, ic, mc, pc, kc, MR, a_buf);
+          ablk = a_buf;
+        }
+        for (int64_t jr = 0; jr < nc; jr += NR) {
+          const int nr = static_cast<int>(std::min<int64_t>(NR, nc - jr));
+          const float* bp = bblk + (jr / NR) * kc * NR;
+          for (int64_t ir = 0; ir < mc; ir += MR) {
+            const int mr = static_cast<int>(std::min<int64_t>(MR, mc - ir));
+            TileInit init;
+            init.accumulate = pc > 0 || c.accumulate;
+            if (!init.accumulate) {
+              init.row_bias = c.row_bias ? c.row_bias + ic + ir : nullptr;
+              init.col_bias = c.col_bias ? c.col_bias + jc + jr : nullptr;
+            }
+            uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, c.data + (ic + ir) * c.ldc + jc + jr, c.ldc,
+                  mr, nr, init);
+          }
+        }
+      }
+    }
+  }
+}
+
+void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
+                const OperandSource& b, const GemmOutput& c, std::byte* scratch) {
+  const GemmBlocking bl = gemm_blocking(uk);
+  const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
+  const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), uk.mr));
+  const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
+  const size_t a_bytes = a.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(mc * kc));
+  const size_t b_bytes = b.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(nc * kc));
+  const int64_t tiles_m = (m + uk.mr - 1) / uk.mr;
+  const int64_t tiles_n = (n + uk.nr - 1) / uk.nr;
+  int threads = num_threads();
+  // Below ~0.5 MFLOP the fork/join costs more than it saves.
+  if (m * n * k < (int64_t{1} << 18)) threads = 1;
+  const bool split_n = tiles_n >= tiles_m || tiles_n >= 4 * threads;
+  const int64_t tiles = split_n ? tiles_n : tiles_m;
+  if (tiles < threads) threads = static_cast<int>(std::max<int64_t>(tiles, 1));
+  auto work = [&](int64_t t0, int64_t t1) {
+    for (int64_t t = t0; t < t1; ++t) {
+      std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);
+      float* a_buf = reinterpret_cast<float*>(mine);
+      float* b_buf = reinterpret_cast<float*>(mine + a_bytes);
+      const Range r = static_chunk(tiles, static_cast<int>(t), threads);
+      if (split_n) {
+        gemm_drive_range(uk, 0, m, r.begin * uk.nr, std::min(n, r.end * uk.nr), k, a, b, c, a_buf,
+                         b_buf);
+      } else {
+        gemm_drive_range(uk, r.begin * uk.mr, std::min(m, r.end * uk.mr), 0, n, k, a, b, c, a_buf,
+                         b_buf);
+      }
+    }
+  };
+  if (threads <= 1) {
+    work(0, 1);
+  } else {
+    parallel_for(threads, work);
+  }
+}
+
+}  // namespace grasprt::kernels

@@ -1,0 +1,71 @@
+// The blocked GEMM loop nest shared by gemm(), linear, matmul and conv
+// (internal to kernels/). An operand is either pre-packed (whole matrix, in
+// K blocks of kGemmKc) or packed block by block by a PackFn, which lets conv
+// gather its implicit im2col matrix straight into panels.
+//
+// Operand "X" convention: for A, X(x, k) = A(x, k) with x in [0, M); for B,
+// X(x, k) = B(k, x) with x in [0, N). A PackFn writes X rows [x0, x0 + xc)
+// and depths [k0, k0 + kc) as ceil(xc / w) panels of kc x w floats
+// (dst[p * kc * w + k * w + i] = X(x0 + p * w + i, k0 + k)), zero beyond xc.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "kernels/gemm.hpp"
+
+namespace grasprt::kernels {
+
+using PackFn = void (*)(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                        float* dst);
+
+struct OperandSource {
+  const float* prepacked = nullptr;  // whole packed operand, or null to pack with `pack`
+  int64_t padded_outer = 0;          // rows of the prepacked operand rounded up to the panel width
+  PackFn pack = nullptr;
+  const void* ctx = nullptr;
+};
+
+// X(x, k) = data[x * x_stride + k * k_stride].
+struct StridedX {
+  const float* data;
+  int64_t x_stride;
+  int64_t k_stride;
+};
+void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                  float* dst);
+inline OperandSource strided_a(const MatrixView& a, StridedX* holder) {
+  *holder = {a.data, a.row_stride, a.col_stride};
+  return {nullptr, 0, pack_strided, holder};
+}
+inline OperandSource strided_b(const MatrixView& b, StridedX* holder) {
+  *holder = {b.data, b.col_stride, b.row_stride};
+  return {nullptr, 0, pack_strided, holder};
+}
+inline OperandSource prepacked(const PackedOperand& p) {
+  return {p.data(), p.padded_outer(), nullptr, nullptr};
+}
+
+// Blocking for one microkernel.
+struct GemmBlocking {
+  int64_t mc, nc, kc;
+};
+GemmBlocking gemm_blocking(const GemmUkernel& uk);
+
+// Scratch bytes for the driver with `threads` workers.
+size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k,
+                                 bool a_packed, bool b_packed, int threads);
+
+// Runs C = A * B over the whole M x N x K problem, splitting tiles over the
+// current thread count. `scratch` must hold gemm_driver_scratch_bytes(...,
+// num_threads()) bytes, 64-byte aligned.
+void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
+                const OperandSource& b, const GemmOutput& c, std::byte* scratch);
+
+// Same, single-threaded over C rows [m0, m1) and columns [n0, n1) (m0 a
+// multiple of MR and n0 a multiple of NR when that operand is prepacked).
+void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
+                      int64_t k, const OperandSource& a, const OperandSource& b,
+                      const GemmOutput& c, float* a_buf, float* b_buf);
+
+}  // namespace grasprt::kernels
