@@ -8,16 +8,11 @@ namespace grasprt::kernels {
 
 const char* kernel_path_name(KernelPath path) {
   switch (path) {
-    case KernelPath::kBest:
-      return "best";
-    case KernelPath::kReference:
-      return "reference";
-    case KernelPath::kScalar:
-      return "scalar";
-    case KernelPath::kAvx2:
-      return "avx2";
-    case KernelPath::kAvx512:
-      return "avx512";
+    case KernelPath::kBest: return "best";
+    case KernelPath::kReference: return "reference";
+    case KernelPath::kScalar: return "scalar";
+    case KernelPath::kAvx2: return "avx2";
+    case KernelPath::kAvx512: return "avx512";
   }
   return "?";
 }
@@ -39,8 +34,7 @@ Result<KernelPath> resolve_path(KernelPath requested) {
       if (best == Isa::kAvx2) return KernelPath::kAvx2;
       return KernelPath::kScalar;
     case KernelPath::kReference:
-    case KernelPath::kScalar:
-      return requested;
+    case KernelPath::kScalar: return requested;
     case KernelPath::kAvx2:
       if (static_cast<int>(best) >= static_cast<int>(Isa::kAvx2)) return requested;
       break;
@@ -48,9 +42,8 @@ Result<KernelPath> resolve_path(KernelPath requested) {
       if (best == Isa::kAvx512) return requested;
       break;
   }
-  return make_error(ErrorCode::kUnsupported,
-                    std::string("kernel path '") + kernel_path_name(requested) +
-                        "' is not available on this CPU (best ISA: " + isa_name(best) + ")");
+  return make_error(ErrorCode::kUnsupported, std::string("kernel path '") + kernel_path_name(requested) +
+                                                 "' is not available on this CPU (best ISA: " + isa_name(best) + ")");
 }
 
 int available_fast_paths(KernelPath out[3]) {
