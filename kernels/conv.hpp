@@ -1,0 +1,63 @@
+// Dense 2-D and 3-D convolution (PyTorch Conv2d/Conv3d, groups = 1) and its
+// input VJP, as implicit-im2col GEMMs on the packed microkernels.
+//
+// Layouts (contiguous f32; kReference also takes f64):
+//   conv2d: x [N, Cin, H, W],    weight [Cout, Cin, kH, kW],     y [N, Cout, OH, OW]
+//   conv3d: x [N, Cin, D, H, W], weight [Cout, Cin, kD, kH, kW], y [N, Cout, OD, OH, OW]
+//   bias [Cout] or an undefined Tensor.
+// O = floor((I + 2 * padding - k) / stride) + 1 per spatial axis; the same
+// stride and padding apply on every axis (what the U-Nets use: k 1 or 3,
+// stride 1 or 2, padding 0 or 1); any k >= 1, stride >= 1, padding >= 0.
+//
+// Forward per image: Y[Cout, P] = W[Cout, K] * col(x)[K, P] + bias, with
+// K = Cin*kD*kH*kW and P = OD*OH*OW. W is packed once at create(); the im2col
+// matrix is never stored: its panels are gathered from x block by block
+// (1x1/stride-1/pad-0 convs read x directly). The output is written straight
+// into NCHW. VJP: dcol = W^T dY in column blocks (W^T packed at create when
+// with_vjp), scattered back (col2im) with threads owning input channels.
+//
+// Errors: kShapeMismatch (channels, rank, output shape), kInvalidArgument
+// (stride/padding, output smaller than 1, scratch too small, VJP without
+// with_vjp), kUnsupported (dtype).
+#pragma once
+
+#include "engine/tensor.hpp"
+#include "engine/workspace.hpp"
+#include "kernels/gemm.hpp"
+#include "kernels/kernel_path.hpp"
+
+namespace grasprt::kernels {
+
+struct ConvParams {
+  int stride = 1;
+  int padding = 0;
+};
+
+class Conv {
+ public:
+  Conv() = default;
+  static Result<Conv> create(const Tensor& weight, const Tensor& bias, ConvParams params,
+                             KernelPath path = KernelPath::kBest, bool with_vjp = true);
+
+  int spatial_rank() const { return spatial_; }  // 2 or 3
+  KernelPath path() const { return path_; }
+  Result<Shape> output_shape(const Shape& input) const;
+  // Scratch for one forward or VJP call on `input` (0 on kReference).
+  size_t scratch_bytes(const Shape& input) const;
+
+  Status forward(const Tensor& x, Tensor& y, ScratchArena* scratch = nullptr) const;
+  // dx (shape of x) = d<dy, conv(x)>/dx.
+  Status vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch = nullptr) const;
+
+ private:
+  KernelPath path_ = KernelPath::kReference;
+  int spatial_ = 2;
+  ConvParams params_;
+  int64_t cout_ = 0, cin_ = 0, kd_ = 1, kh_ = 1, kw_ = 1;
+  Tensor weight_, bias_;
+  PackedOperand w_;   // W [Cout, K] as the left operand
+  PackedOperand wt_;  // W^T [K, Cout] as the left operand (VJP)
+  bool with_vjp_ = false;
+};
+
+}  // namespace grasprt::kernels

@@ -1,0 +1,116 @@
+#include "kernels/linear.hpp"
+
+#include <string>
+
+#include "kernels/tensor_args.hpp"
+
+namespace grasprt::kernels {
+namespace {
+
+constexpr const char* kOp = "linear";
+
+// Rows of a [..., features] tensor whose last dim must be `features`.
+Result<int64_t> rows_of(const Tensor& t, int64_t features, const char* name) {
+  if (t.rank() < 1 || t.dim(-1) != features)
+    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": " + name + " has shape " +
+                                                     t.shape().to_string() + ", expected last dim " +
+                                                     std::to_string(features));
+  return t.numel() / (features > 0 ? features : 1);
+}
+
+Shape with_last(const Shape& s, int64_t last) {
+  Shape r = s;
+  r[s.rank() - 1] = last;
+  return r;
+}
+
+template <typename T>
+Status ref_forward(const Tensor& x, const Tensor& w, const Tensor& b, Tensor& y, int64_t rows) {
+  const int64_t in = w.dim(1), out = w.dim(0);
+  BasicGemmOutput<T> c{y.data<T>(), out};
+  c.col_bias = b.defined() && b.numel() > 0 ? b.data<T>() : nullptr;
+  return gemm_ref(BasicMatrixView<T>::row_major(x.data<T>(), rows, in),
+                  BasicMatrixView<T>::row_major(w.data<T>(), out, in).transposed(), c);
+}
+
+template <typename T>
+Status ref_vjp(const Tensor& dy, const Tensor& w, Tensor& dx, int64_t rows) {
+  const int64_t in = w.dim(1), out = w.dim(0);
+  return gemm_ref(BasicMatrixView<T>::row_major(dy.data<T>(), rows, out),
+                  BasicMatrixView<T>::row_major(w.data<T>(), out, in), BasicGemmOutput<T>{dx.data<T>(), in});
+}
+
+}  // namespace
+
+Result<Linear> Linear::create(const Tensor& weight, const Tensor& bias, KernelPath path, bool with_vjp) {
+  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
+  const bool ref = p == KernelPath::kReference;
+  GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight, kOp, "weight", ref));
+  if (weight.rank() != 2)
+    return make_error(ErrorCode::kShapeMismatch,
+                      std::string(kOp) + ": weight has shape " + weight.shape().to_string() + ", expected [out, in]");
+  Linear l;
+  l.path_ = p;
+  l.out_ = weight.dim(0);
+  l.in_ = weight.dim(1);
+  l.weight_ = weight;
+  l.with_vjp_ = with_vjp;
+  if (bias.defined() && (bias.raw() != nullptr || bias.numel() > 0)) {
+    GRASPRT_RETURN_IF_ERROR(check_float_tensor(bias, kOp, "bias", ref));
+    GRASPRT_RETURN_IF_ERROR(check_same_dtype(weight, bias, kOp, "weight", "bias"));
+    GRASPRT_RETURN_IF_ERROR(check_shape(bias, Shape{l.out_}, kOp, "bias"));
+    l.bias_ = bias;
+  }
+  if (!ref) {
+    const MatrixView w = MatrixView::row_major(weight.data<float>(), l.out_, l.in_);
+    GRASPRT_ASSIGN_OR_RETURN(l.wt_, PackedOperand::pack(w.transposed(), PackedOperand::Side::kRight, p));
+    if (with_vjp) {
+      GRASPRT_ASSIGN_OR_RETURN(l.w_, PackedOperand::pack(w, PackedOperand::Side::kRight, p));
+    }
+  }
+  return l;
+}
+
+size_t Linear::scratch_bytes(int64_t rows) const {
+  if (path_ == KernelPath::kReference) return 0;
+  const size_t f = gemm_scratch_bytes(rows, out_, in_, false, true, path_);
+  const size_t b = gemm_scratch_bytes(rows, in_, out_, false, true, path_);
+  return f > b ? f : b;
+}
+
+Status Linear::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
+  const bool ref = path_ == KernelPath::kReference;
+  GRASPRT_RETURN_IF_ERROR(check_float_tensor(x, kOp, "x", ref));
+  GRASPRT_RETURN_IF_ERROR(check_float_tensor(y, kOp, "y", ref));
+  GRASPRT_RETURN_IF_ERROR(check_same_dtype(x, weight_, kOp, "x", "weight"));
+  GRASPRT_RETURN_IF_ERROR(check_same_dtype(y, weight_, kOp, "y", "weight"));
+  GRASPRT_ASSIGN_OR_RETURN(const int64_t rows, rows_of(x, in_, "x"));
+  GRASPRT_RETURN_IF_ERROR(check_shape(y, with_last(x.shape(), out_), kOp, "y"));
+  if (ref) {
+    if (x.dtype() == DType::kF64) return ref_forward<double>(x, weight_, bias_, y, rows);
+    return ref_forward<float>(x, weight_, bias_, y, rows);
+  }
+  GemmOutput c{y.data<float>(), out_};
+  c.col_bias = bias_.defined() && bias_.numel() > 0 ? bias_.data<float>() : nullptr;
+  return gemm(MatrixView::row_major(x.data<float>(), rows, in_), wt_, c, scratch);
+}
+
+Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) const {
+  const bool ref = path_ == KernelPath::kReference;
+  if (!ref && !with_vjp_)
+    return make_error(ErrorCode::kInvalidArgument, "linear: vjp_input needs create(..., with_vjp = true)");
+  GRASPRT_RETURN_IF_ERROR(check_float_tensor(dy, kOp, "dy", ref));
+  GRASPRT_RETURN_IF_ERROR(check_float_tensor(dx, kOp, "dx", ref));
+  GRASPRT_RETURN_IF_ERROR(check_same_dtype(dy, weight_, kOp, "dy", "weight"));
+  GRASPRT_RETURN_IF_ERROR(check_same_dtype(dx, weight_, kOp, "dx", "weight"));
+  GRASPRT_ASSIGN_OR_RETURN(const int64_t rows, rows_of(dy, out_, "dy"));
+  GRASPRT_RETURN_IF_ERROR(check_shape(dx, with_last(dy.shape(), in_), kOp, "dx"));
+  if (ref) {
+    if (dy.dtype() == DType::kF64) return ref_vjp<double>(dy, weight_, dx, rows);
+    return ref_vjp<float>(dy, weight_, dx, rows);
+  }
+  return gemm(MatrixView::row_major(dy.data<float>(), rows, out_), w_, GemmOutput{dx.data<float>(), in_},
+              scratch);
+}
+
+}  // namespace grasprt::kernels

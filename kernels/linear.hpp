@@ -1,0 +1,48 @@
+// Linear layer y = x W^T + b (PyTorch nn.Linear) and its input VJP
+// dx = dy W, on the packed GEMM.
+//
+// Shapes: weight [out, in] (PyTorch layout), bias [out] or an undefined
+// Tensor; x [..., in] -> y [..., out] (any leading dims, flattened to rows),
+// all contiguous. Fast paths: f32. kReference also takes f64 (all tensors
+// the same dtype) and multiplies with Eigen.
+//
+// create() packs W^T (forward) and, when with_vjp, W (input VJP) once; the
+// weight and bias views are kept for the reference path, so borrowed
+// weights must outlive the Linear. forward()/vjp_input() do not allocate
+// when given a ScratchArena of scratch_bytes(rows).
+// Errors: kShapeMismatch (x's last dim != in, y's shape), kUnsupported
+// (dtype), kInvalidArgument (vjp_input without with_vjp, scratch too small).
+#pragma once
+
+#include "engine/tensor.hpp"
+#include "engine/workspace.hpp"
+#include "kernels/gemm.hpp"
+#include "kernels/kernel_path.hpp"
+
+namespace grasprt::kernels {
+
+class Linear {
+ public:
+  Linear() = default;
+  static Result<Linear> create(const Tensor& weight, const Tensor& bias, KernelPath path = KernelPath::kBest,
+                               bool with_vjp = true);
+
+  int64_t in_features() const { return in_; }
+  int64_t out_features() const { return out_; }
+  KernelPath path() const { return path_; }
+  size_t scratch_bytes(int64_t rows) const;
+
+  Status forward(const Tensor& x, Tensor& y, ScratchArena* scratch = nullptr) const;
+  // dx [..., in] = dy [..., out] W.
+  Status vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch = nullptr) const;
+
+ private:
+  KernelPath path_ = KernelPath::kReference;
+  int64_t in_ = 0, out_ = 0;
+  Tensor weight_, bias_;
+  PackedOperand wt_;  // W^T as the right operand: K = in, N = out
+  PackedOperand w_;   // W as the right operand: K = out, N = in
+  bool with_vjp_ = false;
+};
+
+}  // namespace grasprt::kernels
