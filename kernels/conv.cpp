@@ -13,11 +13,14 @@ namespace grasprt::kernels {
 namespace {
 
 constexpr const char* kOp = "conv";
-size_t align64(size_t b) { return (b + 63) / 64 * 64; }
+size_t align64(size_t b) {
+  return (b + 63) / 64 * 64;
+}
 
 // Columns of dcol per VJP block: ~2 MiB of dcol, whole NR multiples.
 int64_t vjp_block(const ConvGeometry& g, int nr) {
-  const int64_t cols = std::max<int64_t>(nr, (int64_t{1} << 19) / std::max<int64_t>(g.k(), 1) / nr * nr);
+  const int64_t cols =
+      std::max<int64_t>(nr, (int64_t{1} << 19) / std::max<int64_t>(g.k(), 1) / nr * nr);
   return std::min(cols, g.p());
 }
 
@@ -26,7 +29,8 @@ Result<std::byte*> scratch_ptr(size_t need, ScratchArena* arena, AlignedBuffer* 
   if (arena) {
     std::byte* p = arena->take(std::max<size_t>(need, 1));
     if (p == nullptr)
-      return make_error(ErrorCode::kInvalidArgument, std::string(kOp) + ": scratch arena too small: need " +
+      return make_error(ErrorCode::kInvalidArgument, std::string(kOp) +
+                                                         ": scratch arena too small: need " +
                                                          std::to_string(need) + " more bytes");
     return p;
   }
@@ -38,7 +42,8 @@ size_t forward_scratch(const GemmUkernel& uk, const ConvGeometry& g) {
   return gemm_driver_scratch_bytes(uk, g.cout, g.p(), g.k(), true, false, num_threads());
 }
 size_t vjp_scratch(const GemmUkernel& uk, const ConvGeometry& g) {
-  if (g.pointwise()) return gemm_driver_scratch_bytes(uk, g.cin, g.p(), g.cout, true, false, num_threads());
+  if (g.pointwise())
+    return gemm_driver_scratch_bytes(uk, g.cin, g.p(), g.cout, true, false, num_threads());
   const int64_t pb = vjp_block(g, uk.nr);
   return align64(sizeof(float) * static_cast<size_t>(g.k() * pb)) +
          gemm_driver_scratch_bytes(uk, g.k(), pb, g.cout, true, false, num_threads());
@@ -46,19 +51,19 @@ size_t vjp_scratch(const GemmUkernel& uk, const ConvGeometry& g) {
 
 }  // namespace
 
-Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams params, KernelPath path,
-                          bool with_vjp) {
+Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams params,
+                          KernelPath path, bool with_vjp) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight, kOp, "weight", ref));
   if (weight.rank() != 4 && weight.rank() != 5)
-    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": weight has shape " +
-                                                     weight.shape().to_string() +
-                                                     ", expected [Cout, Cin, kH, kW] or [Cout, Cin, kD, kH, kW]");
+    return make_error(ErrorCode::kShapeMismatch,
+                      std::string(kOp) + ": weight has shape " + weight.shape().to_string() +
+                          ", expected [Cout, Cin, kH, kW] or [Cout, Cin, kD, kH, kW]");
   if (params.stride < 1 || params.padding < 0)
-    return make_error(ErrorCode::kInvalidArgument, std::string(kOp) + ": stride " + std::to_string(params.stride) +
-                                                       " must be >= 1 and padding " +
-                                                       std::to_string(params.padding) + " >= 0");
+    return make_error(ErrorCode::kInvalidArgument,
+                      std::string(kOp) + ": stride " + std::to_string(params.stride) +
+                          " must be >= 1 and padding " + std::to_string(params.padding) + " >= 0");
   Conv cv;
   cv.path_ = p;
   cv.spatial_ = weight.rank() - 2;
@@ -69,8 +74,9 @@ Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams p
   cv.kh_ = weight.dim(-2);
   cv.kw_ = weight.dim(-1);
   if (cv.cout_ < 1 || cv.cin_ < 1 || cv.kd_ < 1 || cv.kh_ < 1 || cv.kw_ < 1)
-    return make_error(ErrorCode::kShapeMismatch,
-                      std::string(kOp) + ": weight has an empty dimension: " + weight.shape().to_string());
+    return make_error(
+        ErrorCode::kShapeMismatch,
+        std::string(kOp) + ": weight has an empty dimension: " + weight.shape().to_string());
   cv.weight_ = weight;
   cv.with_vjp_ = with_vjp;
   if (bias.defined() && (bias.raw() != nullptr || bias.numel() > 0)) {
@@ -84,7 +90,8 @@ Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams p
     const MatrixView w = MatrixView::row_major(weight.data<float>(), cv.cout_, k);
     GRASPRT_ASSIGN_OR_RETURN(cv.w_, PackedOperand::pack(w, PackedOperand::Side::kLeft, p));
     if (with_vjp) {
-      GRASPRT_ASSIGN_OR_RETURN(cv.wt_, PackedOperand::pack(w.transposed(), PackedOperand::Side::kLeft, p));
+      GRASPRT_ASSIGN_OR_RETURN(cv.wt_,
+                               PackedOperand::pack(w.transposed(), PackedOperand::Side::kLeft, p));
     }
   }
   return cv;
@@ -92,11 +99,13 @@ Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams p
 
 Result<Shape> Conv::output_shape(const Shape& in) const {
   if (in.rank() != spatial_ + 2)
-    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": input has shape " + in.to_string() +
-                                                     ", expected rank " + std::to_string(spatial_ + 2));
+    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": input has shape " +
+                                                     in.to_string() + ", expected rank " +
+                                                     std::to_string(spatial_ + 2));
   if (in[1] != cin_)
-    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": input has " + std::to_string(in[1]) +
-                                                     " channels, weight expects " + std::to_string(cin_));
+    return make_error(ErrorCode::kShapeMismatch,
+                      std::string(kOp) + ": input has " + std::to_string(in[1]) +
+                          " channels, weight expects " + std::to_string(cin_));
   Shape out = in;
   out[1] = cout_;
   const int64_t ks[3] = {kd_, kh_, kw_};
@@ -104,9 +113,10 @@ Result<Shape> Conv::output_shape(const Shape& in) const {
     const int64_t k = ks[3 - spatial_ + i];
     const int64_t span = in[2 + i] + 2 * params_.padding - k;
     if (in[2 + i] < 1 || span < 0)
-      return make_error(ErrorCode::kInvalidArgument, std::string(kOp) + ": input " + in.to_string() +
-                                                         " is smaller than the kernel (" + std::to_string(k) +
-                                                         ") after padding " + std::to_string(params_.padding));
+      return make_error(ErrorCode::kInvalidArgument,
+                        std::string(kOp) + ": input " + in.to_string() +
+                            " is smaller than the kernel (" + std::to_string(k) +
+                            ") after padding " + std::to_string(params_.padding));
     out[2 + i] = span / params_.stride + 1;
   }
   return out;
@@ -114,8 +124,8 @@ Result<Shape> Conv::output_shape(const Shape& in) const {
 
 namespace {
 
-ConvGeometry geometry(const Shape& in, const Shape& out, int spatial, int64_t cout, int64_t kd, int64_t kh,
-                      int64_t kw, ConvParams p) {
+ConvGeometry geometry(const Shape& in, const Shape& out, int spatial, int64_t cout, int64_t kd,
+                      int64_t kh, int64_t kw, ConvParams p) {
   ConvGeometry g{};
   g.cin = in[1];
   g.cout = cout;
@@ -143,7 +153,8 @@ size_t Conv::scratch_bytes(const Shape& input) const {
   auto out = output_shape(input);
   if (!out.is_ok()) return 0;
   const ConvGeometry g = geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_);
-  return std::max(forward_scratch(w_.ukernel(), g), with_vjp_ ? vjp_scratch(w_.ukernel(), g) : size_t{0});
+  return std::max(forward_scratch(w_.ukernel(), g),
+                  with_vjp_ ? vjp_scratch(w_.ukernel(), g) : size_t{0});
 }
 
 Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
@@ -159,23 +170,24 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
   const bool has_bias = bias_.defined() && bias_.numel() > 0;
   if (ref) {
     if (x.dtype() == DType::kF64)
-      conv_ref<double>(x.data<double>(), weight_.data<double>(), has_bias ? bias_.data<double>() : nullptr,
-                       y.data<double>(), n, g);
+      conv_ref<double>(x.data<double>(), weight_.data<double>(),
+                       has_bias ? bias_.data<double>() : nullptr, y.data<double>(), n, g);
     else
-      conv_ref<float>(x.data<float>(), weight_.data<float>(), has_bias ? bias_.data<float>() : nullptr,
-                      y.data<float>(), n, g);
+      conv_ref<float>(x.data<float>(), weight_.data<float>(),
+                      has_bias ? bias_.data<float>() : nullptr, y.data<float>(), n, g);
     return Status::ok();
   }
   const GemmUkernel& uk = w_.ukernel();
   AlignedBuffer own;
-  GRASPRT_ASSIGN_OR_RETURN(std::byte* buf, scratch_ptr(forward_scratch(uk, g), scratch, &own));
+  GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, scratch_ptr(forward_scratch(uk, g), scratch, &own));
   for (int64_t b = 0; b < n; ++b) {
     const float* xb = x.data<float>() + b * g.cin * g.in_plane();
     float* yb = y.data<float>() + b * g.cout * g.p();
     Im2colSource src{xb, &g};
     StridedX sx;
-    const OperandSource bsrc = g.pointwise() ? strided_b(MatrixView::row_major(xb, g.cin, g.p()), &sx)
-                                             : OperandSource{nullptr, 0, pack_im2col, &src};
+    const OperandSource bsrc = g.pointwise()
+                                   ? strided_b(MatrixView::row_major(xb, g.cin, g.p()), &sx)
+                                   : OperandSource{nullptr, 0, pack_im2col, &src};
     GemmOutput c{yb, g.p()};
     c.row_bias = has_bias ? bias_.data<float>() : nullptr;
     gemm_drive(uk, g.cout, g.p(), g.k(), prepacked(w_), bsrc, c, buf);
@@ -186,7 +198,8 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
 Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) const {
   const bool ref = path_ == KernelPath::kReference;
   if (!ref && !with_vjp_)
-    return make_error(ErrorCode::kInvalidArgument, "conv: vjp_input needs create(..., with_vjp = true)");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "conv: vjp_input needs create(..., with_vjp = true)");
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(dy, kOp, "dy", ref));
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(dx, kOp, "dx", ref));
   GRASPRT_RETURN_IF_ERROR(check_same_dtype(dy, weight_, kOp, "dy", "weight"));
@@ -204,14 +217,15 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
   }
   const GemmUkernel& uk = wt_.ukernel();
   AlignedBuffer own;
-  GRASPRT_ASSIGN_OR_RETURN(std::byte* buf, scratch_ptr(vjp_scratch(uk, g), scratch, &own));
+  GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, scratch_ptr(vjp_scratch(uk, g), scratch, &own));
   for (int64_t b = 0; b < n; ++b) {
     const float* dyb = dy.data<float>() + b * g.cout * g.p();
     float* dxb = dx.data<float>() + b * g.cin * g.in_plane();
     StridedX sx;
     if (g.pointwise()) {  // dx [Cin, P] = W^T dy, no scatter
-      gemm_drive(uk, g.cin, g.p(), g.cout, prepacked(wt_), strided_b(MatrixView::row_major(dyb, g.cout, g.p()), &sx),
-                 GemmOutput{dxb, g.p()}, buf);
+      gemm_drive(uk, g.cin, g.p(), g.cout, prepacked(wt_),
+                 strided_b(MatrixView::row_major(dyb, g.cout, g.p()), &sx), GemmOutput{dxb, g.p()},
+                 buf);
       continue;
     }
     std::memset(dxb, 0, sizeof(float) * static_cast<size_t>(g.cin * g.in_plane()));
@@ -221,8 +235,10 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
     for (int64_t p0 = 0; p0 < g.p(); p0 += pb) {
       const int64_t pc = std::min(pb, g.p() - p0);
       const MatrixView dyv{dyb + p0, g.cout, pc, g.p(), 1};
-      gemm_drive(uk, g.k(), pc, g.cout, prepacked(wt_), strided_b(dyv, &sx), GemmOutput{dcol, pc}, gemm_buf);
-      parallel_for(g.cin, [&](int64_t c0, int64_t c1) { col2im_add(dcol, p0, pc, g, c0, c1, dxb); });
+      gemm_drive(uk, g.k(), pc, g.cout, prepacked(wt_), strided_b(dyv, &sx), GemmOutput{dcol, pc},
+                 gemm_buf);
+      parallel_for(g.cin,
+                   [&](int64_t c0, int64_t c1) { col2im_add(dcol, p0, pc, g, c0, c1, dxb); });
     }
   }
   return Status::ok();

@@ -18,7 +18,8 @@ struct ConvGeometry {
   int64_t p() const { return od * oh * ow; }
   int64_t in_plane() const { return id * ih * iw; }
   bool pointwise() const {
-    return kd == 1 && kh == 1 && kw == 1 && sd == 1 && sh == 1 && sw == 1 && pd == 0 && ph == 0 && pw == 0;
+    return kd == 1 && kh == 1 && kw == 1 && sd == 1 && sh == 1 && sw == 1 && pd == 0 && ph == 0 &&
+           pw == 0;
   }
 };
 
@@ -28,12 +29,13 @@ struct Im2colSource {
   const ConvGeometry* g;
 };
 // PackFn (see gemm_driver.hpp) over Im2colSource.
-void pack_im2col(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w, float* dst);
+void pack_im2col(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                 float* dst);
 
 // dx[ci, ...] += col2im of dcol[K, pc] (columns p0..p0+pc of the image's P)
 // for input channels [c0, c1).
-void col2im_add(const float* dcol, int64_t p0, int64_t pc, const ConvGeometry& g, int64_t c0, int64_t c1,
-                float* dx);
+void col2im_add(const float* dcol, int64_t p0, int64_t pc, const ConvGeometry& g, int64_t c0,
+                int64_t c1, float* dx);
 
 // Plain direct convolution (double accumulation) and its input VJP, for the
 // reference path. x [N, Cin, D, H, W], w [Cout, Cin, kD, kH, kW].

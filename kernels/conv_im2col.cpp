@@ -20,7 +20,8 @@ OutPos decode(int64_t p, const ConvGeometry& g) {
 
 }  // namespace
 
-void pack_im2col(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w, float* dst) {
+void pack_im2col(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                 float* dst) {
   const auto* src = static_cast<const Im2colSource*>(ctx);
   const ConvGeometry& g = *src->g;
   const int64_t panels = (xc + w - 1) / w;
@@ -46,7 +47,8 @@ void pack_im2col(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc
         const int64_t lane = pos % w;
         const int64_t seg = std::min<int64_t>(w - lane, run - t);
         float* d = row + (pos / w) * kc * w + lane;
-        const int64_t iw0 = (o.w + t) * g.sw + c - g.pw;  // input column of the segment's first lane
+        const int64_t iw0 =
+            (o.w + t) * g.sw + c - g.pw;  // input column of the segment's first lane
         if (!row_ok) {
           for (int64_t s = 0; s < seg; ++s) d[s] = 0.0f;
         } else if (g.sw == 1) {
@@ -54,7 +56,8 @@ void pack_im2col(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc
           const int64_t lo = std::clamp<int64_t>(-iw0, 0, seg);
           const int64_t hi = std::clamp<int64_t>(g.iw - iw0, lo, seg);
           for (int64_t s = 0; s < lo; ++s) d[s] = 0.0f;
-          if (hi > lo) std::memcpy(d + lo, line + iw0 + lo, sizeof(float) * static_cast<size_t>(hi - lo));
+          if (hi > lo)
+            std::memcpy(d + lo, line + iw0 + lo, sizeof(float) * static_cast<size_t>(hi - lo));
           for (int64_t s = hi; s < seg; ++s) d[s] = 0.0f;
         } else {
           for (int64_t s = 0; s < seg; ++s) {
@@ -75,8 +78,8 @@ void pack_im2col(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc
   }
 }
 
-void col2im_add(const float* dcol, int64_t p0, int64_t pc, const ConvGeometry& g, int64_t c0, int64_t c1,
-                float* dx) {
+void col2im_add(const float* dcol, int64_t p0, int64_t pc, const ConvGeometry& g, int64_t c0,
+                int64_t c1, float* dx) {
   const int64_t ksp = g.kd * g.kh * g.kw;
   for (int64_t ci = c0; ci < c1; ++ci) {
     float* plane = dx + ci * g.in_plane();

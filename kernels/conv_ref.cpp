@@ -22,9 +22,12 @@ void conv_ref(const T* x, const T* w, const T* bias, T* y, int64_t n, const Conv
               for (int64_t a = 0; a < g.kd; ++a)
                 for (int64_t bb = 0; bb < g.kh; ++bb)
                   for (int64_t c = 0; c < g.kw; ++c) {
-                    const int64_t id = od * g.sd + a - g.pd, ih = oh * g.sh + bb - g.ph, iw = ow * g.sw + c - g.pw;
-                    if (id < 0 || id >= g.id || ih < 0 || ih >= g.ih || iw < 0 || iw >= g.iw) continue;
-                    acc += static_cast<double>(w[(((co * g.cin + ci) * g.kd + a) * g.kh + bb) * g.kw + c]) *
+                    const int64_t id = od * g.sd + a - g.pd, ih = oh * g.sh + bb - g.ph,
+                                  iw = ow * g.sw + c - g.pw;
+                    if (id < 0 || id >= g.id || ih < 0 || ih >= g.ih || iw < 0 || iw >= g.iw)
+                      continue;
+                    acc += static_cast<double>(
+                               w[(((co * g.cin + ci) * g.kd + a) * g.kh + bb) * g.kw + c]) *
                            static_cast<double>(xb[((ci * g.id + id) * g.ih + ih) * g.iw + iw]);
                   }
             yb[(co * g.od + od) * g.oh * g.ow + oh * g.ow + ow] = static_cast<T>(acc);
@@ -42,15 +45,20 @@ void conv_vjp_ref(const T* dy, const T* w, T* dx, int64_t n, const ConvGeometry&
       for (int64_t od = 0; od < g.od; ++od)
         for (int64_t oh = 0; oh < g.oh; ++oh)
           for (int64_t ow = 0; ow < g.ow; ++ow) {
-            const double gy = static_cast<double>(dyb[(co * g.od + od) * g.oh * g.ow + oh * g.ow + ow]);
+            const double gy =
+                static_cast<double>(dyb[(co * g.od + od) * g.oh * g.ow + oh * g.ow + ow]);
             for (int64_t ci = 0; ci < g.cin; ++ci)
               for (int64_t a = 0; a < g.kd; ++a)
                 for (int64_t bb = 0; bb < g.kh; ++bb)
                   for (int64_t c = 0; c < g.kw; ++c) {
-                    const int64_t id = od * g.sd + a - g.pd, ih = oh * g.sh + bb - g.ph, iw = ow * g.sw + c - g.pw;
-                    if (id < 0 || id >= g.id || ih < 0 || ih >= g.ih || iw < 0 || iw >= g.iw) continue;
+                    const int64_t id = od * g.sd + a - g.pd, ih = oh * g.sh + bb - g.ph,
+                                  iw = ow * g.sw + c - g.pw;
+                    if (id < 0 || id >= g.id || ih < 0 || ih >= g.ih || iw < 0 || iw >= g.iw)
+                      continue;
                     acc[static_cast<size_t>(((ci * g.id + id) * g.ih + ih) * g.iw + iw)] +=
-                        static_cast<double>(w[(((co * g.cin + ci) * g.kd + a) * g.kh + bb) * g.kw + c]) * gy;
+                        static_cast<double>(
+                            w[(((co * g.cin + ci) * g.kd + a) * g.kh + bb) * g.kw + c]) *
+                        gy;
                   }
           }
     T* dxb = dx + b * g.cin * g.in_plane();
@@ -58,9 +66,12 @@ void conv_vjp_ref(const T* dy, const T* w, T* dx, int64_t n, const ConvGeometry&
   }
 }
 
-template void conv_ref<float>(const float*, const float*, const float*, float*, int64_t, const ConvGeometry&);
-template void conv_ref<double>(const double*, const double*, const double*, double*, int64_t, const ConvGeometry&);
+template void conv_ref<float>(const float*, const float*, const float*, float*, int64_t,
+                              const ConvGeometry&);
+template void conv_ref<double>(const double*, const double*, const double*, double*, int64_t,
+                               const ConvGeometry&);
 template void conv_vjp_ref<float>(const float*, const float*, float*, int64_t, const ConvGeometry&);
-template void conv_vjp_ref<double>(const double*, const double*, double*, int64_t, const ConvGeometry&);
+template void conv_vjp_ref<double>(const double*, const double*, double*, int64_t,
+                                   const ConvGeometry&);
 
 }  // namespace grasprt::kernels

@@ -12,9 +12,9 @@ constexpr const char* kOp = "linear";
 // Rows of a [..., features] tensor whose last dim must be `features`.
 Result<int64_t> rows_of(const Tensor& t, int64_t features, const char* name) {
   if (t.rank() < 1 || t.dim(-1) != features)
-    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": " + name + " has shape " +
-                                                     t.shape().to_string() + ", expected last dim " +
-                                                     std::to_string(features));
+    return make_error(ErrorCode::kShapeMismatch,
+                      std::string(kOp) + ": " + name + " has shape " + t.shape().to_string() +
+                          ", expected last dim " + std::to_string(features));
   return t.numel() / (features > 0 ? features : 1);
 }
 
@@ -37,18 +37,21 @@ template <typename T>
 Status ref_vjp(const Tensor& dy, const Tensor& w, Tensor& dx, int64_t rows) {
   const int64_t in = w.dim(1), out = w.dim(0);
   return gemm_ref(BasicMatrixView<T>::row_major(dy.data<T>(), rows, out),
-                  BasicMatrixView<T>::row_major(w.data<T>(), out, in), BasicGemmOutput<T>{dx.data<T>(), in});
+                  BasicMatrixView<T>::row_major(w.data<T>(), out, in),
+                  BasicGemmOutput<T>{dx.data<T>(), in});
 }
 
 }  // namespace
 
-Result<Linear> Linear::create(const Tensor& weight, const Tensor& bias, KernelPath path, bool with_vjp) {
+Result<Linear> Linear::create(const Tensor& weight, const Tensor& bias, KernelPath path,
+                              bool with_vjp) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight, kOp, "weight", ref));
   if (weight.rank() != 2)
-    return make_error(ErrorCode::kShapeMismatch,
-                      std::string(kOp) + ": weight has shape " + weight.shape().to_string() + ", expected [out, in]");
+    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": weight has shape " +
+                                                     weight.shape().to_string() +
+                                                     ", expected [out, in]");
   Linear l;
   l.path_ = p;
   l.out_ = weight.dim(0);
@@ -63,7 +66,8 @@ Result<Linear> Linear::create(const Tensor& weight, const Tensor& bias, KernelPa
   }
   if (!ref) {
     const MatrixView w = MatrixView::row_major(weight.data<float>(), l.out_, l.in_);
-    GRASPRT_ASSIGN_OR_RETURN(l.wt_, PackedOperand::pack(w.transposed(), PackedOperand::Side::kRight, p));
+    GRASPRT_ASSIGN_OR_RETURN(l.wt_,
+                             PackedOperand::pack(w.transposed(), PackedOperand::Side::kRight, p));
     if (with_vjp) {
       GRASPRT_ASSIGN_OR_RETURN(l.w_, PackedOperand::pack(w, PackedOperand::Side::kRight, p));
     }
@@ -98,7 +102,8 @@ Status Linear::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const 
 Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) const {
   const bool ref = path_ == KernelPath::kReference;
   if (!ref && !with_vjp_)
-    return make_error(ErrorCode::kInvalidArgument, "linear: vjp_input needs create(..., with_vjp = true)");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "linear: vjp_input needs create(..., with_vjp = true)");
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(dy, kOp, "dy", ref));
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(dx, kOp, "dx", ref));
   GRASPRT_RETURN_IF_ERROR(check_same_dtype(dy, weight_, kOp, "dy", "weight"));
@@ -109,8 +114,8 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
     if (dy.dtype() == DType::kF64) return ref_vjp<double>(dy, weight_, dx, rows);
     return ref_vjp<float>(dy, weight_, dx, rows);
   }
-  return gemm(MatrixView::row_major(dy.data<float>(), rows, out_), w_, GemmOutput{dx.data<float>(), in_},
-              scratch);
+  return gemm(MatrixView::row_major(dy.data<float>(), rows, out_), w_,
+              GemmOutput{dx.data<float>(), in_}, scratch);
 }
 
 }  // namespace grasprt::kernels

@@ -24,8 +24,8 @@ namespace grasprt::kernels {
 class Linear {
  public:
   Linear() = default;
-  static Result<Linear> create(const Tensor& weight, const Tensor& bias, KernelPath path = KernelPath::kBest,
-                               bool with_vjp = true);
+  static Result<Linear> create(const Tensor& weight, const Tensor& bias,
+                               KernelPath path = KernelPath::kBest, bool with_vjp = true);
 
   int64_t in_features() const { return in_; }
   int64_t out_features() const { return out_; }

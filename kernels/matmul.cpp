@@ -22,21 +22,24 @@ Result<Dims> check_dims(const Tensor& a, const Tensor& b, bool ta, bool tb, bool
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(b, kOp, "b", ref));
   GRASPRT_RETURN_IF_ERROR(check_same_dtype(a, b, kOp, "a", "b"));
   if (a.rank() < 2 || a.rank() != b.rank())
-    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": a " + a.shape().to_string() + " and b " +
-                                                     b.shape().to_string() + " need the same rank >= 2");
+    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": a " + a.shape().to_string() +
+                                                     " and b " + b.shape().to_string() +
+                                                     " need the same rank >= 2");
   int64_t batch = 1;
   for (int i = 0; i < a.rank() - 2; ++i) {
     if (a.dim(i) != b.dim(i))
-      return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": batch dims of a " + a.shape().to_string() +
-                                                       " and b " + b.shape().to_string() + " differ");
+      return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": batch dims of a " +
+                                                       a.shape().to_string() + " and b " +
+                                                       b.shape().to_string() + " differ");
     batch *= a.dim(i);
   }
   const int64_t m = ta ? a.dim(-1) : a.dim(-2), ka = ta ? a.dim(-2) : a.dim(-1);
   const int64_t kb = tb ? b.dim(-1) : b.dim(-2), n = tb ? b.dim(-2) : b.dim(-1);
   if (ka != kb)
-    return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": op(a) of " + a.shape().to_string() +
-                                                     " has K=" + std::to_string(ka) + " but op(b) of " +
-                                                     b.shape().to_string() + " has K=" + std::to_string(kb));
+    return make_error(ErrorCode::kShapeMismatch,
+                      std::string(kOp) + ": op(a) of " + a.shape().to_string() +
+                          " has K=" + std::to_string(ka) + " but op(b) of " +
+                          b.shape().to_string() + " has K=" + std::to_string(kb));
   return Dims{batch, m, n, ka};
 }
 
@@ -81,15 +84,17 @@ Status run(const Operand<T>& a, const Operand<T>& b, T* out, int64_t batch, Kern
     if (arena) {
       p = arena->take(need);
       if (p == nullptr)
-        return make_error(ErrorCode::kInvalidArgument,
-                          std::string(kOp) + ": scratch arena too small: need " + std::to_string(need) + " more bytes");
+        return make_error(ErrorCode::kInvalidArgument, std::string(kOp) +
+                                                           ": scratch arena too small: need " +
+                                                           std::to_string(need) + " more bytes");
     } else {
       GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
       p = own.data();
     }
     for (int64_t i = 0; i < batch; ++i) {
       StridedX ha, hb;
-      gemm_drive(*uk, m, n, k, strided_a(a.at(i), &ha), strided_b(b.at(i), &hb), GemmOutput{out + i * m * n, n}, p);
+      gemm_drive(*uk, m, n, k, strided_a(a.at(i), &ha), strided_b(b.at(i), &hb),
+                 GemmOutput{out + i * m * n, n}, p);
     }
     return Status::ok();
   }
@@ -97,14 +102,14 @@ Status run(const Operand<T>& a, const Operand<T>& b, T* out, int64_t batch, Kern
 }
 
 template <typename T>
-Status forward_t(const Tensor& a, const Tensor& b, Tensor& c, bool ta, bool tb, const Dims& d, KernelPath p,
-                 ScratchArena* s) {
+Status forward_t(const Tensor& a, const Tensor& b, Tensor& c, bool ta, bool tb, const Dims& d,
+                 KernelPath p, ScratchArena* s) {
   return run<T>(operand<T>(a, ta), operand<T>(b, tb), c.data<T>(), d.batch, p, s);
 }
 
 template <typename T>
-Status vjp_t(const Tensor& a, const Tensor& b, const Tensor& dc, bool ta, bool tb, Tensor* da, Tensor* db,
-             const Dims& d, KernelPath p, ScratchArena* s) {
+Status vjp_t(const Tensor& a, const Tensor& b, const Tensor& dc, bool ta, bool tb, Tensor* da,
+             Tensor* db, const Dims& d, KernelPath p, ScratchArena* s) {
   const Operand<T> oa = operand<T>(a, ta), ob = operand<T>(b, tb), odc = operand<T>(dc, false);
   auto t = [](Operand<T> o) {
     std::swap(o.rs, o.cs);
@@ -112,20 +117,24 @@ Status vjp_t(const Tensor& a, const Tensor& b, const Tensor& dc, bool ta, bool t
     return o;
   };
   if (da) {  // d op(a) = dc op(b)^T  [M, K];  da = that, or its transpose ([K, M] = op(b) dc^T)
-    if (!ta) GRASPRT_RETURN_IF_ERROR(run<T>(odc, t(ob), da->data<T>(), d.batch, p, s));
-    else GRASPRT_RETURN_IF_ERROR(run<T>(ob, t(odc), da->data<T>(), d.batch, p, s));
+    if (!ta)
+      GRASPRT_RETURN_IF_ERROR(run<T>(odc, t(ob), da->data<T>(), d.batch, p, s));
+    else
+      GRASPRT_RETURN_IF_ERROR(run<T>(ob, t(odc), da->data<T>(), d.batch, p, s));
   }
   if (db) {  // d op(b) = op(a)^T dc  [K, N];  db = that, or [N, K] = dc^T op(a)
-    if (!tb) GRASPRT_RETURN_IF_ERROR(run<T>(t(oa), odc, db->data<T>(), d.batch, p, s));
-    else GRASPRT_RETURN_IF_ERROR(run<T>(t(odc), oa, db->data<T>(), d.batch, p, s));
+    if (!tb)
+      GRASPRT_RETURN_IF_ERROR(run<T>(t(oa), odc, db->data<T>(), d.batch, p, s));
+    else
+      GRASPRT_RETURN_IF_ERROR(run<T>(t(odc), oa, db->data<T>(), d.batch, p, s));
   }
   return Status::ok();
 }
 
 }  // namespace
 
-Status batched_matmul(const Tensor& a, const Tensor& b, Tensor& c, bool trans_a, bool trans_b, KernelPath path,
-                      ScratchArena* scratch) {
+Status batched_matmul(const Tensor& a, const Tensor& b, Tensor& c, bool trans_a, bool trans_b,
+                      KernelPath path, ScratchArena* scratch) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
   GRASPRT_ASSIGN_OR_RETURN(const Dims d, check_dims(a, b, trans_a, trans_b, ref));
@@ -136,8 +145,9 @@ Status batched_matmul(const Tensor& a, const Tensor& b, Tensor& c, bool trans_a,
   return forward_t<float>(a, b, c, trans_a, trans_b, d, p, scratch);
 }
 
-Status batched_matmul_vjp(const Tensor& a, const Tensor& b, const Tensor& dc, bool trans_a, bool trans_b,
-                          Tensor* da, Tensor* db, KernelPath path, ScratchArena* scratch) {
+Status batched_matmul_vjp(const Tensor& a, const Tensor& b, const Tensor& dc, bool trans_a,
+                          bool trans_b, Tensor* da, Tensor* db, KernelPath path,
+                          ScratchArena* scratch) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
   GRASPRT_ASSIGN_OR_RETURN(const Dims d, check_dims(a, b, trans_a, trans_b, ref));
@@ -154,7 +164,8 @@ Status batched_matmul_vjp(const Tensor& a, const Tensor& b, const Tensor& dc, bo
     GRASPRT_RETURN_IF_ERROR(check_same_dtype(b, *db, kOp, "b", "db"));
     GRASPRT_RETURN_IF_ERROR(check_shape(*db, b.shape(), kOp, "db"));
   }
-  if (a.dtype() == DType::kF64) return vjp_t<double>(a, b, dc, trans_a, trans_b, da, db, d, p, scratch);
+  if (a.dtype() == DType::kF64)
+    return vjp_t<double>(a, b, dc, trans_a, trans_b, da, db, d, p, scratch);
   return vjp_t<float>(a, b, dc, trans_a, trans_b, da, db, d, p, scratch);
 }
 

@@ -19,14 +19,16 @@
 
 namespace grasprt::kernels {
 
-Status batched_matmul(const Tensor& a, const Tensor& b, Tensor& c, bool trans_a = false, bool trans_b = false,
-                      KernelPath path = KernelPath::kBest, ScratchArena* scratch = nullptr);
+Status batched_matmul(const Tensor& a, const Tensor& b, Tensor& c, bool trans_a = false,
+                      bool trans_b = false, KernelPath path = KernelPath::kBest,
+                      ScratchArena* scratch = nullptr);
 
-Status batched_matmul_vjp(const Tensor& a, const Tensor& b, const Tensor& dc, bool trans_a, bool trans_b,
-                          Tensor* da, Tensor* db, KernelPath path = KernelPath::kBest,
+Status batched_matmul_vjp(const Tensor& a, const Tensor& b, const Tensor& dc, bool trans_a,
+                          bool trans_b, Tensor* da, Tensor* db, KernelPath path = KernelPath::kBest,
                           ScratchArena* scratch = nullptr);
 
 // Upper bound of the scratch both calls take for these problem sizes.
-size_t batched_matmul_scratch_bytes(int64_t m, int64_t n, int64_t k, KernelPath path = KernelPath::kBest);
+size_t batched_matmul_scratch_bytes(int64_t m, int64_t n, int64_t k,
+                                    KernelPath path = KernelPath::kBest);
 
 }  // namespace grasprt::kernels
