@@ -1,0 +1,161 @@
+#!/usr/bin/python3
+"""Kernel benchmark table: grasprt vs PyTorch, measured in the same run.
+
+Usage (scripts/bench_kernels.sh runs this for you):
+  /usr/bin/python3 bench/kernel_table.py --machine machine.json \
+      [--json out.json] [--no-torch] RESULT.json [RESULT.json ...]
+
+RESULT.json are Google Benchmark JSON outputs of bench/bench_kernels_*;
+machine.json is `bench_machine --json`. Benchmark names are
+"<op>/<key>=<value>/...": the op selects a PyTorch anchor from
+bench/anchors/torch_*.py (each module exports ANCHORS = {op: make(params) ->
+run}), which is timed here with the same protocol (untimed call, warm-up,
+5 repetitions of >= 50 ms, median). Rates come from each benchmark's declared
+per-call "flops" and "bytes" counters and the median time; "% peak" is of the
+measured 2-core FMA peak (compute ops) or stream triad bandwidth (ops with
+flops = 0). Ratio = torch time / grasprt time (> 1: grasprt is faster).
+
+PyTorch is set up at its best: torch.set_num_threads(2); the caller runs this
+process with OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE unset and MALLOC_TOP_PAD_
+large, pinned to the same 2 cores; the configuration is printed with the
+table.
+"""
+import argparse
+import glob
+import importlib.util
+import json
+import os
+import statistics
+import sys
+import time
+
+
+def parse_name(run_name):
+    parts = [p for p in run_name.split("/") if ":" not in p and p != "real_time"]
+    params = {}
+    for p in parts[1:]:
+        k, _, v = p.partition("=")
+        params[k] = int(v)
+    return parts[0], params
+
+
+def load_results(paths):
+    rows = []
+    for path in paths:
+        with open(path) as f:
+            data = json.load(f)
+        for b in data.get("benchmarks", []):
+            if b.get("run_type") != "aggregate" or b.get("aggregate_name") != "median":
+                continue
+            op, params = parse_name(b["run_name"])
+            unit = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b.get("time_unit", "ns")]
+            rows.append({"op": op, "params": params, "name": b["run_name"].split("/min_time")[0],
+                         "seconds": b["real_time"] * unit, "flops": b.get("flops", 0.0),
+                         "bytes": b.get("bytes", 0.0)})
+    return rows
+
+
+def load_anchors():
+    anchors = {}
+    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "anchors")
+    for path in sorted(glob.glob(os.path.join(here, "torch_*.py"))):
+        spec = importlib.util.spec_from_file_location("anchor_" + os.path.basename(path)[:-3], path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        for op, fn in getattr(mod, "ANCHORS", {}).items():
+            if op in anchors:
+                raise RuntimeError(f"anchor '{op}' defined twice ({path})")
+            anchors[op] = fn
+    return anchors
+
+
+def time_median(run, min_time=0.05, reps=5, warmup=0.02):
+    run()
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < warmup:
+        run()
+    samples = []
+    for _ in range(reps):
+        n, t0 = 0, time.perf_counter()
+        while True:
+            run()
+            n += 1
+            dt = time.perf_counter() - t0
+            if dt >= min_time:
+                break
+        samples.append(dt / n)
+    return statistics.median(samples)
+
+
+def torch_config(torch):
+    blas = "?"
+    for field in torch.__config__.show().replace("\n", ",").split(","):
+        if "BLAS_INFO=" in field:
+            blas = field.split("BLAS_INFO=")[1].strip()
+    lib = os.path.realpath("/usr/lib/x86_64-linux-gnu/libblas.so.3")
+    return {
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "blas": f"BLAS_INFO={blas}, libblas.so.3 -> {lib}",
+        "mkldnn": torch.backends.mkldnn.is_available(),
+        "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE", "(unset)"),
+        "OPENBLAS_L2_SIZE": os.environ.get("OPENBLAS_L2_SIZE", "(unset)"),
+        "MALLOC_TOP_PAD_": os.environ.get("MALLOC_TOP_PAD_", "(unset)"),
+        "affinity": sorted(os.sched_getaffinity(0)),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("results", nargs="+")
+    ap.add_argument("--machine", required=True)
+    ap.add_argument("--json")
+    ap.add_argument("--no-torch", action="store_true")
+    args = ap.parse_args()
+
+    with open(args.machine) as f:
+        machine = json.load(f)
+    rows = load_results(args.results)
+    config = None
+    if not args.no_torch:
+        import torch
+        torch.set_num_threads(2)
+        torch.manual_seed(0)
+        config = torch_config(torch)
+        anchors = load_anchors()
+        with torch.no_grad():
+            for r in rows:
+                make = anchors.get(r["op"])
+                r["torch_seconds"] = time_median(make(r["params"])) if make else None
+
+    peak, stream = machine["fma_gflops_2core"], machine["stream_gbs_2core"]
+    print(f"machine: f32 FMA peak {peak:.1f} GFLOP/s, stream triad {stream:.1f} GB/s (2 cores, {machine['isa']})")
+    if config:
+        print("pytorch anchor: " + ", ".join(f"{k}={v}" for k, v in config.items()))
+    hdr = f"{'benchmark':<58} {'grasprt ms':>10} {'rate':>14} {'% peak':>7} {'torch ms':>9} {'ratio':>6}"
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        s = r["seconds"]
+        if r["flops"] > 0:
+            rate = r["flops"] / s / 1e9
+            r.update(gflops=rate, percent_peak=100 * rate / peak)
+            rate_s = f"{rate:8.1f} GFLOP/s"
+        else:
+            rate = r["bytes"] / s / 1e9
+            r.update(gbs=rate, percent_peak=100 * rate / stream)
+            rate_s = f"{rate:9.1f} GB/s"
+        ts = r.get("torch_seconds")
+        r["ratio"] = ts / s if ts else None
+        t_s = f"{ts * 1e3:9.3f}" if ts else f"{'-':>9}"
+        ratio_s = f"{r['ratio']:6.2f}" if ts else f"{'-':>6}"
+        print(f"{r['name']:<58} {s * 1e3:10.3f} {rate_s:>14} {r['percent_peak']:6.1f}% {t_s} {ratio_s}")
+    if args.json:
+        with open(args.json + ".tmp", "w") as f:
+            json.dump({"machine": machine, "pytorch": config, "rows": rows}, f, indent=1)
+        os.replace(args.json + ".tmp", args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
