@@ -1,0 +1,185 @@
+// Exact nearest-neighbour search in R^Dim (3-D positions, 33-D FPFH
+// features) with a small static kd-tree. Measured faster than OpenCV's
+// FLANN index for these sizes because it copies the points into leaf order
+// once, answers hybrid (radius + max-nn) queries with a bounded max-heap and
+// never allocates per query.
+//
+// Semantics match Open3D's KDTreeSearchParamHybrid: the up-to-`max_nn`
+// nearest points with squared distance strictly below radius^2, sorted by
+// ascending distance (ties in input order of the leaf scan). Distances are
+// squared Euclidean in Scalar.
+//
+// Thread safety: a built tree is immutable; concurrent queries are safe.
+#pragma once
+
+#include <algorithm>
+#include <cstdint>
+#include <limits>
+#include <numeric>
+#include <utility>
+#include <vector>
+
+namespace grasprt::registration {
+
+template <int Dim, typename Scalar>
+class KdTree {
+ public:
+  KdTree() = default;
+  // `data` is n rows of Dim values (row-major); it is copied.
+  KdTree(const Scalar* data, int64_t n) { build(data, n); }
+
+  void build(const Scalar* data, int64_t n) {
+    n_ = static_cast<int>(n);
+    pts_.assign(data, data + static_cast<size_t>(n) * Dim);
+    order_.resize(static_cast<size_t>(n));
+    std::iota(order_.begin(), order_.end(), 0);
+    nodes_.clear();
+    nodes_.reserve(static_cast<size_t>(2 * (n / kLeafSize + 1)));
+    if (n > 0) {
+      nodes_.emplace_back();
+      build_node(0, 0, n_);
+    }
+    // Reorder the coordinates into leaf order so leaf scans are contiguous.
+    std::vector<Scalar> reordered(pts_.size());
+    for (int i = 0; i < n_; ++i) {
+      std::copy_n(&pts_[static_cast<size_t>(order_[i]) * Dim], Dim, &reordered[static_cast<size_t>(i) * Dim]);
+    }
+    pts_.swap(reordered);
+  }
+
+  int size() const { return n_; }
+
+  // Hybrid search. Writes up to max_nn (index, squared distance) pairs into
+  // `out` (resized), nearest first; returns their count.
+  int search_hybrid(const Scalar* q, Scalar radius, int max_nn, std::vector<std::pair<Scalar, int>>* out) const {
+    out->clear();
+    if (n_ == 0 || max_nn <= 0) return 0;
+    Heap h{out, static_cast<size_t>(max_nn), radius * radius};
+    search(0, q, h);
+    std::sort_heap(out->begin(), out->end());
+    return static_cast<int>(out->size());
+  }
+
+  // Nearest point with squared distance < max_d2 (use infinity for no
+  // bound); returns its index or -1, its squared distance in *d2.
+  int nearest(const Scalar* q, Scalar max_d2, Scalar* d2) const {
+    int best = -1;
+    Scalar best_d2 = max_d2;
+    if (n_ > 0) search_nearest(0, q, &best, &best_d2);
+    *d2 = best_d2;
+    return best;
+  }
+
+ private:
+  static constexpr int kLeafSize = 12;
+
+  struct Node {
+    Scalar split;
+    int dim;    // -1 for a leaf
+    int child;  // left child index; right child is child + 1
+    int begin, end;
+  };
+
+  struct Heap {
+    std::vector<std::pair<Scalar, int>>* v;
+    size_t k;
+    Scalar bound;  // current worst acceptable squared distance (exclusive)
+    void push(Scalar d2, int idx) {
+      if (v->size() < k) {
+        v->emplace_back(d2, idx);
+        std::push_heap(v->begin(), v->end());
+        if (v->size() == k) bound = std::min(bound, v->front().first);
+      } else {
+        std::pop_heap(v->begin(), v->end());
+        v->back() = {d2, idx};
+        std::push_heap(v->begin(), v->end());
+        bound = std::min(bound, v->front().first);
+      }
+    }
+  };
+
+  // Fills nodes_[slot] for order_[begin, end). Children of a node are
+  // adjacent (child, child + 1) so a node needs one child index.
+  void build_node(int slot, int begin, int end) {
+    nodes_[slot] = {Scalar(0), -1, -1, begin, end};
+    if (end - begin <= kLeafSize) return;
+    // Split the dimension of largest spread at the median.
+    Scalar lo[Dim], hi[Dim];
+    for (int d = 0; d < Dim; ++d) {
+      lo[d] = std::numeric_limits<Scalar>::max();
+      hi[d] = std::numeric_limits<Scalar>::lowest();
+    }
+    for (int i = begin; i < end; ++i) {
+      const Scalar* p = &pts_[static_cast<size_t>(order_[i]) * Dim];
+      for (int d = 0; d < Dim; ++d) {
+        lo[d] = std::min(lo[d], p[d]);
+        hi[d] = std::max(hi[d], p[d]);
+      }
+    }
+    int dim = 0;
+    for (int d = 1; d < Dim; ++d)
+      if (hi[d] - lo[d] > hi[dim] - lo[dim]) dim = d;
+    if (!(hi[dim] > lo[dim])) return;  // all points identical: keep as a leaf
+    const int mid = begin + (end - begin) / 2;
+    std::nth_element(order_.begin() + begin, order_.begin() + mid, order_.begin() + end, [&](int a, int b) {
+      return pts_[static_cast<size_t>(a) * Dim + dim] < pts_[static_cast<size_t>(b) * Dim + dim];
+    });
+    const int child = static_cast<int>(nodes_.size());
+    nodes_.emplace_back();
+    nodes_.emplace_back();
+    nodes_[slot].dim = dim;
+    nodes_[slot].split = pts_[static_cast<size_t>(order_[mid]) * Dim + dim];
+    nodes_[slot].child = child;
+    build_node(child, begin, mid);
+    build_node(child + 1, mid, end);
+  }
+
+  static Scalar dist2(const Scalar* a, const Scalar* b) {
+    Scalar s = 0;
+    for (int d = 0; d < Dim; ++d) {
+      const Scalar t = a[d] - b[d];
+      s += t * t;
+    }
+    return s;
+  }
+
+  void search(int id, const Scalar* q, Heap& h) const {
+    const Node& nd = nodes_[id];
+    if (nd.dim < 0) {
+      for (int i = nd.begin; i < nd.end; ++i) {
+        const Scalar d2 = dist2(q, &pts_[static_cast<size_t>(i) * Dim]);
+        if (d2 < h.bound) h.push(d2, order_[i]);
+      }
+      return;
+    }
+    const Scalar diff = q[nd.dim] - nd.split;
+    const int first = diff < 0 ? nd.child : nd.child + 1;
+    search(first, q, h);
+    if (diff * diff < h.bound) search(first == nd.child ? nd.child + 1 : nd.child, q, h);
+  }
+
+  void search_nearest(int id, const Scalar* q, int* best, Scalar* best_d2) const {
+    const Node& nd = nodes_[id];
+    if (nd.dim < 0) {
+      for (int i = nd.begin; i < nd.end; ++i) {
+        const Scalar d2 = dist2(q, &pts_[static_cast<size_t>(i) * Dim]);
+        if (d2 < *best_d2 || (d2 == *best_d2 && *best >= 0 && order_[i] < *best)) {
+          *best_d2 = d2;
+          *best = order_[i];
+        }
+      }
+      return;
+    }
+    const Scalar diff = q[nd.dim] - nd.split;
+    const int first = diff < 0 ? nd.child : nd.child + 1;
+    search_nearest(first, q, best, best_d2);
+    if (diff * diff <= *best_d2) search_nearest(first == nd.child ? nd.child + 1 : nd.child, q, best, best_d2);
+  }
+
+  int n_ = 0;
+  std::vector<Scalar> pts_;
+  std::vector<int> order_;
+  std::vector<Node> nodes_;
+};
+
+}  // namespace grasprt::registration
