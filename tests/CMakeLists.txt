@@ -1,6 +1,5 @@
 # One GoogleTest executable per sub-folder (tests/<area>/test_*.cpp), all
 # registered with CTest. tests/common holds the shared harness helpers.
-include(GoogleTest)
 find_program(GRASPRT_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT GRASPRT_PYTHON)
   set(GRASPRT_PYTHON /usr/bin/python3)
@@ -31,8 +30,11 @@ foreach(area_dir ${GRASPRT_TEST_AREAS})
   if(GRASPRT_BUILD_TOOLS)
     add_dependencies(test_${area} grasprt_cli)
   endif()
-  gtest_discover_tests(test_${area} WORKING_DIRECTORY ${PROJECT_BINARY_DIR} DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+  # One CTest test per binary, not per case: the PyTorch oracles run once per
+  # binary (one python process for all cases), which per-case discovery would
+  # repeat hundreds of times. The gtest output names every failing case.
+  add_test(NAME test_${area} COMMAND test_${area} WORKING_DIRECTORY ${PROJECT_BINARY_DIR})
+  set_tests_properties(test_${area} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 1200)
 endforeach()
 
 # Embedding: install + find_package(grasprt) + link from a C program. Skipped
