@@ -53,18 +53,20 @@ TEST(WeightsMalformed, ValidBaselineOpens) {
 TEST(WeightsMalformed, TruncatedHeader) {
   Bytes b = valid_file();
   for (size_t n : {0u, 1u, 8u, 63u}) {
-    expect_error(Bytes(b.begin(), b.begin() + static_cast<long>(n)), ErrorCode::kCorruptFile,
+    Bytes cut = b;
+    cut.resize(n);
+    expect_error(cut, ErrorCode::kCorruptFile,
                  "truncated header: file is " + std::to_string(n) + " bytes");
   }
   // header_bytes larger than the (consistent) file: only the header is cut.
-  Bytes cut = b;
-  put_at<uint64_t>(&cut, preamble::kHeaderBytes, b.size() + 64);
-  expect_error(cut, ErrorCode::kCorruptFile, "truncated header: header_bytes");
+  Bytes big = b;
+  put_at<uint64_t>(&big, preamble::kHeaderBytes, b.size() + 64);
+  expect_error(big, ErrorCode::kCorruptFile, "truncated header: header_bytes");
 }
 
 TEST(WeightsMalformed, TruncatedFile) {
   Bytes b = valid_file();
-  b.resize(b.size() - 1);
+  b.pop_back();
   expect_error(b, ErrorCode::kCorruptFile, "truncated file: it is");
 }
 
