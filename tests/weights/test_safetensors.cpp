@@ -108,6 +108,21 @@ TEST(Safetensors, TorchCheckpointConvertsBitExactly) {
     EXPECT_EQ(std::memcmp(got.data(), want.data(), want.size()), 0)
         << "f32 -> " << tag << " rounding differs from torch";
   }
+  // tools/convert_torch.py straight to .grw (through `grasprt convert`).
+  ASSERT_EQ(grasprt::testing::run_python(
+                "tools/convert_torch.py",
+                {dir + "/model.ckpt", dir + "/direct.grw", "--grasprt", GRASPRT_CLI}, &out),
+            0)
+      << out;
+  auto direct = WeightsFile::open(dir + "/direct.grw", {Verify::kOnLoad});
+  ASSERT_TRUE(direct.is_ok()) << direct.status().to_string();
+  for (const auto& [name, info] : manifest.items()) {
+    const std::string want = read_file(dir + "/expected/" + name + ".bin");
+    auto got = direct->bytes(name).value();
+    ASSERT_EQ(got.size(), want.size()) << name;
+    EXPECT_EQ(std::memcmp(got.data(), want.data(), want.size()), 0) << name;
+  }
+
   ConvertOptions up = opt;
   up.dtype = FileDType::kF32;
   up.output = dir + "/model_f32.grw";
