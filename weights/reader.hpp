@@ -80,8 +80,8 @@ class WeightsFile {
 
   // Checks tensor `index`'s CRC now (cached). kChecksumMismatch names it.
   Status verify_tensor(size_t index) const;
-  // Checks every tensor (2 threads via parallel_for); the error names the
-  // first failing tensor in file order.
+  // Checks every tensor (num_threads() threads via parallel_for); the error
+  // names the first failing tensor in file order.
   Status verify_all() const;
   CrcState crc_state(size_t index) const;
 
