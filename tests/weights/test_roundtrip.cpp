@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <limits>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "engine/rng.hpp"
@@ -326,6 +327,31 @@ TEST(WeightsRoundTrip, NewerMinorUnknownDtypeIsSkippable) {
   EXPECT_NE(g.status().message().find("dtype#200"), std::string::npos);
   EXPECT_TRUE(f->bytes("future_tensor").is_ok());
   EXPECT_TRUE(f->get("b").is_ok());
+}
+
+// Lazy verification from several threads: every access sees a verified
+// tensor, and each cached state ends up kOk.
+TEST(WeightsRoundTrip, LazyVerificationFromSeveralThreads) {
+  std::vector<float> a(4096, 0.25f);
+  Writer w;
+  for (int i = 0; i < 64; ++i) {
+    ASSERT_TRUE(
+        w.add_tensor("t" + std::to_string(i), FileDType::kF32, {4096}, a.data(), a.size() * 4)
+            .is_ok());
+  }
+  auto f = open_bytes(w.to_bytes().value(), Verify::kLazy).value();
+  std::vector<int> failures(4, 0);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int i = 0; i < 64; ++i)
+        failures[static_cast<size_t>(t)] +=
+            f.get("t" + std::to_string((i * 7 + t) % 64)).is_ok() ? 0 : 1;
+    });
+  }
+  for (auto& th : threads) th.join();
+  for (int x : failures) EXPECT_EQ(x, 0);
+  for (size_t i = 0; i < 64; ++i) EXPECT_EQ(f.crc_state(i), CrcState::kOk);
 }
 
 }  // namespace
