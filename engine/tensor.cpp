@@ -206,7 +206,6 @@ Result<Tensor> Tensor::select(int64_t index) const {
   if (rank() == 0) return make_error(ErrorCode::kOutOfRange, "select on a rank-0 tensor");
   GRASPRT_ASSIGN_OR_RETURN(Tensor n, narrow(0, index, 1));
   Tensor t = n;
-  Shape s;
   std::array<int64_t, kMaxRank> st{};
   std::array<int64_t, kMaxRank> d{};
   for (int i = 1; i < rank(); ++i) {

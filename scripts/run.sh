@@ -9,3 +9,5 @@ scripts/build.sh release "${GRASPRT_BUILD_ARGS[@]}"
 bin=build/release/bin/grasprt
 mkdir -p out
 "$bin" info
+"$bin" make-sample -o out/sample.grw
+"$bin" inspect out/sample.grw
