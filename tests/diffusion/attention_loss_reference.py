@@ -2,10 +2,11 @@
 attention loss (tools/reference/guidance.py) and its gradients by
 torch.autograd in float64.
 
-Usage: /usr/bin/python3 tests/diffusion/attention_loss_reference.py SPEC.json OUT_DIR
-SPEC.json: {"cross": path (P, n) npy, "self": path (P, P) npy, "key_tokens": [...],
-            "corner_cells": [...], "lam": float, "grid": int, "worst_token": bool}
-Writes OUT_DIR/loss.npy ([L, L_T, L_I]), d_cross.npy, d_self.npy (float64).
+Usage: /usr/bin/python3 tests/diffusion/attention_loss_reference.py SPEC.json
+SPEC.json: a list of {"cross": path (P, n) npy, "self": path (P, P) npy,
+  "key_tokens": [...], "corner_cells": [...], "lam": float, "grid": int,
+  "worst_token": bool, "out": dir}
+Writes <out>/loss.npy ([L, L_T, L_I]), d_cross.npy, d_self.npy (float64).
 """
 import json
 import os
@@ -19,8 +20,13 @@ import guidance  # noqa: E402
 
 
 def main():
-    spec = json.load(open(sys.argv[1]))
-    out = sys.argv[2]
+    torch.set_num_threads(1)  # tiny tensors: one thread is fastest and immune to a loaded machine
+    for spec in json.load(open(sys.argv[1])):
+        run(spec)
+
+
+def run(spec):
+    out = spec["out"]
     A = torch.from_numpy(np.load(spec["cross"]).astype(np.float64)).requires_grad_(True)
     SA = torch.from_numpy(np.load(spec["self"]).astype(np.float64)).requires_grad_(True)
     L, LT, LI = guidance.attention_loss(A, SA, spec["key_tokens"], spec["corner_cells"], spec["lam"], spec["grid"],

@@ -21,6 +21,7 @@ import ddim  # noqa: E402
 
 
 def main():
+    torch.set_num_threads(1)  # tiny tensors: one thread is fastest and immune to a loaded machine
     spec = json.load(open(sys.argv[1]))
     out = sys.argv[2]
     sample = torch.from_numpy(np.load(spec["sample"]))

@@ -10,6 +10,8 @@ import json
 import os
 import sys
 
+import torch
+
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tools", "reference"))
 import clip_text  # noqa: E402
 import guidance  # noqa: E402
@@ -18,6 +20,7 @@ import vae  # noqa: E402
 
 
 def main():
+    torch.set_num_threads(1)  # tiny tensors: one thread is fastest and immune to a loaded machine
     spec = json.load(open(sys.argv[1]))
     out = []
     for item in spec:

@@ -35,33 +35,42 @@ struct LossCase {
   float self_gain = 1.0f;  // > 1 pushes some smoothed maxima above 1 (inactive hinges)
 };
 
-void check_case(const LossCase& c) {
-  SCOPED_TRACE(c.name);
-  const int grid = 16, P = 256, n = 77;
-  const std::string dir = grasprt::testing::temp_dir() + "_" + c.name;
-  std::filesystem::create_directories(dir);
-  auto cross = prob_rows(P, n, 0.05, 11);  // near-uniform over tokens, like real cross maps
-  auto self_attn = prob_rows(P, P, 2.5, 12);
-  for (float& x : self_attn) x *= c.self_gain;
-  testutil::save_f32(dir + "/cross.npy", cross, {P, n});
-  testutil::save_f32(dir + "/self.npy", self_attn, {P, P});
-  nlohmann::json spec = {{"cross", dir + "/cross.npy"},
-                         {"self", dir + "/self.npy"},
-                         {"key_tokens", c.keys},
-                         {"corner_cells", c.corners},
-                         {"lam", c.lam},
-                         {"grid", grid},
-                         {"worst_token", c.worst}};
-  std::ofstream(dir + "/spec.json") << spec.dump();
-  testutil::run_oracle("tests/diffusion/attention_loss_reference.py", {dir + "/spec.json", dir});
+struct Prepared {
+  LossCase c;
+  std::string dir;
+  std::vector<float> cross, self_attn;
+};
 
+Prepared prepare(const LossCase& c, const std::string& root, nlohmann::json* spec) {
+  const int grid = 16, P = 256, n = 77;
+  Prepared p{c, root + "/" + c.name, prob_rows(P, n, 0.05, 11),
+             prob_rows(P, P, 2.5, 12)};  // near-uniform cross maps
+  std::filesystem::create_directories(p.dir);
+  for (float& x : p.self_attn) x *= c.self_gain;
+  testutil::save_f32(p.dir + "/cross.npy", p.cross, {P, n});
+  testutil::save_f32(p.dir + "/self.npy", p.self_attn, {P, P});
+  spec->push_back({{"cross", p.dir + "/cross.npy"},
+                   {"self", p.dir + "/self.npy"},
+                   {"key_tokens", c.keys},
+                   {"corner_cells", c.corners},
+                   {"lam", c.lam},
+                   {"grid", grid},
+                   {"worst_token", c.worst},
+                   {"out", p.dir}});
+  return p;
+}
+
+void check_case(const Prepared& p) {
+  const LossCase& c = p.c;
+  SCOPED_TRACE(c.name);
+  const int n = 77;
   AttentionLossOptions o;
   o.lambda = c.lam;
   o.worst_token = c.worst;
-  std::vector<float> dc(cross.size()), ds(self_attn.size());
-  auto v = attention_loss(cross, n, self_attn, c.keys, c.corners, o, dc, ds);
+  std::vector<float> dc(p.cross.size()), ds(p.self_attn.size());
+  auto v = attention_loss(p.cross, n, p.self_attn, c.keys, c.corners, o, dc, ds);
   ASSERT_TRUE(v.is_ok()) << v.status().to_string();
-  const auto ref = testutil::load_f64(dir + "/loss.npy");
+  const auto ref = testutil::load_f64(p.dir + "/loss.npy");
   ASSERT_EQ(ref.size(), 3u);
   EXPECT_NEAR(v->loss, ref[0], 1e-9 * std::max(1.0, std::fabs(ref[0])));
   EXPECT_NEAR(v->text_loss, ref[1], 1e-9 * std::max(1.0, std::fabs(ref[1])));
@@ -72,9 +81,9 @@ void check_case(const LossCase& c) {
     EXPECT_GT(above, 0);
     EXPECT_LT(above, static_cast<int>(v->corner_max.size()));
   }
-  const auto rdc = testutil::load_f64(dir + "/d_cross.npy");
-  const auto rds = testutil::load_f64(dir + "/d_self.npy");
-  double ec = testutil::rel_l2(dc, rdc), es = testutil::rel_l2(ds, rds);
+  const auto rdc = testutil::load_f64(p.dir + "/d_cross.npy");
+  const auto rds = testutil::load_f64(p.dir + "/d_self.npy");
+  const double ec = testutil::rel_l2(dc, rdc), es = testutil::rel_l2(ds, rds);
   if (c.keys.empty()) {
     for (float g : dc) ASSERT_EQ(g, 0.0f);
   } else {
@@ -89,18 +98,23 @@ void check_case(const LossCase& c) {
               v->loss, ref[0], ec, es);
 }
 
-TEST(AttentionLoss, MatchesTorchAutogradSum) {
-  check_case({"sum", {1, 3, 4, 9}, {0, 37, 128, 255}, 0.6, false});
-}
-TEST(AttentionLoss, MatchesTorchAutogradWorstToken) {
-  check_case({"worst", {2, 5, 75}, {17, 200}, 0.5, true});
-}
-TEST(AttentionLoss, MatchesTorchAutogradWithInactiveHinges) {
-  check_case({"inactive", {1}, {0, 15, 16, 240, 255, 100, 101}, 0.3, false, 9.0f});
-}
-TEST(AttentionLoss, MatchesTorchAutogradTextOnlyAndImageOnly) {
-  check_case({"text_only", {1, 2, 3}, {}, 1.0, false});
-  check_case({"image_only", {}, {5, 6, 7}, 0.0, false});
+// Sum (the paper), A&E's worst token, a mix of active and inactive hinges,
+// text-only and image-only: loss values and VJPs vs torch.autograd (f64).
+TEST(AttentionLoss, MatchesTorchAutograd) {
+  const std::vector<LossCase> cases = {
+      {"sum", {1, 3, 4, 9}, {0, 37, 128, 255}, 0.6, false},
+      {"worst", {2, 5, 75}, {17, 200}, 0.5, true},
+      {"inactive", {1}, {0, 15, 16, 240, 255, 100, 101}, 0.3, false, 9.0f},
+      {"text_only", {1, 2, 3}, {}, 1.0, false},
+      {"image_only", {}, {5, 6, 7}, 0.0, false},
+  };
+  const std::string root = grasprt::testing::temp_dir();
+  nlohmann::json spec = nlohmann::json::array();
+  std::vector<Prepared> prepared;
+  for (const auto& c : cases) prepared.push_back(prepare(c, root, &spec));
+  std::ofstream(root + "/spec.json") << spec.dump();
+  testutil::run_oracle("tests/diffusion/attention_loss_reference.py", {root + "/spec.json"});
+  for (const auto& p : prepared) check_case(p);
 }
 
 TEST(AttentionLoss, KernelIsAttendAndExcites) {

@@ -28,6 +28,7 @@ def rel(a, b):
 
 
 def main():
+    torch.set_num_threads(1)  # tiny tensors: one thread is fastest and immune to a loaded machine
     here = os.path.dirname(os.path.abspath(__file__))
     ref = sys.argv[1] if len(sys.argv) > 1 else os.path.join(here, "..", "..", "..", "shared", "reference", "diffusers")
     if not os.path.isdir(ref):
