@@ -17,5 +17,7 @@ struct Command {
 };
 
 int cmd_info(int argc, char** argv);
+int cmd_sketch(int argc, char** argv);
+int cmd_instruction(int argc, char** argv);
 
 }  // namespace grasprt::cli

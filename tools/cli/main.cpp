@@ -11,6 +11,8 @@ namespace {
 // One line per sub-command.
 constexpr Command kCommands[] = {
     {"info", "print the build, CPU features and selected kernel ISA", cmd_info},
+    {"sketch", "object image -> object sketch and its corner cells", cmd_sketch},
+    {"instruction", "tokenize a grasp instruction; print its slots and key tokens", cmd_instruction},
 };
 
 void usage() {
