@@ -6,6 +6,7 @@
 
 #include "models/diffusion/clip_pretokenizer.hpp"
 #include "models/diffusion/text_tokenizer.hpp"
+#include "models/diffusion/tokenizer_metadata.hpp"
 #include "tests/diffusion/diffusion_test_util.hpp"
 
 namespace grasprt::diffusion {
@@ -194,6 +195,54 @@ TEST(Pretokenizer, ClipPatternPieces) {
   for (const auto& p : pretokenize(n)) got.push_back(p.text);
   EXPECT_EQ(got, (std::vector<std::string>{"hello", ",", "world", "!", "it", "'s", "upper", "-",
                                            "left", "...", "can", "'t", "!'", "s"}));
+}
+
+}  // namespace
+}  // namespace grasprt::diffusion
+
+namespace grasprt::diffusion {
+namespace {
+
+TEST(TokenizerMetadata, RoundTripAndNamedErrors) {
+  const auto vocab = read_lines(kData + "bpe_vocab.txt");
+  const auto merges = read_lines(kData + "bpe_merges.txt");
+  auto direct = make_bpe_tokenizer(vocab, merges);
+  ASSERT_TRUE(direct.is_ok());
+  auto meta = tokenizer_metadata(TokenizerKind::kClipBpe, vocab, merges, SpecialTokens{});
+  auto t = tokenizer_from_metadata(meta);
+  ASSERT_TRUE(t.is_ok()) << t.status().to_string();
+  const std::string p =
+      "Please grasp the bottle to open, ensuring that it can be grasped from the opening upper.";
+  EXPECT_EQ((*t)->encode(p)->ids, (*direct)->encode(p)->ids);
+  auto words = tokenizer_from_metadata(tokenizer_metadata(
+      TokenizerKind::kWordLevel, read_lines(kData + "word_vocab.txt"), {}, SpecialTokens{}));
+  ASSERT_TRUE(words.is_ok()) << words.status().to_string();
+  auto missing = meta;
+  missing.erase("tokenizer.merges");
+  auto r = tokenizer_from_metadata(missing);
+  EXPECT_EQ(r.status().code(), ErrorCode::kNotFound);
+  EXPECT_NE(r.status().message().find("tokenizer.merges"), std::string::npos);
+  auto bad = meta;
+  bad["tokenizer.vocab"] = "{\"a\": 1}";
+  EXPECT_EQ(tokenizer_from_metadata(bad).status().code(), ErrorCode::kInvalidArgument);
+  bad = meta;
+  bad["tokenizer.model_max_length"] = "77x";
+  EXPECT_EQ(tokenizer_from_metadata(bad).status().code(), ErrorCode::kInvalidArgument);
+  bad = meta;
+  bad["tokenizer.kind"] = "sentencepiece";
+  EXPECT_NE(tokenizer_from_metadata(bad).status().message().find("sentencepiece"),
+            std::string::npos);
+}
+
+TEST(TokenizerMetadata, HuggingFaceFiles) {
+  auto v = vocab_from_hf_json(R"({"b": 1, "a": 0, "c</w>": 2})");
+  ASSERT_TRUE(v.is_ok());
+  EXPECT_EQ(*v, (std::vector<std::string>{"a", "b", "c</w>"}));
+  EXPECT_EQ(vocab_from_hf_json(R"({"a": 0, "b": 0})").status().code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(vocab_from_hf_json(R"({"a": 5})").status().code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(vocab_from_hf_json("[]").status().code(), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(merges_from_text("#version: 0.2\r\nh e\r\n\nhe llo</w>\n"),
+            (std::vector<std::string>{"h e", "he llo</w>"}));
 }
 
 }  // namespace
