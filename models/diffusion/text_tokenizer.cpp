@@ -27,6 +27,9 @@ const std::array<uint32_t, 256>& byte_table() {
   return table;
 }
 
+// Longest word tokenized; longer ones are cut (they overflow the window anyway).
+constexpr size_t kMaxWordBytes = 4096;
+
 // Common parts: vocab map, specials, the padding/truncation frame.
 class TokenizerBase : public TextTokenizer {
  public:
@@ -45,21 +48,26 @@ class TokenizerBase : public TextTokenizer {
     PromptTokens out;
     std::vector<int32_t> body;
     std::vector<int> body_word;
-    for (size_t w = 0; w < words.size(); ++w) {
-      tokenize_word(words[w].text, &body, &out);
+    const size_t room = static_cast<size_t>(special_.max_length - 2);
+    // Tokens past the window are dropped, so tokenizing stops once it is
+    // full (bounded work on hostile prompts); a word is cut at kMaxWordBytes.
+    for (size_t w = 0; w < words.size() && body.size() <= room; ++w) {
+      const std::string& text = words[w].text;
+      tokenize_word(text.size() > kMaxWordBytes ? text.substr(0, kMaxWordBytes) : text, &body,
+                    &out);
       body_word.resize(body.size(), static_cast<int>(w));
     }
     for (auto& w : words) out.words.push_back(std::move(w.text));
-    const size_t room = static_cast<size_t>(special_.max_length - 2);
     if (body.size() > room) {
       out.truncated = true;
       const size_t first_dropped_word = static_cast<size_t>(body_word[room]);
       std::string dropped;
-      for (size_t w = first_dropped_word; w < out.words.size(); ++w)
+      for (size_t w = first_dropped_word; w < out.words.size() && dropped.size() < 200; ++w)
         dropped += (dropped.empty() ? "" : " ") + out.words[w];
+      if (dropped.size() > 200) dropped = dropped.substr(0, 200) + "...";
       out.warning = "prompt truncated to " + std::to_string(special_.max_length) +
-                    " tokens; dropped " + std::to_string(body.size() - room) + " tokens: \"" +
-                    dropped + "\"";
+                    " tokens (CLIP's limit); dropped from word " +
+                    std::to_string(first_dropped_word) + " on: \"" + dropped + "\"";
       body.resize(room);
       body_word.resize(room);
     }

@@ -2,6 +2,8 @@
 // word-level vocabulary, with BOS/EOS, padding and truncation to
 // max_length (77 for CLIP), and the token -> word map the instruction parser
 // needs to find the key-word tokens (the set S of the text attention loss).
+// Tokenizing stops once the window is full and words are cut at 4096 bytes,
+// so hostile prompts cost linear time; ids inside the window are unchanged.
 //
 // Vocabularies travel in the weights file's metadata (docs/diffusion.md,
 // "Tokenizer metadata"); here they come in as string lists.
@@ -18,13 +20,14 @@
 namespace grasprt::diffusion {
 
 struct PromptTokens {
-  std::vector<int32_t> ids;                // exactly max_length ids: BOS, tokens, EOS, pad...
-  int num_tokens = 0;                      // BOS .. EOS inclusive (before padding)
-  std::vector<std::string> words;          // the pre-tokens (normalized text pieces), in order
-  std::vector<int> token_word;             // per id: index into `words`; -1 for BOS/EOS/pad
-  bool truncated = false;                  // over-long prompt: tokens beyond max_length - 2 dropped
-  std::string warning;                     // set when truncated (names the dropped text)
-  std::vector<std::string> unknown_words;  // word-level only: words mapped to unk
+  std::vector<int32_t> ids;        // exactly max_length ids: BOS, tokens, EOS, pad...
+  int num_tokens = 0;              // BOS .. EOS inclusive (before padding)
+  std::vector<std::string> words;  // the pre-tokens (normalized text pieces), in order
+  std::vector<int> token_word;     // per id: index into `words`; -1 for BOS/EOS/pad
+  bool truncated = false;          // over-long prompt: tokens beyond max_length - 2 dropped
+  std::string warning;             // set when truncated (names the dropped text)
+  std::vector<std::string>
+      unknown_words;  // word-level only: words mapped to unk (within the window)
 };
 
 struct SpecialTokens {

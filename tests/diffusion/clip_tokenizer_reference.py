@@ -105,7 +105,8 @@ class Bpe:
         return word
 
     def word_ids(self, w):
-        enc = "".join(self.byte_encoder[b] for b in w.encode("utf-8"))
+        # grasprt cuts words at 4096 bytes (they overflow the 77-token window anyway).
+        enc = "".join(self.byte_encoder[b] for b in w.encode("utf-8")[:4096])
         return [self.encoder.get(t, self.encoder[EOS]) for t in self.bpe(enc)], []
 
 
@@ -122,6 +123,8 @@ class Words:
 def encode(tok, prompt):
     ids, unknown = [], []
     for w in PAT.findall(basic_normalize(prompt)):
+        if len(ids) > MAX_LEN - 2:  # the window is full (grasprt stops here; later words are dropped anyway)
+            break
         i, u = tok.word_ids(w)
         ids += i
         unknown += u

@@ -144,6 +144,21 @@ TEST(Tokenizer, TruncatesLongPromptsKeepingEosWithWarning) {
   EXPECT_TRUE(s->warning.empty());
 }
 
+TEST(Tokenizer, HostilePromptsCostLinearTime) {
+  auto t = bpe();
+  ASSERT_NE(t, nullptr);
+  const std::string giant_word(2'000'000, 'q');
+  std::string many_words;
+  for (int i = 0; i < 200'000; ++i) many_words += "zq ";
+  for (const std::string* p : std::vector<const std::string*>{&giant_word, &many_words}) {
+    auto r = t->encode(*p);
+    ASSERT_TRUE(r.is_ok());
+    EXPECT_TRUE(r->truncated);
+    EXPECT_EQ(r->num_tokens, 77);
+    EXPECT_LT(r->warning.size(), 400u);
+  }
+}
+
 TEST(Tokenizer, EmptyPromptErrorsButUnconditionalEncodes) {
   auto t = bpe();
   ASSERT_NE(t, nullptr);
