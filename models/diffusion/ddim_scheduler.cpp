@@ -1,10 +1,19 @@
 #include "models/diffusion/ddim_scheduler.hpp"
 
 #include <algorithm>
+
 #include <cmath>
 #include <string>
 
 #include "engine/rng.hpp"
+
+// Bit-for-bit parity with PyTorch needs every multiply and add rounded on its
+// own: no fused multiply-add contraction (GCC contracts by default in C++).
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#elif defined(__GNUC__)
+#pragma GCC optimize("fp-contract=off")
+#endif
 
 namespace grasprt::diffusion {
 namespace {

@@ -2,6 +2,14 @@
 
 #include <string>
 
+// Bit-for-bit parity with PyTorch needs every multiply and add rounded on its
+// own: no fused multiply-add contraction (GCC contracts by default in C++).
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#elif defined(__GNUC__)
+#pragma GCC optimize("fp-contract=off")
+#endif
+
 namespace grasprt::diffusion {
 
 Status combine_text_guidance(std::span<const float> u, std::span<const float> t, float s,

@@ -7,7 +7,10 @@ CASES.json: {"sample": path.npy, "model_output": path.npy, "noise": path.npy,
                         "use_clipped_model_output": bool}, ...]}
 Writes OUT_DIR/<name>_timesteps.npy (int64), <name>_alphas.npy (f32) and
 <name>_steps.npy (f32, (N, numel)): step(model_output, t_i, sample) for every
-selected t_i, all from the same sample/model_output/noise.
+selected t_i, all from the same sample/model_output/noise. If the case has
+"alphas": path.npy (grasprt's alphas_cumprod), the steps are also computed
+with those alphas into <name>_steps_same_alphas.npy, which isolates the step
+arithmetic from torch's float32 linspace rounding.
 """
 import json
 import os
@@ -34,6 +37,14 @@ def main():
                        use_clipped_model_output=case["use_clipped_model_output"]).reshape(-1).numpy()
                 for t in ts]
         name = case["name"]
+        if "alphas" in case:
+            s2 = ddim.DDIM(**case["config"])
+            s2.set_timesteps(case["steps"])
+            s2.alphas_cumprod = torch.from_numpy(np.load(case["alphas"]))
+            s2.final_alpha_cumprod = torch.tensor(1.0) if s2.cfg["set_alpha_to_one"] else s2.alphas_cumprod[0]
+            same = [s2.step(model_output, int(t), sample, eta=case["eta"], noise=noise,
+                            use_clipped_model_output=case["use_clipped_model_output"]).reshape(-1).numpy() for t in ts]
+            np.save(os.path.join(out, name + "_steps_same_alphas.npy"), np.stack(same).astype(np.float32))
         np.save(os.path.join(out, name + "_timesteps.npy"), ts.astype(np.int64))
         np.save(os.path.join(out, name + "_alphas.npy"), s.alphas_cumprod.numpy().astype(np.float32))
         np.save(os.path.join(out, name + "_steps.npy"), np.stack(rows).astype(np.float32))

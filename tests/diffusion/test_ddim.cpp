@@ -104,12 +104,19 @@ TEST(Ddim, MatchesDiffusersFormulasForEveryScheduleSpacingAndPrediction) {
     cj["steps"] = c.steps;
     cj["eta"] = c.eta;
     cj["use_clipped_model_output"] = c.clipped;
+    auto sched = DdimScheduler::create(c.config, c.steps);
+    ASSERT_TRUE(sched.is_ok()) << sched.status().to_string();
+    const std::string apath = dir + "/" + c.name + "_cpp_alphas.npy";
+    testutil::save_f32(apath, sched->alphas_cumprod(),
+                       {static_cast<int64_t>(sched->alphas_cumprod().size())});
+    cj["alphas"] = apath;
     spec["cases"].push_back(cj);
   }
   std::ofstream(dir + "/cases.json") << spec.dump();
   testutil::run_oracle("tests/diffusion/ddim_reference.py", {dir + "/cases.json", dir});
 
   double worst_alpha = 0, worst_step = 0;
+  size_t bit_mismatches = 0;
   for (const auto& c : cases) {
     SCOPED_TRACE(c.name);
     auto s = DdimScheduler::create(c.config, c.steps);
@@ -123,6 +130,8 @@ TEST(Ddim, MatchesDiffusersFormulasForEveryScheduleSpacingAndPrediction) {
     worst_alpha = std::max(worst_alpha, a_err);
     EXPECT_LE(a_err, 2e-7);
     const auto ref_steps = load_f64(dir + "/" + c.name + "_steps.npy");
+    const auto same_steps = load_f64(dir + "/" + c.name + "_steps_same_alphas.npy");
+    ASSERT_EQ(same_steps.size(), ref_steps.size());
     ASSERT_EQ(ref_steps.size(), n * ref_ts.size());
     std::vector<float> out(n);
     for (size_t i = 0; i < ref_ts.size(); ++i) {
@@ -133,10 +142,17 @@ TEST(Ddim, MatchesDiffusersFormulasForEveryScheduleSpacingAndPrediction) {
       const double e = testutil::rel_l2(out, ref);
       worst_step = std::max(worst_step, e);
       EXPECT_LE(e, 1e-6) << "step " << i << " t=" << s->timesteps()[i];
+      // With the same alphas the float32 step arithmetic is diffusers' bit for bit.
+      for (size_t k = 0; k < n; ++k) {
+        if (static_cast<double>(out[k]) != same_steps[i * n + k]) ++bit_mismatches;
+      }
     }
   }
-  std::printf("ddim: worst alphas_cumprod rel L2 %.3e, worst step rel L2 %.3e over %zu cases\n",
-              worst_alpha, worst_step, cases.size());
+  EXPECT_EQ(bit_mismatches, 0u);
+  std::printf(
+      "ddim: worst alphas_cumprod rel L2 %.3e, worst step rel L2 %.3e over %zu cases; "
+      "%zu bit mismatches with equal alphas\n",
+      worst_alpha, worst_step, cases.size(), bit_mismatches);
 }
 
 TEST(Ddim, SharedDiffusersTimesteps) {

@@ -22,6 +22,13 @@ TEST(GuidanceCombine, TextCfgMatchesFormulaInDouble) {
     const double want = static_cast<double>(u[i]) + 7.5 * (static_cast<double>(t[i]) - u[i]);
     ASSERT_NEAR(out[i], want, 4e-6 * (1 + std::fabs(want)));
   }
+  // Each operation rounded on its own, as PyTorch computes it (no fused multiply-add).
+  for (size_t i = 0; i < out.size(); ++i) {
+    volatile float d = t[i] - u[i];
+    volatile float sd = 7.5f * d;
+    const float want = u[i] + sd;
+    ASSERT_EQ(out[i], want) << i;
+  }
   // scale 1 gives the text branch exactly; scale 0 the unconditional one.
   ASSERT_TRUE(combine_text_guidance(u, t, 0.0f, out).is_ok());
   EXPECT_EQ(out, u);
