@@ -15,6 +15,8 @@ constexpr Command kCommands[] = {
     {"inspect", "print a .grw file's metadata, tensors and checksum status", cmd_inspect},
     {"verify", "check every checksum of a .grw file (exit 0 = intact)", cmd_verify},
     {"make-sample", "write a small sample .grw weights file", cmd_make_sample},
+    {"sketch", "object image -> object sketch and its corner cells", cmd_sketch},
+    {"instruction", "tokenize a grasp instruction; print its slots and key tokens", cmd_instruction},
 };
 
 void usage() {
