@@ -11,6 +11,11 @@ if(GRASPRT_WERROR)
   target_compile_options(grasprt_warnings INTERFACE -Werror)
 endif()
 
+# No implicit a*b+c contraction: the native and portable builds, and our
+# scalar reference paths and PyTorch's, then round the same way. Fast kernels
+# use FMA explicitly through intrinsics.
+add_compile_options(-ffp-contract=off)
+
 if(GRASPRT_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
     -fno-omit-frame-pointer -g)
