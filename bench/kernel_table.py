@@ -10,7 +10,7 @@ machine.json is `bench_machine --json`. Benchmark names are
 "<op>/<key>=<value>/...": the op selects a PyTorch anchor from
 bench/anchors/torch_*.py (each module exports ANCHORS = {op: make(params) ->
 run}), which is timed here with the same protocol (untimed call, warm-up,
-5 repetitions of >= 50 ms, median). Rates come from each benchmark's declared
+3 repetitions of >= 50 ms, median). Rates come from each benchmark's declared
 per-call "flops" and "bytes" counters and the median time; "% peak" is of the
 measured 2-core FMA peak (compute ops) or stream triad bandwidth (ops with
 flops = 0). Ratio = torch time / grasprt time (> 1: grasprt is faster).
@@ -42,8 +42,11 @@ def parse_name(run_name):
 def load_results(paths):
     rows = []
     for path in paths:
-        with open(path) as f:
-            data = json.load(f)
+        try:
+            with open(path) as f:
+                data = json.load(f)
+        except (OSError, ValueError):
+            continue  # a binary whose benchmarks the filter did not select
         for b in data.get("benchmarks", []):
             if b.get("run_type") != "aggregate" or b.get("aggregate_name") != "median":
                 continue
@@ -69,7 +72,7 @@ def load_anchors():
     return anchors
 
 
-def time_median(run, min_time=0.05, reps=5, warmup=0.02):
+def time_median(run, min_time=0.05, reps=3, warmup=0.02):
     run()
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < warmup:

@@ -17,10 +17,10 @@ size_t align64(size_t b) {
   return (b + 63) / 64 * 64;
 }
 
-// Columns of dcol per VJP block: ~2 MiB of dcol, whole NR multiples.
+// Columns of dcol per VJP block: ~8 MiB of dcol (few fork/joins), whole NR multiples.
 int64_t vjp_block(const ConvGeometry& g, int nr) {
   const int64_t cols =
-      std::max<int64_t>(nr, (int64_t{1} << 19) / std::max<int64_t>(g.k(), 1) / nr * nr);
+      std::max<int64_t>(nr, (int64_t{1} << 21) / std::max<int64_t>(g.k(), 1) / nr * nr);
   return std::min(cols, g.p());
 }
 
@@ -89,7 +89,23 @@ Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams p
     const int64_t k = cv.cin_ * cv.kd_ * cv.kh_ * cv.kw_;
     const MatrixView w = MatrixView::row_major(weight.data<float>(), cv.cout_, k);
     GRASPRT_ASSIGN_OR_RETURN(cv.w_, PackedOperand::pack(w, PackedOperand::Side::kLeft, p));
-    if (with_vjp) {
+    const int64_t min_k = std::min({cv.spatial_ == 3 ? cv.kd_ : cv.kh_, cv.kh_, cv.kw_});
+    cv.vjp_by_conv_ = params.stride == 1 && params.padding <= min_k - 1;
+    if (with_vjp && cv.vjp_by_conv_) {
+      const int64_t taps = cv.kd_ * cv.kh_ * cv.kw_;
+      GRASPRT_ASSIGN_OR_RETURN(
+          AlignedBuffer flip,
+          AlignedBuffer::allocate(sizeof(float) * static_cast<size_t>(k * cv.cout_)));
+      float* f = reinterpret_cast<float*>(flip.data());
+      const float* src = weight.data<float>();
+      for (int64_t co = 0; co < cv.cout_; ++co)
+        for (int64_t ci = 0; ci < cv.cin_; ++ci)
+          for (int64_t t = 0; t < taps; ++t)  // reversing the tap index flips every axis
+            f[(ci * cv.cout_ + co) * taps + (taps - 1 - t)] = src[(co * cv.cin_ + ci) * taps + t];
+      GRASPRT_ASSIGN_OR_RETURN(
+          cv.wt_, PackedOperand::pack(MatrixView::row_major(f, cv.cin_, cv.cout_ * taps),
+                                      PackedOperand::Side::kLeft, p));
+    } else if (with_vjp) {
       GRASPRT_ASSIGN_OR_RETURN(cv.wt_,
                                PackedOperand::pack(w.transposed(), PackedOperand::Side::kLeft, p));
     }
@@ -146,6 +162,24 @@ ConvGeometry geometry(const Shape& in, const Shape& out, int spatial, int64_t co
   return g;
 }
 
+// The stride-1 VJP as a forward conv: input dy (Cout channels, output size),
+// output dx (Cin channels, input size), padding k-1-p.
+ConvGeometry flipped(const ConvGeometry& g) {
+  ConvGeometry f = g;
+  f.cin = g.cout;
+  f.cout = g.cin;
+  f.id = g.od;
+  f.ih = g.oh;
+  f.iw = g.ow;
+  f.od = g.id;
+  f.oh = g.ih;
+  f.ow = g.iw;
+  f.pd = g.kd - 1 - g.pd;
+  f.ph = g.kh - 1 - g.ph;
+  f.pw = g.kw - 1 - g.pw;
+  return f;
+}
+
 }  // namespace
 
 size_t Conv::scratch_bytes(const Shape& input) const {
@@ -153,8 +187,10 @@ size_t Conv::scratch_bytes(const Shape& input) const {
   auto out = output_shape(input);
   if (!out.is_ok()) return 0;
   const ConvGeometry g = geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_);
-  return std::max(forward_scratch(w_.ukernel(), g),
-                  with_vjp_ ? vjp_scratch(w_.ukernel(), g) : size_t{0});
+  size_t vjp = 0;
+  if (with_vjp_)
+    vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), flipped(g)) : vjp_scratch(w_.ukernel(), g);
+  return std::max(forward_scratch(w_.ukernel(), g), vjp);
 }
 
 Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
@@ -217,17 +253,26 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
   }
   const GemmUkernel& uk = wt_.ukernel();
   AlignedBuffer own;
+  if (vjp_by_conv_) {
+    const ConvGeometry f = flipped(g);
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * fbuf, scratch_ptr(forward_scratch(uk, f), scratch, &own));
+    for (int64_t b = 0; b < n; ++b) {
+      const float* dyb = dy.data<float>() + b * f.cin * f.in_plane();
+      Im2colSource src{dyb, &f};
+      StridedX sx;
+      const OperandSource bsrc = f.pointwise()
+                                     ? strided_b(MatrixView::row_major(dyb, f.cin, f.p()), &sx)
+                                     : OperandSource{nullptr, 0, pack_im2col, &src};
+      gemm_drive(uk, f.cout, f.p(), f.k(), prepacked(wt_), bsrc,
+                 GemmOutput{dx.data<float>() + b * f.cout * f.p(), f.p()}, fbuf);
+    }
+    return Status::ok();
+  }
   GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, scratch_ptr(vjp_scratch(uk, g), scratch, &own));
   for (int64_t b = 0; b < n; ++b) {
     const float* dyb = dy.data<float>() + b * g.cout * g.p();
     float* dxb = dx.data<float>() + b * g.cin * g.in_plane();
     StridedX sx;
-    if (g.pointwise()) {  // dx [Cin, P] = W^T dy, no scatter
-      gemm_drive(uk, g.cin, g.p(), g.cout, prepacked(wt_),
-                 strided_b(MatrixView::row_major(dyb, g.cout, g.p()), &sx), GemmOutput{dxb, g.p()},
-                 buf);
-      continue;
-    }
     std::memset(dxb, 0, sizeof(float) * static_cast<size_t>(g.cin * g.in_plane()));
     const int64_t pb = vjp_block(g, uk.nr);
     float* dcol = reinterpret_cast<float*>(buf);

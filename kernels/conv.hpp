@@ -13,8 +13,10 @@
 // K = Cin*kD*kH*kW and P = OD*OH*OW. W is packed once at create(); the im2col
 // matrix is never stored: its panels are gathered from x block by block
 // (1x1/stride-1/pad-0 convs read x directly). The output is written straight
-// into NCHW. VJP: dcol = W^T dY in column blocks (W^T packed at create when
-// with_vjp), scattered back (col2im) with threads owning input channels.
+// into NCHW. VJP (operand packed at create when with_vjp): for stride 1 a
+// forward conv of dY with the flipped, transposed kernel and padding k-1-p;
+// otherwise dcol = W^T dY in column blocks scattered back (col2im) with
+// threads owning input channels.
 //
 // Errors: kShapeMismatch (channels, rank, output shape), kInvalidArgument
 // (stride/padding, output smaller than 1, scratch too small, VJP without
@@ -55,8 +57,13 @@ class Conv {
   ConvParams params_;
   int64_t cout_ = 0, cin_ = 0, kd_ = 1, kh_ = 1, kw_ = 1;
   Tensor weight_, bias_;
-  PackedOperand w_;   // W [Cout, K] as the left operand
-  PackedOperand wt_;  // W^T [K, Cout] as the left operand (VJP)
+  PackedOperand w_;  // W [Cout, K] as the left operand
+  // VJP operand. Stride 1 with padding <= k - 1 (every U-Net 3x3/1x1 conv):
+  // the flipped, channel-transposed kernel W'[ci, co, k-1-a, ...] as the
+  // left operand [Cin, Cout*taps], so dx = conv(dy, W', pad k-1-p) runs the
+  // forward implicit GEMM. Otherwise W^T [K, Cout] for dcol = W^T dy + col2im.
+  PackedOperand wt_;
+  bool vjp_by_conv_ = false;
   bool with_vjp_ = false;
 };
 

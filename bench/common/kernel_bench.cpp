@@ -30,7 +30,7 @@ void register_kernel_bench(const KernelBenchSpec& spec, KernelSetup setup) {
       ->UseRealTime()
       ->MinWarmUpTime(0.02)
       ->MinTime(0.05)
-      ->Repetitions(5)
+      ->Repetitions(3)
       ->ReportAggregatesOnly(true);
 }
 

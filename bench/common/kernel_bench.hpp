@@ -9,7 +9,7 @@
 // table can turn the median time into rates; GFLOP/s is also shown directly.
 //
 // Runs: the process is pinned to 2 cores with 2 threads; one untimed call
-// plus a short warm-up, then 5 repetitions whose median the table uses.
+// plus a short warm-up, then 3 repetitions of >= 50 ms whose median the table uses.
 #pragma once
 
 #include <cstdint>
