@@ -17,6 +17,7 @@ using grasprt::bench::KernelBenchSpec;
 struct ConvShape {
   int64_t cin, cout, d, h, w;  // d = 0: conv2d
   int k, s, p;
+  bool big = false;  // also benchmark the bf16-weight path
 };
 
 Tensor random(const Shape& s, uint64_t seed, float scale) {
@@ -41,8 +42,8 @@ void register_conv(const ConvShape& c) {
   if (d3) params.push_back({"d", c.d});
   params.insert(params.end(), {{"h", c.h}, {"w", c.w}, {"k", c.k}, {"s", c.s}, {"p", c.p}});
   const std::string op = d3 ? "conv3d" : "conv2d";
-  auto make = [c, d3](bool vjp) {
-    return [c, d3, vjp]() -> std::function<void()> {
+  auto make = [c, d3](bool vjp, bool bf16) {
+    return [c, d3, vjp, bf16]() -> std::function<void()> {
       const Shape ws = d3 ? Shape{c.cout, c.cin, c.k, c.k, c.k} : Shape{c.cout, c.cin, c.k, c.k};
       const Shape xs = d3 ? Shape{1, c.cin, c.d, c.h, c.w} : Shape{1, c.cin, c.h, c.w};
       auto conv = std::make_shared<grasprt::kernels::Conv>(
@@ -64,16 +65,18 @@ void register_conv(const ConvShape& c) {
       };
     };
   };
-  grasprt::bench::register_kernel_bench({op, params, flops, bytes}, make(false));
-  grasprt::bench::register_kernel_bench({op + "_vjp", params, flops, bytes}, make(true));
+  grasprt::bench::register_kernel_bench({op, params, flops, bytes}, make(false, false));
+  grasprt::bench::register_kernel_bench({op + "_vjp", params, flops, bytes}, make(true, false));
+  if (c.big)
+    grasprt::bench::register_kernel_bench({op + "_bf16", params, flops, bytes}, make(false, true));
 }
 
 const bool registered = [] {
   const std::vector<ConvShape> shapes = {
       // SD U-Net (resnet 3x3 convs, down-sampling stride-2 convs, 1x1 shortcuts)
-      {320, 320, 0, 32, 32, 3, 1, 1},
-      {640, 640, 0, 16, 16, 3, 1, 1},
-      {1280, 1280, 0, 8, 8, 3, 1, 1},
+      {320, 320, 0, 32, 32, 3, 1, 1, true},
+      {640, 640, 0, 16, 16, 3, 1, 1, true},
+      {1280, 1280, 0, 8, 8, 3, 1, 1, true},
       {320, 320, 0, 32, 32, 3, 2, 1},
       {640, 640, 0, 16, 16, 3, 2, 1},
       {640, 320, 0, 32, 32, 1, 1, 0},
@@ -84,11 +87,11 @@ const bool registered = [] {
       {256, 256, 0, 8, 8, 3, 1, 1},
       // VAE decoder (256x256 image: latents 32x32)
       {512, 512, 0, 32, 32, 3, 1, 1},
-      {512, 512, 0, 64, 64, 3, 1, 1},
+      {512, 512, 0, 64, 64, 3, 1, 1, true},
       {256, 256, 0, 128, 128, 3, 1, 1},
       {4, 512, 0, 32, 32, 3, 1, 1},
       // 3-D U-Net (64^3 occupancy)
-      {32, 32, 64, 64, 64, 3, 1, 1},
+      {32, 32, 64, 64, 64, 3, 1, 1, true},
       {64, 64, 32, 32, 32, 3, 1, 1},
       {64, 64, 16, 16, 16, 3, 1, 1},
       {32, 64, 64, 64, 64, 3, 2, 1},

@@ -51,11 +51,15 @@ size_t vjp_scratch(const GemmUkernel& uk, const ConvGeometry& g) {
 
 }  // namespace
 
-Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams params,
-                          KernelPath path, bool with_vjp) {
+Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParams params,
+                          KernelPath path, bool with_vjp, WeightPrecision precision) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
-  GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight, kOp, "weight", ref));
+  GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight_in, kOp, "weight", ref));
+  Tensor weight = weight_in;
+  if (precision == WeightPrecision::kBf16) {
+    GRASPRT_ASSIGN_OR_RETURN(weight, bf16_rounded(weight_in));
+  }
   if (weight.rank() != 4 && weight.rank() != 5)
     return make_error(ErrorCode::kShapeMismatch,
                       std::string(kOp) + ": weight has shape " + weight.shape().to_string() +
@@ -89,6 +93,10 @@ Result<Conv> Conv::create(const Tensor& weight, const Tensor& bias, ConvParams p
     const int64_t k = cv.cin_ * cv.kd_ * cv.kh_ * cv.kw_;
     const MatrixView w = MatrixView::row_major(weight.data<float>(), cv.cout_, k);
     GRASPRT_ASSIGN_OR_RETURN(cv.w_, PackedOperand::pack(w, PackedOperand::Side::kLeft, p));
+    if (precision == WeightPrecision::kBf16 && p == KernelPath::kAvx512 && bf16_gemm_available()) {
+      GRASPRT_ASSIGN_OR_RETURN(cv.w16_, PackedBf16Operand::pack(w, PackedOperand::Side::kLeft));
+      cv.use_bf16_ = true;
+    }
     const int64_t min_k = std::min({cv.spatial_ == 3 ? cv.kd_ : cv.kh_, cv.kh_, cv.kw_});
     cv.vjp_by_conv_ = params.stride == 1 && params.padding <= min_k - 1;
     if (with_vjp && cv.vjp_by_conv_) {
@@ -190,7 +198,10 @@ size_t Conv::scratch_bytes(const Shape& input) const {
   size_t vjp = 0;
   if (with_vjp_)
     vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), flipped(g)) : vjp_scratch(w_.ukernel(), g);
-  return std::max(forward_scratch(w_.ukernel(), g), vjp);
+  const size_t fwd = use_bf16_
+                         ? gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads())
+                         : forward_scratch(w_.ukernel(), g);
+  return std::max(fwd, vjp);
 }
 
 Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
@@ -213,8 +224,25 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
                       has_bias ? bias_.data<float>() : nullptr, y.data<float>(), n, g);
     return Status::ok();
   }
-  const GemmUkernel& uk = w_.ukernel();
   AlignedBuffer own;
+  if (use_bf16_) {
+    const size_t need = gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads());
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * buf16, scratch_ptr(need, scratch, &own));
+    for (int64_t b = 0; b < n; ++b) {
+      const float* xb = x.data<float>() + b * g.cin * g.in_plane();
+      Im2colSource src{xb, &g};
+      StridedX sx{xb, 1, g.p()};  // X(p, k) = x[k, p] for pointwise convs
+      const Bf16OperandSource bsrc = g.pointwise()
+                                         ? Bf16OperandSource{nullptr, 0, pack_strided, &sx}
+                                         : Bf16OperandSource{nullptr, 0, pack_im2col, &src};
+      GemmOutput c{y.data<float>() + b * g.cout * g.p(), g.p()};
+      c.row_bias = has_bias ? bias_.data<float>() : nullptr;
+      gemm_drive_bf16(g.cout, g.p(), g.k(), Bf16OperandSource{w16_.data(), w16_.padded_outer()},
+                      bsrc, c, buf16);
+    }
+    return Status::ok();
+  }
+  const GemmUkernel& uk = w_.ukernel();
   GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, scratch_ptr(forward_scratch(uk, g), scratch, &own));
   for (int64_t b = 0; b < n; ++b) {
     const float* xb = x.data<float>() + b * g.cin * g.in_plane();

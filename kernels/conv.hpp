@@ -18,6 +18,9 @@
 // otherwise dcol = W^T dY in column blocks scattered back (col2im) with
 // threads owning input channels.
 //
+// Weights may be kept in bf16 (WeightPrecision, see gemm.hpp): forward
+// then uses vdpbf16ps where the CPU has it; the VJP stays f32 with the
+// bf16-rounded weights.
 // Errors: kShapeMismatch (channels, rank, output shape), kInvalidArgument
 // (stride/padding, output smaller than 1, scratch too small, VJP without
 // with_vjp), kUnsupported (dtype).
@@ -26,6 +29,7 @@
 #include "engine/tensor.hpp"
 #include "engine/workspace.hpp"
 #include "kernels/gemm.hpp"
+#include "kernels/gemm_bf16.hpp"
 #include "kernels/kernel_path.hpp"
 
 namespace grasprt::kernels {
@@ -39,7 +43,10 @@ class Conv {
  public:
   Conv() = default;
   static Result<Conv> create(const Tensor& weight, const Tensor& bias, ConvParams params,
-                             KernelPath path = KernelPath::kBest, bool with_vjp = true);
+                             KernelPath path = KernelPath::kBest, bool with_vjp = true,
+                             WeightPrecision precision = WeightPrecision::kF32);
+  // True when forward() runs the vdpbf16ps path.
+  bool uses_bf16() const { return use_bf16_; }
 
   int spatial_rank() const { return spatial_; }  // 2 or 3
   KernelPath path() const { return path_; }
@@ -57,7 +64,9 @@ class Conv {
   ConvParams params_;
   int64_t cout_ = 0, cin_ = 0, kd_ = 1, kh_ = 1, kw_ = 1;
   Tensor weight_, bias_;
-  PackedOperand w_;  // W [Cout, K] as the left operand
+  PackedOperand w_;        // W [Cout, K] as the left operand
+  PackedBf16Operand w16_;  // the same in bf16, when use_bf16_
+  bool use_bf16_ = false;
   // VJP operand. Stride 1 with padding <= k - 1 (every U-Net 3x3/1x1 conv):
   // the flipped, channel-transposed kernel W'[ci, co, k-1-a, ...] as the
   // left operand [Cin, Cout*taps], so dx = conv(dy, W', pad k-1-p) runs the

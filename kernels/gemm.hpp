@@ -31,6 +31,12 @@ namespace grasprt::kernels {
 
 inline constexpr int64_t kGemmKc = 256;  // K block; packed operands use the same
 
+// How an op stores its weights. kBf16: rounded to bf16 at create(); where the
+// CPU has avx512_bf16 (and the path is AVX-512) the forward also rounds the
+// activations to bf16 and multiplies with vdpbf16ps (f32 accumulation);
+// elsewhere the bf16-rounded weights run the f32 path.
+enum class WeightPrecision { kF32, kBf16 };
+
 template <typename T>
 struct BasicMatrixView {
   const T* data = nullptr;

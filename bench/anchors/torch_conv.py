@@ -29,4 +29,7 @@ def conv_vjp(p):
     return lambda: grad(x.shape, w, dy, stride=p["s"], padding=p["p"])
 
 
-ANCHORS = {"conv2d": conv, "conv3d": conv, "conv2d_vjp": conv_vjp, "conv3d_vjp": conv_vjp}
+# grasprt's bf16-weight convs are compared with PyTorch's f32 conv (torch
+# 1.13's CPU bf16 conv is not a faster anchor on this build).
+ANCHORS = {"conv2d": conv, "conv3d": conv, "conv2d_vjp": conv_vjp, "conv3d_vjp": conv_vjp,
+           "conv2d_bf16": conv, "conv3d_bf16": conv}

@@ -5,6 +5,7 @@
 // across the VJP's column blocks. Plus scratch and argument errors.
 #include <gtest/gtest.h>
 
+#include "engine/cpu_features.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
 
@@ -96,6 +97,54 @@ GRASPRT_OP_CASES(conv3d_cases) {
           {1, 4, 5, {5, 6, 4}, 3, 1, 0, false},   // VJP as conv with padding 2
       },
       8000);
+}
+
+// bf16 weights: the AVX-512 path rounds weights and activations to bf16 and
+// uses vdpbf16ps (where the CPU has avx512_bf16); the other paths run f32 on
+// bf16-rounded weights. Tolerance from the harness's bf16 rule for K terms.
+GRASPRT_OP_CASES(conv_bf16_cases) {
+  std::vector<OpCase> v = conv_cases(
+      {
+          {1, 3, 5, {7, 5}, 3, 1, 1, true},
+          {1, 29, 25, {5, 4}, 3, 2, 0, true},
+          {1, 57, 13, {6, 5}, 3, 1, 1, false},
+          {1, 256, 33, {3, 4}, 1, 1, 0, true},
+          {1, 32, 40, {20, 20}, 3, 1, 1, true},
+          {1, 10, 14, {4, 4, 4}, 3, 1, 1, true},
+      },
+      7500);
+  for (OpCase& c : v) {
+    const Tensor& w = c.inputs[1];
+    const int64_t k = w.numel() / w.dim(0);
+    c.label = "bf16_" + c.label;
+    c.tol = bf16_tolerance(k);
+    c.vjp = nullptr;
+    const kernels::ConvParams params{c.attrs["stride"].get<int>(), c.attrs["padding"].get<int>()};
+    c.forward = [params](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+      GRASPRT_ASSIGN_OR_RETURN(
+          auto conv, kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p,
+                                           false, kernels::WeightPrecision::kBf16));
+      return conv.forward(in[0], out[0]);
+    };
+  }
+  return v;
+}
+
+TEST(Conv, Bf16PathIsTakenWhereAvailableAndDiffersFromF32) {
+  const Tensor w = case_input({40, 32, 3, 3}, 1, 0.2f), x = case_input({1, 32, 12, 12}, 2);
+  auto f32 = kernels::Conv::create(w, Tensor(), {1, 1}).value();
+  auto b16 = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kBest, false,
+                                   kernels::WeightPrecision::kBf16)
+                 .value();
+  EXPECT_EQ(b16.uses_bf16(), cpu_features().avx512_bf16 && cpu_features().best == Isa::kAvx512);
+  EXPECT_FALSE(f32.uses_bf16());
+  Tensor y32 = Tensor::empty({1, 40, 12, 12}, DType::kF32).value(),
+         y16 = Tensor::empty({1, 40, 12, 12}, DType::kF32).value();
+  ASSERT_TRUE(f32.forward(x, y32).is_ok());
+  ASSERT_TRUE(b16.forward(x, y16).is_ok());
+  const double err = rel_l2_any(y16, y32);
+  EXPECT_GT(err, 1e-5);  // really rounded to bf16
+  EXPECT_LT(err, bf16_tolerance(32 * 9));
 }
 
 TEST(Conv, ScratchArenaCoversForwardAndVjp) {

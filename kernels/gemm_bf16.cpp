@@ -1,0 +1,191 @@
+#include "kernels/gemm_bf16.hpp"
+
+#include <algorithm>
+
+#include "engine/cpu_features.hpp"
+#include "engine/dtype.hpp"
+#include "engine/threads.hpp"
+
+namespace grasprt::kernels {
+namespace {
+
+constexpr int64_t kMc = 240, kNc = 1024;
+int64_t round_up(int64_t v, int64_t m) {
+  return (v + m - 1) / m * m;
+}
+size_t align64(size_t b) {
+  return (b + 63) / 64 * 64;
+}
+
+// f32 panels [p][kc][w] -> bf16 pair panels [p][ceil(kc/2)][w][2].
+void to_bf16_pairs(const float* src, int64_t panels, int64_t kc, int w, uint16_t* dst) {
+  const int64_t kp = (kc + 1) / 2;
+  for (int64_t p = 0; p < panels; ++p) {
+    const float* s = src + p * kc * w;
+    uint16_t* d = dst + p * kp * w * 2;
+    for (int64_t k = 0; k < kp * 2; ++k)
+      for (int i = 0; i < w; ++i)
+        d[(k / 2) * w * 2 + i * 2 + (k % 2)] = k < kc ? f32_to_bf16(s[k * w + i]) : uint16_t{0};
+  }
+}
+
+// Packs X rows [x0, x0 + xc) x depths [k0, k0 + kc) via the f32 PackFn.
+void pack_block(const Bf16OperandSource& s, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                float* tmp, uint16_t* dst) {
+  s.pack(s.ctx, x0, xc, k0, kc, w, tmp);
+  to_bf16_pairs(tmp, (xc + w - 1) / w, kc, w, dst);
+}
+
+const uint16_t* prepacked_block(const Bf16OperandSource& s, int64_t x0, int64_t k0, int64_t kc,
+                                int w) {
+  return s.prepacked + k0 * s.padded_outer + (x0 / w) * round_up(kc, 2) * w;
+}
+
+struct Buffers {
+  float* tmp;
+  uint16_t* a;
+  uint16_t* b;
+};
+
+void drive_range(int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
+                 const Bf16OperandSource& a, const Bf16OperandSource& b, const GemmOutput& c,
+                 const Buffers& buf) {
+  constexpr int MR = kBf16Mr, NR = kBf16Nr;
+  for (int64_t jc = n0; jc < n1; jc += kNc) {
+    const int64_t nc = std::min(kNc, n1 - jc);
+    for (int64_t pc = 0; pc < k; pc += kGemmKc) {
+      const int64_t kc = std::min(kGemmKc, k - pc);
+      const int64_t kp = (kc + 1) / 2;
+      const uint16_t* bblk = b.prepacked ? prepacked_block(b, jc, pc, kc, NR) : buf.b;
+      if (!b.prepacked) pack_block(b, jc, nc, pc, kc, NR, buf.tmp, buf.b);
+      for (int64_t ic = m0; ic < m1; ic += kMc) {
+        const int64_t mc = std::min(kMc, m1 - ic);
+        const uint16_t* ablk = a.prepacked ? prepacked_block(a, ic, pc, kc, MR) : buf.a;
+        if (!a.prepacked) pack_block(a, ic, mc, pc, kc, MR, buf.tmp, buf.a);
+        for (int64_t jr = 0; jr < nc; jr += NR) {
+          const int nr = static_cast<int>(std::min<int64_t>(NR, nc - jr));
+          for (int64_t ir = 0; ir < mc; ir += MR) {
+            const int mr = static_cast<int>(std::min<int64_t>(MR, mc - ir));
+            TileInit init;
+            init.accumulate = pc > 0 || c.accumulate;
+            if (!init.accumulate) {
+              init.row_bias = c.row_bias ? c.row_bias + ic + ir : nullptr;
+              init.col_bias = c.col_bias ? c.col_bias + jc + jr : nullptr;
+            }
+            bf16_gemm_12x32_avx512bf16(kp, ablk + (ir / MR) * kp * MR * 2,
+                                       bblk + (jr / NR) * kp * NR * 2,
+                                       c.data + (ic + ir) * c.ldc + jc + jr, c.ldc, mr, nr, init);
+          }
+        }
+      }
+    }
+  }
+}
+
+struct Sizes {
+  size_t tmp, a, b;
+  size_t per_thread() const { return tmp + a + b; }
+};
+Sizes sizes(int64_t m, int64_t n, int64_t k, bool a_packed, bool b_packed) {
+  const int64_t kc = std::min(kGemmKc, std::max<int64_t>(k, 1));
+  const int64_t mc = std::min(kMc, round_up(std::max<int64_t>(m, 1), kBf16Mr));
+  const int64_t nc = std::min(kNc, round_up(std::max<int64_t>(n, 1), kBf16Nr));
+  const int64_t kc2 = round_up(kc, 2);
+  Sizes s{0, 0, 0};
+  s.tmp = align64(sizeof(float) *
+                  static_cast<size_t>(std::max(a_packed ? 0 : mc, b_packed ? 0 : nc) * kc));
+  if (!a_packed) s.a = align64(sizeof(uint16_t) * static_cast<size_t>(mc * kc2));
+  if (!b_packed) s.b = align64(sizeof(uint16_t) * static_cast<size_t>(nc * kc2));
+  return s;
+}
+
+}  // namespace
+
+bool bf16_gemm_available() {
+  static const bool ok = cpu_features().avx512_bf16 && cpu_features().best == Isa::kAvx512;
+  return ok;
+}
+
+Result<Tensor> bf16_rounded(const Tensor& t) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor r, t.clone());
+  if (r.dtype() == DType::kF64) {
+    double* d = r.data<double>();
+    for (int64_t i = 0; i < r.numel(); ++i)
+      d[i] = bf16_to_f32(f32_to_bf16(static_cast<float>(d[i])));
+  } else if (r.dtype() == DType::kF32) {
+    float* d = r.data<float>();
+    for (int64_t i = 0; i < r.numel(); ++i) d[i] = bf16_to_f32(f32_to_bf16(d[i]));
+  } else {
+    return make_error(ErrorCode::kUnsupported, "bf16_rounded: expected an f32 or f64 tensor");
+  }
+  return r;
+}
+
+Result<PackedBf16Operand> PackedBf16Operand::pack(const MatrixView& m, PackedOperand::Side side) {
+  PackedBf16Operand p;
+  const bool left = side == PackedOperand::Side::kLeft;
+  const int w = left ? kBf16Mr : kBf16Nr;
+  p.outer_ = left ? m.rows : m.cols;
+  p.depth_ = left ? m.cols : m.rows;
+  p.padded_outer_ = round_up(p.outer_, w);
+  const int64_t kpad = round_up(p.depth_, 2);
+  GRASPRT_ASSIGN_OR_RETURN(
+      p.buf_, AlignedBuffer::allocate(std::max<size_t>(
+                  64, sizeof(uint16_t) * static_cast<size_t>(p.padded_outer_ * kpad))));
+  GRASPRT_ASSIGN_OR_RETURN(
+      AlignedBuffer tmp, AlignedBuffer::allocate(std::max<size_t>(
+                             64, sizeof(float) * static_cast<size_t>(p.padded_outer_ * kGemmKc))));
+  StridedX sx = left ? StridedX{m.data, m.row_stride, m.col_stride}
+                     : StridedX{m.data, m.col_stride, m.row_stride};
+  const Bf16OperandSource src{nullptr, 0, pack_strided, &sx};
+  uint16_t* dst = reinterpret_cast<uint16_t*>(p.buf_.data());
+  for (int64_t k0 = 0; k0 < p.depth_; k0 += kGemmKc) {
+    const int64_t kcb = std::min(kGemmKc, p.depth_ - k0);
+    pack_block(src, 0, p.outer_, k0, kcb, w, reinterpret_cast<float*>(tmp.data()),
+               dst + k0 * p.padded_outer_);
+  }
+  return p;
+}
+
+size_t gemm_bf16_scratch_bytes(int64_t m, int64_t n, int64_t k, bool a_packed, bool b_packed,
+                               int threads) {
+  return sizes(m, n, k, a_packed, b_packed).per_thread() *
+         static_cast<size_t>(std::max(threads, 1));
+}
+
+void gemm_drive_bf16(int64_t m, int64_t n, int64_t k, const Bf16OperandSource& a,
+                     const Bf16OperandSource& b, const GemmOutput& c, std::byte* scratch) {
+  if (k == 0) {
+    for (int64_t i = 0; i < m; ++i)
+      for (int64_t j = 0; j < n; ++j)
+        if (!c.accumulate)
+          c.data[i * c.ldc + j] =
+              (c.row_bias ? c.row_bias[i] : 0.0f) + (c.col_bias ? c.col_bias[j] : 0.0f);
+    return;
+  }
+  const Sizes sz = sizes(m, n, k, a.prepacked != nullptr, b.prepacked != nullptr);
+  const int64_t tiles_m = (m + kBf16Mr - 1) / kBf16Mr, tiles_n = (n + kBf16Nr - 1) / kBf16Nr;
+  int threads = num_threads();
+  if (m * n * k < (int64_t{1} << 18)) threads = 1;
+  const bool split_n = tiles_n >= tiles_m || tiles_n >= 4 * threads;
+  const int64_t tiles = split_n ? tiles_n : tiles_m;
+  if (tiles < threads) threads = static_cast<int>(std::max<int64_t>(tiles, 1));
+  auto work = [&](int64_t t0, int64_t t1) {
+    for (int64_t t = t0; t < t1; ++t) {
+      std::byte* mine = scratch + static_cast<size_t>(t) * sz.per_thread();
+      const Buffers buf{reinterpret_cast<float*>(mine), reinterpret_cast<uint16_t*>(mine + sz.tmp),
+                        reinterpret_cast<uint16_t*>(mine + sz.tmp + sz.a)};
+      const Range r = static_chunk(tiles, static_cast<int>(t), threads);
+      if (split_n)
+        drive_range(0, m, r.begin * kBf16Nr, std::min(n, r.end * kBf16Nr), k, a, b, c, buf);
+      else
+        drive_range(r.begin * kBf16Mr, std::min(m, r.end * kBf16Mr), 0, n, k, a, b, c, buf);
+    }
+  };
+  if (threads <= 1)
+    work(0, 1);
+  else
+    parallel_for(threads, work);
+}
+
+}  // namespace grasprt::kernels
