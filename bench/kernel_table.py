@@ -15,7 +15,11 @@ per-call "flops" and "bytes" counters and the median time; "% peak" is of the
 measured 2-core FMA peak (compute ops) or stream triad bandwidth (ops with
 flops = 0). Ratio = torch time / grasprt time (> 1: grasprt is faster).
 
-PyTorch is set up at its best: torch.set_num_threads(2); the caller runs this
+--threads 1 --cpu-time compares single-core main-thread CPU times (both
+sides), which other processes on a shared machine disturb far less than wall
+time; % peak then uses the 1-core ceiling.
+
+PyTorch is set up at its best: torch.set_num_threads(2) (or --threads); the caller runs this
 process with OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE unset and MALLOC_TOP_PAD_
 large, pinned to the same 2 cores; the configuration is printed with the
 table.
@@ -39,7 +43,7 @@ def parse_name(run_name):
     return parts[0], params
 
 
-def load_results(paths):
+def load_results(paths, cpu_time):
     rows = []
     for path in paths:
         try:
@@ -53,7 +57,7 @@ def load_results(paths):
             op, params = parse_name(b["run_name"])
             unit = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b.get("time_unit", "ns")]
             rows.append({"op": op, "params": params, "name": b["run_name"].split("/min_time")[0],
-                         "seconds": b["real_time"] * unit, "flops": b.get("flops", 0.0),
+                         "seconds": b["cpu_time" if cpu_time else "real_time"] * unit, "flops": b.get("flops", 0.0),
                          "bytes": b.get("bytes", 0.0)})
     return rows
 
@@ -72,18 +76,18 @@ def load_anchors():
     return anchors
 
 
-def time_median(run, min_time=0.05, reps=3, warmup=0.02):
+def time_median(run, clock, min_time=0.05, reps=3, warmup=0.02):
     run()
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < warmup:
+    t0 = clock()
+    while clock() - t0 < warmup:
         run()
     samples = []
     for _ in range(reps):
-        n, t0 = 0, time.perf_counter()
+        n, t0 = 0, clock()
         while True:
             run()
             n += 1
-            dt = time.perf_counter() - t0
+            dt = clock() - t0
             if dt >= min_time:
                 break
         samples.append(dt / n)
@@ -114,25 +118,32 @@ def main():
     ap.add_argument("--machine", required=True)
     ap.add_argument("--json")
     ap.add_argument("--no-torch", action="store_true")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--cpu-time", action="store_true",
+                    help="compare main-thread CPU time (use with --threads 1 on a shared machine)")
     args = ap.parse_args()
 
     with open(args.machine) as f:
         machine = json.load(f)
-    rows = load_results(args.results)
+    rows = load_results(args.results, args.cpu_time)
+    clock = time.thread_time if args.cpu_time else time.perf_counter
     config = None
     if not args.no_torch:
         import torch
-        torch.set_num_threads(2)
+        torch.set_num_threads(args.threads)
         torch.manual_seed(0)
         config = torch_config(torch)
         anchors = load_anchors()
         with torch.no_grad():
             for r in rows:
                 make = anchors.get(r["op"])
-                r["torch_seconds"] = time_median(make(r["params"])) if make else None
+                r["torch_seconds"] = time_median(make(r["params"]), clock) if make else None
 
-    peak, stream = machine["fma_gflops_2core"], machine["stream_gbs_2core"]
-    print(f"machine: f32 FMA peak {peak:.1f} GFLOP/s, stream triad {stream:.1f} GB/s (2 cores, {machine['isa']})")
+    cores = "1core" if args.threads == 1 else "2core"
+    peak, stream = machine[f"fma_gflops_{cores}"], machine[f"stream_gbs_{cores}"]
+    print(f"machine: f32 FMA peak {peak:.1f} GFLOP/s, stream triad {stream:.1f} GB/s "
+          f"({cores[0]} core(s), {machine['isa']}); {args.threads} thread(s), "
+          f"{'main-thread CPU' if args.cpu_time else 'wall'} time")
     if config:
         print("pytorch anchor: " + ", ".join(f"{k}={v}" for k, v in config.items()))
     hdr = f"{'benchmark':<58} {'grasprt ms':>10} {'rate':>14} {'% peak':>7} {'torch ms':>9} {'ratio':>6}"
@@ -155,7 +166,9 @@ def main():
         print(f"{r['name']:<58} {s * 1e3:10.3f} {rate_s:>14} {r['percent_peak']:6.1f}% {t_s} {ratio_s}")
     if args.json:
         with open(args.json + ".tmp", "w") as f:
-            json.dump({"machine": machine, "pytorch": config, "rows": rows}, f, indent=1)
+            json.dump({"machine": machine, "pytorch": config, "threads": args.threads,
+                       "cpu_time": args.cpu_time, "peak_gflops": peak, "stream_gbs": stream,
+                       "rows": rows}, f, indent=1)
         os.replace(args.json + ".tmp", args.json)
     return 0
 

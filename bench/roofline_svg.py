@@ -16,8 +16,9 @@ import sys
 
 def main():
     table = json.load(open(sys.argv[1]))
-    peak = table["machine"]["fma_gflops_2core"]
-    bw = table["machine"]["stream_gbs_2core"]
+    peak = table.get("peak_gflops", table["machine"]["fma_gflops_2core"])
+    bw = table.get("stream_gbs", table["machine"]["stream_gbs_2core"])
+    cores = 1 if table.get("threads", 2) == 1 else 2
     rows = [r for r in table["rows"] if r.get("flops", 0) > 0 and r.get("bytes", 0) > 0]
     W, H, L, R, T, B = 760, 480, 70, 20, 30, 50
     x0, x1, y0, y1 = -1.0, 3.0, 0.0, math.log10(peak * 2)
@@ -48,7 +49,7 @@ def main():
         ai = 10 ** (x0 + (x1 - x0) * i / steps)
         pts.append(f"{px(ai):.1f},{py(min(peak, ai * bw)):.1f}")
     out.append(f'<polyline points="{" ".join(pts)}" fill="none" stroke="black" stroke-width="2"/>')
-    out.append(f'<text x="{W - R - 5}" y="{py(peak) - 5:.1f}" text-anchor="end">FMA peak {peak:.0f} GFLOP/s, stream {bw:.0f} GB/s (2 cores)</text>')
+    out.append(f'<text x="{W - R - 5}" y="{py(peak) - 5:.1f}" text-anchor="end">FMA peak {peak:.0f} GFLOP/s, stream {bw:.0f} GB/s ({cores} core{"s" if cores > 1 else ""})</text>')
     colors = {"conv2d": "#1f77b4", "conv3d": "#2ca02c", "linear": "#d62728", "bmm": "#9467bd"}
     for r in rows:
         base = r["op"].replace("_vjp", "")

@@ -37,12 +37,15 @@ void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t k
         for (int i = n; i < w; ++i) d[k * w + i] = 0.0f;
       }
     } else if (s->k_stride == 1) {
-      for (int i = 0; i < n; ++i) {
-        const float* row = src + i * s->x_stride;
-        for (int64_t k = 0; k < kc; ++k) d[k * w + i] = row[k];
+      // k outer: w sequential read streams, one contiguous w-float write per k
+      // (w <= 64: panel widths are MR or NR).
+      const float* rows[64];
+      for (int i = 0; i < n; ++i) rows[i] = src + i * s->x_stride;
+      for (int64_t k = 0; k < kc; ++k) {
+        float* dk = d + k * w;
+        for (int i = 0; i < n; ++i) dk[i] = rows[i][k];
+        for (int i = n; i < w; ++i) dk[i] = 0.0f;
       }
-      for (int i = n; i < w; ++i)
-        for (int64_t k = 0; k < kc; ++k) d[k * w + i] = 0.0f;
     } else {
       for (int64_t k = 0; k < kc; ++k)
         for (int i = 0; i < w; ++i)

@@ -3,6 +3,9 @@
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
+#include <cstdlib>
+
+#include "engine/threads.hpp"
 
 #include "bench/common/machine.hpp"
 
@@ -36,6 +39,9 @@ void register_kernel_bench(const KernelBenchSpec& spec, KernelSetup setup) {
 
 int kernel_bench_main(int argc, char** argv) {
   pin_benchmark_process();
+  // GRASPRT_BENCH_THREADS=1: single-core runs whose CPU time (the main
+  // thread's) is robust against other processes sharing the cores.
+  if (const char* t = std::getenv("GRASPRT_BENCH_THREADS")) grasprt::set_num_threads(std::atoi(t));
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

@@ -8,7 +8,8 @@
 // FLOPs and bytes of ONE call as the counters "flops" and "bytes" so the
 // table can turn the median time into rates; GFLOP/s is also shown directly.
 //
-// Runs: the process is pinned to 2 cores with 2 threads; one untimed call
+// Runs: the process is pinned to 2 cores with 2 threads (GRASPRT_BENCH_THREADS
+// overrides the thread count, e.g. 1 for CPU-time runs); one untimed call
 // plus a short warm-up, then 3 repetitions of >= 50 ms whose median the table uses.
 #pragma once
 
