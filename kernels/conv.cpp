@@ -98,7 +98,11 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
       cv.use_bf16_ = true;
     }
     const int64_t min_k = std::min({cv.spatial_ == 3 ? cv.kd_ : cv.kh_, cv.kh_, cv.kw_});
-    cv.vjp_by_conv_ = params.stride == 1 && params.padding <= min_k - 1;
+    // As a conv the VJP has M = Cin rows: with very few input channels (the
+    // VAE's 4-channel conv_in) the MR tile is mostly padding and the im2col
+    // of dy (Cout*taps deep) dominates, so those use W^T dy + col2im.
+    cv.vjp_by_conv_ =
+        params.stride == 1 && params.padding <= min_k - 1 && (cv.cin_ >= 16 || k == cv.cin_);
     if (with_vjp && cv.vjp_by_conv_) {
       const int64_t taps = cv.kd_ * cv.kh_ * cv.kw_;
       GRASPRT_ASSIGN_OR_RETURN(

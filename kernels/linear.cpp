@@ -1,6 +1,10 @@
 #include "kernels/linear.hpp"
 
+#include <algorithm>
 #include <string>
+
+#include "engine/threads.hpp"
+#include "kernels/gemm_driver.hpp"
 
 #include "kernels/tensor_args.hpp"
 
@@ -43,11 +47,15 @@ Status ref_vjp(const Tensor& dy, const Tensor& w, Tensor& dx, int64_t rows) {
 
 }  // namespace
 
-Result<Linear> Linear::create(const Tensor& weight, const Tensor& bias, KernelPath path,
-                              bool with_vjp) {
+Result<Linear> Linear::create(const Tensor& weight_in, const Tensor& bias, KernelPath path,
+                              bool with_vjp, WeightPrecision precision) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
-  GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight, kOp, "weight", ref));
+  GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight_in, kOp, "weight", ref));
+  Tensor weight = weight_in;
+  if (precision == WeightPrecision::kBf16) {
+    GRASPRT_ASSIGN_OR_RETURN(weight, bf16_rounded(weight_in));
+  }
   if (weight.rank() != 2)
     return make_error(ErrorCode::kShapeMismatch, std::string(kOp) + ": weight has shape " +
                                                      weight.shape().to_string() +
@@ -71,13 +79,19 @@ Result<Linear> Linear::create(const Tensor& weight, const Tensor& bias, KernelPa
     if (with_vjp) {
       GRASPRT_ASSIGN_OR_RETURN(l.w_, PackedOperand::pack(w, PackedOperand::Side::kRight, p));
     }
+    if (precision == WeightPrecision::kBf16 && p == KernelPath::kAvx512 && bf16_gemm_available()) {
+      GRASPRT_ASSIGN_OR_RETURN(
+          l.wt16_, PackedBf16Operand::pack(w.transposed(), PackedOperand::Side::kRight));
+      l.use_bf16_ = true;
+    }
   }
   return l;
 }
 
 size_t Linear::scratch_bytes(int64_t rows) const {
   if (path_ == KernelPath::kReference) return 0;
-  const size_t f = gemm_scratch_bytes(rows, out_, in_, false, true, path_);
+  const size_t f = use_bf16_ ? gemm_bf16_scratch_bytes(rows, out_, in_, false, true, num_threads())
+                             : gemm_scratch_bytes(rows, out_, in_, false, true, path_);
   const size_t b = gemm_scratch_bytes(rows, in_, out_, false, true, path_);
   return f > b ? f : b;
 }
@@ -96,6 +110,24 @@ Status Linear::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const 
   }
   GemmOutput c{y.data<float>(), out_};
   c.col_bias = bias_.defined() && bias_.numel() > 0 ? bias_.data<float>() : nullptr;
+  if (use_bf16_) {
+    const size_t need = gemm_bf16_scratch_bytes(rows, out_, in_, false, true, num_threads());
+    AlignedBuffer own;
+    std::byte* buf = nullptr;
+    if (scratch) {
+      buf = scratch->take(std::max<size_t>(need, 1));
+      if (buf == nullptr)
+        return make_error(ErrorCode::kInvalidArgument, "linear: scratch arena too small: need " +
+                                                           std::to_string(need) + " more bytes");
+    } else {
+      GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
+      buf = own.data();
+    }
+    StridedX sx{x.data<float>(), in_, 1};  // X(row, k) = x[row, k]
+    gemm_drive_bf16(rows, out_, in_, Bf16OperandSource{nullptr, 0, pack_strided, &sx},
+                    Bf16OperandSource{wt16_.data(), wt16_.padded_outer()}, c, buf);
+    return Status::ok();
+  }
   return gemm(MatrixView::row_major(x.data<float>(), rows, in_), wt_, c, scratch);
 }
 

@@ -10,6 +10,9 @@
 // weight and bias views are kept for the reference path, so borrowed
 // weights must outlive the Linear. forward()/vjp_input() do not allocate
 // when given a ScratchArena of scratch_bytes(rows).
+// WeightPrecision::kBf16 rounds W to bf16 at create(); the forward then
+// runs vdpbf16ps (x rounded to bf16 too) where the CPU has avx512_bf16, and
+// the VJP runs f32 with the rounded W.
 // Errors: kShapeMismatch (x's last dim != in, y's shape), kUnsupported
 // (dtype), kInvalidArgument (vjp_input without with_vjp, scratch too small).
 #pragma once
@@ -17,6 +20,7 @@
 #include "engine/tensor.hpp"
 #include "engine/workspace.hpp"
 #include "kernels/gemm.hpp"
+#include "kernels/gemm_bf16.hpp"
 #include "kernels/kernel_path.hpp"
 
 namespace grasprt::kernels {
@@ -25,7 +29,10 @@ class Linear {
  public:
   Linear() = default;
   static Result<Linear> create(const Tensor& weight, const Tensor& bias,
-                               KernelPath path = KernelPath::kBest, bool with_vjp = true);
+                               KernelPath path = KernelPath::kBest, bool with_vjp = true,
+                               WeightPrecision precision = WeightPrecision::kF32);
+  // True when forward() runs the vdpbf16ps path.
+  bool uses_bf16() const { return use_bf16_; }
 
   int64_t in_features() const { return in_; }
   int64_t out_features() const { return out_; }
@@ -40,8 +47,10 @@ class Linear {
   KernelPath path_ = KernelPath::kReference;
   int64_t in_ = 0, out_ = 0;
   Tensor weight_, bias_;
-  PackedOperand wt_;  // W^T as the right operand: K = in, N = out
-  PackedOperand w_;   // W as the right operand: K = out, N = in
+  PackedOperand wt_;        // W^T as the right operand: K = in, N = out
+  PackedOperand w_;         // W as the right operand: K = out, N = in
+  PackedBf16Operand wt16_;  // W^T in bf16, when use_bf16_
+  bool use_bf16_ = false;
   bool with_vjp_ = false;
 };
 

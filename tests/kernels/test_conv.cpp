@@ -80,7 +80,8 @@ GRASPRT_OP_CASES(conv2d_cases) {
           {1, 57, 6, {4, 5}, 3, 1, 1, false},    // K = 513 (2 blocks + 1)
           {1, 32, 40, {20, 20}, 3, 1, 1, true},  // P = 400: column tiles + thread split
           {1, 64, 24, {18, 18}, 3, 2, 1, true},  // K = 576, P = 81
-          {1, 5, 7, {6, 6}, 3, 1, 0, true},      // VJP as conv with padding 2
+          {1, 5, 7, {6, 6}, 3, 1, 0, true},      // few input channels: col2im VJP
+          {1, 20, 7, {6, 6}, 3, 1, 0, true},     // VJP as conv with padding 2
       },
       7000);
 }
@@ -94,7 +95,9 @@ GRASPRT_OP_CASES(conv3d_cases) {
           {1, 6, 5, {5, 5, 4}, 1, 2, 0, false},
           {1, 10, 14, {4, 4, 4}, 3, 1, 1, true},  // K = 270
           {1, 1, 3, {1, 1, 1}, 3, 1, 1, true},    // 1x1x1 volume
-          {1, 4, 5, {5, 6, 4}, 3, 1, 0, false},   // VJP as conv with padding 2
+          {1, 4, 5, {5, 6, 4}, 3, 1, 0, false},   // col2im VJP, no padding
+          {1, 16, 5, {4, 5, 4}, 3, 1, 1, true},   // VJP as conv
+          {1, 17, 6, {5, 4, 3}, 3, 1, 0, true},   // VJP as conv with padding 2
       },
       8000);
 }

@@ -57,6 +57,36 @@ GRASPRT_OP_CASES(linear_cases) {
   return v;
 }
 
+// bf16 weights (vdpbf16ps on AVX-512 with avx512_bf16; f32 on rounded
+// weights elsewhere), tolerance from the harness's bf16 rule.
+GRASPRT_OP_CASES(linear_bf16_cases) {
+  const std::vector<LinearSize> sizes = {
+      {5, 7, 3, true}, {13, 257, 33, true}, {25, 512, 65, false}, {300, 600, 70, true}};
+  std::vector<OpCase> v;
+  uint64_t seed = 5500;
+  for (const LinearSize& s : sizes) {
+    OpCase c;
+    c.op = "linear";
+    c.label = "bf16_r" + std::to_string(s.rows) + "_in" + std::to_string(s.in) + "_out" +
+              std::to_string(s.out) + (s.bias ? "" : "_nobias");
+    c.inputs = {case_input({s.rows, s.in}, ++seed), case_input({s.out, s.in}, ++seed, 0.1f)};
+    if (s.bias) c.inputs.push_back(case_input({s.out}, ++seed));
+    c.differentiable = std::vector<bool>(c.inputs.size(), false);
+    c.differentiable[0] = true;
+    c.output_shapes = {Shape{s.rows, s.out}};
+    c.seed = seed;
+    c.tol = bf16_tolerance(s.in);
+    c.forward = [](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+      GRASPRT_ASSIGN_OR_RETURN(
+          auto lin, kernels::Linear::create(in[1], in.size() > 2 ? in[2] : Tensor(), p, false,
+                                            kernels::WeightPrecision::kBf16));
+      return lin.forward(in[0], out[0]);
+    };
+    v.push_back(std::move(c));
+  }
+  return v;
+}
+
 struct BmmSize {
   int64_t batch, m, n, k;
   bool ta, tb;
