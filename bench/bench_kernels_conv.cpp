@@ -48,7 +48,9 @@ void register_conv(const ConvShape& c) {
       const Shape xs = d3 ? Shape{1, c.cin, c.d, c.h, c.w} : Shape{1, c.cin, c.h, c.w};
       auto conv = std::make_shared<grasprt::kernels::Conv>(
           grasprt::kernels::Conv::create(random(ws, 1, 0.05f), random({c.cout}, 2, 1.0f),
-                                         {c.s, c.p}, grasprt::kernels::KernelPath::kBest, vjp)
+                                         {c.s, c.p}, grasprt::kernels::KernelPath::kBest, vjp,
+                                         bf16 ? grasprt::kernels::WeightPrecision::kBf16
+                                              : grasprt::kernels::WeightPrecision::kF32)
               .value());
       auto x = std::make_shared<Tensor>(random(xs, 3, 1.0f));
       auto y = std::make_shared<Tensor>(random(conv->output_shape(xs).value(), 4, 1.0f));

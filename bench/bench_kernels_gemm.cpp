@@ -22,14 +22,18 @@ Tensor random(const Shape& s, uint64_t seed, float scale) {
 }
 
 // linear: y[m, n] = x[m, k] W[n, k]^T + b.
-void register_linear(int64_t m, int64_t k, int64_t n) {
+void register_linear(int64_t m, int64_t k, int64_t n, bool bf16_too = false) {
   const double flops = 2.0 * static_cast<double>(m * n * k);
   const double bytes = 4.0 * static_cast<double>(m * k + n * k + m * n);
   const std::vector<std::pair<std::string, int64_t>> params = {{"m", m}, {"k", k}, {"n", n}};
-  auto make = [m, k, n](bool vjp) {
-    return [m, k, n, vjp]() -> std::function<void()> {
+  auto make = [m, k, n](bool vjp, bool bf16) {
+    return [m, k, n, vjp, bf16]() -> std::function<void()> {
       auto lin = std::make_shared<grasprt::kernels::Linear>(
-          grasprt::kernels::Linear::create(random({n, k}, 1, 0.05f), random({n}, 2, 1.0f)).value());
+          grasprt::kernels::Linear::create(random({n, k}, 1, 0.05f), random({n}, 2, 1.0f),
+                                           grasprt::kernels::KernelPath::kBest, true,
+                                           bf16 ? grasprt::kernels::WeightPrecision::kBf16
+                                                : grasprt::kernels::WeightPrecision::kF32)
+              .value());
       auto x = std::make_shared<Tensor>(random({m, k}, 3, 1.0f));
       auto y = std::make_shared<Tensor>(random({m, n}, 4, 1.0f));
       auto arena = std::make_shared<grasprt::ScratchArena>(lin->scratch_bytes(m));
@@ -44,8 +48,10 @@ void register_linear(int64_t m, int64_t k, int64_t n) {
       };
     };
   };
-  grasprt::bench::register_kernel_bench({"linear", params, flops, bytes}, make(false));
-  grasprt::bench::register_kernel_bench({"linear_vjp", params, flops, bytes}, make(true));
+  grasprt::bench::register_kernel_bench({"linear", params, flops, bytes}, make(false, false));
+  grasprt::bench::register_kernel_bench({"linear_vjp", params, flops, bytes}, make(true, false));
+  if (bf16_too)
+    grasprt::bench::register_kernel_bench({"linear_bf16", params, flops, bytes}, make(false, true));
 }
 
 // batched matmul c[b] = a[b] b[b] (attention scores: a = q, b = k^T).
@@ -70,13 +76,13 @@ void register_bmm(int64_t batch, int64_t m, int64_t k, int64_t n) {
 }
 
 const bool registered = [] {
-  register_linear(1024, 1024, 1024);
+  register_linear(1024, 1024, 1024, true);
   // SD U-Net attention projections (q/k/v/out) at 32x32, 16x16, 8x8 tokens
   register_linear(1024, 320, 320);
   register_linear(256, 640, 640);
   register_linear(64, 1280, 1280);
   // feed-forward (GEGLU in, out) and cross-attention K/V from 77 text tokens
-  register_linear(1024, 320, 2560);
+  register_linear(1024, 320, 2560, true);
   register_linear(1024, 1280, 320);
   register_linear(77, 768, 320);
   // small config

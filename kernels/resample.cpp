@@ -122,6 +122,17 @@ void pool_fast(const float* x, float* y, const Vol& vx, const Vol& vy, int64_t f
                   yr[ow] = ((r0[2 * ow] + r0[2 * ow + 1]) + (r1[2 * ow] + r1[2 * ow + 1])) * inv;
                 continue;
               }
+              if (f == 2) {  // 2x2x2: four input rows per output row
+                const float* r0 = x + p * vx.size() + ((2 * od) * vx.h + 2 * oh) * vx.w;
+                const float* r1 = r0 + vx.w;
+                const float* r2 = r0 + vx.h * vx.w;
+                const float* r3 = r2 + vx.w;
+                for (int64_t ow = 0; ow < vy.w; ++ow)
+                  yr[ow] = (((r0[2 * ow] + r0[2 * ow + 1]) + (r1[2 * ow] + r1[2 * ow + 1])) +
+                            ((r2[2 * ow] + r2[2 * ow + 1]) + (r3[2 * ow] + r3[2 * ow + 1]))) *
+                           inv;
+                continue;
+              }
               for (int64_t ow = 0; ow < vy.w; ++ow) yr[ow] = 0.0f;
               for (int64_t a = 0; a < fd; ++a)
                 for (int64_t b = 0; b < f; ++b) {

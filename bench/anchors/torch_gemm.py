@@ -27,4 +27,5 @@ def bmm(p):
     return lambda: torch.bmm(a, b)
 
 
-ANCHORS = {"linear": linear, "linear_vjp": linear_vjp, "bmm": bmm}
+# bf16-weight linears are compared with PyTorch's f32 linear (OpenBLAS).
+ANCHORS = {"linear": linear, "linear_vjp": linear_vjp, "linear_bf16": linear, "bmm": bmm}
