@@ -276,7 +276,7 @@ CaseReport check_op_case(const OpCase& c, const TorchResult* torch) {
     if (!is_diff(c, j)) continue;
     const int64_t n = in64[j].numel();
     const double gnorm = std::sqrt(dot(g64.t[j], g64.t[j]));
-    for (int dir = 0; dir < 2; ++dir) {
+    for (int dir = 0; dir < (c.finite_diff ? 2 : 0); ++dir) {
       Tensor v = case_input(in[j].shape(), c.seed * 104729 + 17 * j + dir).to(DType::kF64).value();
       const double h = 1e-6;
       Tensors plus = in64, minus = in64;

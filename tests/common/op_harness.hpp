@@ -85,6 +85,9 @@ struct OpCase {
   VjpFn vjp;                  // optional
   double tol = kF32Tol;       // forward: fast/ref/torch
   double grad_tol = kF32Tol;  // f32 VJPs vs torch.autograd
+  // false: skip the f64 finite-difference check (big cases whose op is
+  // FD-checked by its small cases; fast/ref/torch checks still run).
+  bool finite_diff = true;
   bool check_nonfinite = true;
   bool torch_nonfinite = true;  // false: only fast vs reference agree on NaN/Inf
   uint64_t seed = 1;            // for cotangents and FD directions

@@ -1,0 +1,381 @@
+#include "kernels/attention.hpp"
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "engine/aligned_buffer.hpp"
+#include "engine/threads.hpp"
+#include "kernels/op_checks.hpp"
+#include "kernels/x86/attention_x86.hpp"
+
+namespace grasprt::kernels {
+namespace {
+
+struct Dims {
+  int64_t b, h, lq, lk, dk, dv;
+  double scale;
+  bool causal;
+};
+
+Result<Dims> dims_of(const Tensor& q, const Tensor& k, const Tensor& v, const AttentionParams& p) {
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "q", q));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "k", k));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "v", v));
+  if (q.rank() != 3 || k.rank() != 3 || v.rank() != 3)
+    return make_error(ErrorCode::kShapeMismatch,
+                      "attention: q, k, v must be (B, L, H*d), got " + q.shape().to_string() +
+                          ", " + k.shape().to_string() + ", " + v.shape().to_string());
+  if (k.dtype() != q.dtype() || v.dtype() != q.dtype())
+    return make_error(ErrorCode::kInvalidArgument, "attention: q, k, v must share one dtype");
+  if (p.heads <= 0) return make_error(ErrorCode::kInvalidArgument, "attention: heads must be > 0");
+  if (k.dim(0) != q.dim(0) || v.dim(0) != q.dim(0) || v.dim(1) != k.dim(1))
+    return make_error(ErrorCode::kShapeMismatch,
+                      "attention: batch or key length disagree: q " + q.shape().to_string() +
+                          ", k " + k.shape().to_string() + ", v " + v.shape().to_string());
+  if (q.dim(2) != k.dim(2))
+    return make_error(ErrorCode::kShapeMismatch,
+                      "attention: q and k channels differ: " + q.shape().to_string() + " vs " +
+                          k.shape().to_string());
+  if (q.dim(2) % p.heads != 0 || v.dim(2) % p.heads != 0)
+    return make_error(ErrorCode::kShapeMismatch,
+                      "attention: channels of q (" + std::to_string(q.dim(2)) + ") and v (" +
+                          std::to_string(v.dim(2)) + ") must be multiples of heads (" +
+                          std::to_string(p.heads) + ")");
+  if (q.dim(1) == 0 || k.dim(1) == 0 || q.dim(2) == 0 || v.dim(2) == 0)
+    return make_error(ErrorCode::kShapeMismatch, "attention: empty sequence or channel axis");
+  Dims d{q.dim(0),           p.heads, q.dim(1), k.dim(1), q.dim(2) / p.heads,
+         v.dim(2) / p.heads, p.scale, p.causal};
+  if (d.scale == 0) d.scale = 1.0 / std::sqrt(static_cast<double>(d.dk));
+  return d;
+}
+
+// ---- reference: one probability row at a time, f64 accumulation ----
+template <typename T>
+void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* lse, T* probs) {
+  std::vector<double> s(static_cast<size_t>(d.lk));
+  if (probs) std::memset(probs, 0, sizeof(T) * static_cast<size_t>(d.b * d.lq * d.lk));
+  for (int64_t b = 0; b < d.b; ++b)
+    for (int64_t h = 0; h < d.h; ++h)
+      for (int64_t i = 0; i < d.lq; ++i) {
+        const T* qr = q + ((b * d.lq + i) * d.h + h) * d.dk;
+        double m = -std::numeric_limits<double>::infinity();
+        const int64_t kend = d.causal ? std::min(d.lk, i + 1) : d.lk;
+        for (int64_t j = 0; j < kend; ++j) {
+          const T* kr = k + ((b * d.lk + j) * d.h + h) * d.dk;
+          double acc = 0;
+          for (int64_t c = 0; c < d.dk; ++c) acc += static_cast<double>(qr[c]) * kr[c];
+          s[static_cast<size_t>(j)] = acc * d.scale;
+          m = std::isnan(acc) ? acc : std::max(m, s[static_cast<size_t>(j)]);
+        }
+        double l = 0;
+        for (int64_t j = 0; j < kend; ++j) l += std::exp(s[static_cast<size_t>(j)] - m);
+        for (int64_t j = 0; j < kend; ++j)
+          s[static_cast<size_t>(j)] = std::exp(s[static_cast<size_t>(j)] - m) / l;  // P row
+        T* orow = out + ((b * d.lq + i) * d.h + h) * d.dv;
+        for (int64_t c = 0; c < d.dv; ++c) {
+          double acc = 0;
+          for (int64_t j = 0; j < kend; ++j)
+            acc += s[static_cast<size_t>(j)] * v[((b * d.lk + j) * d.h + h) * d.dv + c];
+          orow[c] = static_cast<T>(acc);
+        }
+        // +Inf scores: log-sum-exp is +Inf (as torch.logsumexp), not Inf - Inf
+        if (lse)
+          lse[(b * d.h + h) * d.lq + i] =
+              static_cast<T>(m == std::numeric_limits<double>::infinity() ? m : m + std::log(l));
+        if (probs) {
+          T* pr = probs + (b * d.lq + i) * d.lk;
+          if (!std::isfinite(
+                  m)) {  // NaN or +Inf scores: the whole row is NaN, masked keys too (as torch)
+            for (int64_t j = 0; j < d.lk; ++j) pr[j] = std::numeric_limits<T>::quiet_NaN();
+          } else {
+            for (int64_t j = 0; j < kend; ++j)
+              pr[j] += static_cast<T>(s[static_cast<size_t>(j)] / static_cast<double>(d.h));
+          }
+        }
+      }
+}
+
+template <typename T>
+void ref_backward(const Dims& d, const T* q, const T* k, const T* v, const T* dout, const T* dlse,
+                  const T* dprobs, T* dq, T* dk, T* dv) {
+  if (dq) std::memset(dq, 0, sizeof(T) * static_cast<size_t>(d.b * d.lq * d.h * d.dk));
+  if (dk) std::memset(dk, 0, sizeof(T) * static_cast<size_t>(d.b * d.lk * d.h * d.dk));
+  if (dv) std::memset(dv, 0, sizeof(T) * static_cast<size_t>(d.b * d.lk * d.h * d.dv));
+  std::vector<double> p(static_cast<size_t>(d.lk)), dp(static_cast<size_t>(d.lk));
+  for (int64_t b = 0; b < d.b; ++b)
+    for (int64_t h = 0; h < d.h; ++h)
+      for (int64_t i = 0; i < d.lq; ++i) {
+        const T* qr = q + ((b * d.lq + i) * d.h + h) * d.dk;
+        const int64_t kend = d.causal ? std::min(d.lk, i + 1) : d.lk;
+        double m = -std::numeric_limits<double>::infinity();
+        for (int64_t j = 0; j < kend; ++j) {
+          double acc = 0;
+          for (int64_t c = 0; c < d.dk; ++c)
+            acc += static_cast<double>(qr[c]) * k[((b * d.lk + j) * d.h + h) * d.dk + c];
+          p[static_cast<size_t>(j)] = acc * d.scale;
+          m = std::max(m, p[static_cast<size_t>(j)]);
+        }
+        double l = 0;
+        for (int64_t j = 0; j < kend; ++j) l += std::exp(p[static_cast<size_t>(j)] - m);
+        for (int64_t j = 0; j < kend; ++j)
+          p[static_cast<size_t>(j)] = std::exp(p[static_cast<size_t>(j)] - m) / l;
+        // dP_ij = dO_i . v_j + dA_ij / H;  dS = P (dP - sum_j P dP) + P dlse
+        double dsum = 0;
+        for (int64_t j = 0; j < kend; ++j) {
+          double acc = 0;
+          if (dout)
+            for (int64_t c = 0; c < d.dv; ++c)
+              acc += static_cast<double>(dout[((b * d.lq + i) * d.h + h) * d.dv + c]) *
+                     v[((b * d.lk + j) * d.h + h) * d.dv + c];
+          if (dprobs)
+            acc +=
+                static_cast<double>(dprobs[(b * d.lq + i) * d.lk + j]) / static_cast<double>(d.h);
+          dp[static_cast<size_t>(j)] = acc;
+          dsum += acc * p[static_cast<size_t>(j)];
+        }
+        const double gl = dlse ? static_cast<double>(dlse[(b * d.h + h) * d.lq + i]) : 0.0;
+        for (int64_t j = 0; j < kend; ++j) {
+          const double pj = p[static_cast<size_t>(j)];
+          const double ds = pj * (dp[static_cast<size_t>(j)] - dsum + gl) * d.scale;
+          const T* kr = k + ((b * d.lk + j) * d.h + h) * d.dk;
+          if (dq)
+            for (int64_t c = 0; c < d.dk; ++c)
+              dq[((b * d.lq + i) * d.h + h) * d.dk + c] += static_cast<T>(ds * kr[c]);
+          if (dk)
+            for (int64_t c = 0; c < d.dk; ++c)
+              dk[((b * d.lk + j) * d.h + h) * d.dk + c] += static_cast<T>(ds * qr[c]);
+          if (dv && dout)
+            for (int64_t c = 0; c < d.dv; ++c)
+              dv[((b * d.lk + j) * d.h + h) * d.dv + c] +=
+                  static_cast<T>(pj * dout[((b * d.lq + i) * d.h + h) * d.dv + c]);
+        }
+      }
+}
+
+int64_t block_keys(KernelPath p) {
+  return p == KernelPath::kAvx2 ? x86::avx2::attn_block_keys() : x86::avx512::attn_block_keys();
+}
+int64_t padded(int64_t n, int64_t bk) {
+  return (n + bk - 1) / bk * bk;
+}
+
+// Borrowed scratch from the arena, or an owned fallback buffer.
+struct Scratch {
+  AlignedBuffer own;
+  float* p = nullptr;
+  Status take(ScratchArena* arena, size_t bytes) {
+    if (arena) {
+      std::byte* b = arena->take(bytes);
+      if (!b)
+        return make_error(ErrorCode::kOutOfMemory, "attention: scratch arena too small (" +
+                                                       std::to_string(bytes) + " bytes needed)");
+      p = reinterpret_cast<float*>(b);
+      return Status::ok();
+    }
+    GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(bytes, 64)));
+    p = reinterpret_cast<float*>(own.data());
+    return Status::ok();
+  }
+};
+
+x86::AttnDims x86_dims(const Dims& d) {
+  return {d.b, d.h, d.lq, d.lk, d.dk, d.dv, static_cast<float>(d.scale), d.causal};
+}
+
+template <typename T>
+const T* opt(const Tensor& t) {
+  return t.defined() && t.raw() != nullptr ? t.data<T>() : nullptr;
+}
+
+}  // namespace
+
+size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
+                               const AttentionParams& p, bool backward) {
+  if (q.rank() != 3 || k.rank() != 3 || v.rank() != 3 || p.heads <= 0) return 0;
+  const int64_t bk = 64;  // the widest ISA's block; narrower ones need less
+  const int64_t dk = q[2] / p.heads, dv = v[2] / p.heads, lk = padded(k[1], bk);
+  if (!backward)
+    return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
+           static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64;
+  return static_cast<size_t>(num_threads()) * static_cast<size_t>((dk + dv) * lk) * sizeof(float) +
+         128;
+}
+
+Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const AttentionParams& p,
+                 Tensor& out, Tensor* lse, Tensor* probs, KernelPath path, ScratchArena* scratch) {
+  GRASPRT_ASSIGN_OR_RETURN(const Dims d, dims_of(q, k, v, p));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "out", out, true));
+  GRASPRT_RETURN_IF_ERROR(
+      detail::check_shape("attention", "out", out, Shape{d.b, d.lq, d.h * d.dv}));
+  if (lse) {
+    GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "lse", *lse, true));
+    GRASPRT_RETURN_IF_ERROR(detail::check_shape("attention", "lse", *lse, Shape{d.b, d.h, d.lq}));
+  }
+  if (probs) {
+    GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "probs", *probs, true));
+    GRASPRT_RETURN_IF_ERROR(
+        detail::check_shape("attention", "probs", *probs, Shape{d.b, d.lq, d.lk}));
+  }
+  for (const Tensor* t : {&out, lse, probs})
+    if (t && t->dtype() != q.dtype())
+      return make_error(ErrorCode::kInvalidArgument, "attention: outputs must have the dtype of q");
+  GRASPRT_ASSIGN_OR_RETURN(KernelPath kp, detail::path_for(q.dtype(), path));
+  if (kp == KernelPath::kScalar)
+    kp = KernelPath::kReference;  // no separate scalar tiling: the reference is the scalar path
+  if ((d.dk > 1024 || d.dv > 1024) && kp != KernelPath::kReference)
+    return make_error(ErrorCode::kUnsupported,
+                      "attention: fast path supports head dims <= 1024, got " +
+                          std::to_string(d.dk) + "/" + std::to_string(d.dv));
+  if (q.dtype() == DType::kF64) {
+    ref_forward(d, q.data<double>(), k.data<double>(), v.data<double>(), out.data<double>(),
+                lse ? lse->data<double>() : nullptr, probs ? probs->data<double>() : nullptr);
+    return Status::ok();
+  }
+  if (kp == KernelPath::kReference) {
+    ref_forward(d, q.data<float>(), k.data<float>(), v.data<float>(), out.data<float>(),
+                lse ? lse->data<float>() : nullptr, probs ? probs->data<float>() : nullptr);
+    return Status::ok();
+  }
+  const bool avx2 = kp == KernelPath::kAvx2;
+  const int64_t bk = block_keys(kp), lkp = padded(d.lk, bk);
+  Scratch pack, lse_own;
+  GRASPRT_RETURN_IF_ERROR(
+      pack.take(scratch, static_cast<size_t>(d.b * d.h * d.dk * lkp) * sizeof(float)));
+  float* lsep = lse ? lse->data<float>() : nullptr;
+  if (!lsep) {
+    GRASPRT_RETURN_IF_ERROR(
+        lse_own.take(scratch, static_cast<size_t>(d.b * d.h * d.lq) * sizeof(float)));
+    lsep = lse_own.p;
+  }
+  const float* qp = q.data<float>();
+  const float* kp_ = k.data<float>();
+  const float* vp = v.data<float>();
+  float* op = out.data<float>();
+  const x86::AttnDims xd = x86_dims(d);
+  const int64_t ld = d.h * d.dk;
+  parallel_for(d.b * d.h, [&](int64_t t0, int64_t t1) {
+    for (int64_t t = t0; t < t1; ++t) {
+      const int64_t b = t / d.h, h = t % d.h;
+      float* dst = pack.p + t * d.dk * lkp;
+      if (avx2)
+        x86::avx2::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst);
+      else
+        x86::avx512::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst);
+    }
+  });
+  const int64_t tiles = (d.lq + 3) / 4;
+  parallel_for(d.b * d.h * tiles, [&](int64_t t0, int64_t t1) {
+    for (int64_t t = t0; t < t1; ++t) {
+      const int64_t bh = t / tiles, i0 = (t % tiles) * 4;
+      const int64_t b = bh / d.h, h = bh % d.h;
+      const float* kt = pack.p + bh * d.dk * lkp;
+      if (avx2)
+        x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep);
+      else
+        x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep);
+    }
+  });
+  if (probs) {
+    float* pp = probs->data<float>();
+    // heads in order inside each (batch, query tile): deterministic sums
+    parallel_for(
+        d.b * tiles,
+        [&](int64_t t0, int64_t t1) {
+          for (int64_t t = t0; t < t1; ++t) {
+            const int64_t b = t / tiles, i0 = (t % tiles) * 4;
+            if (d.causal)  // keys past the diagonal stay exactly 0
+              for (int64_t r = i0; r < std::min(d.lq, i0 + 4); ++r)
+                std::memset(pp + (b * d.lq + r) * d.lk, 0,
+                            sizeof(float) * static_cast<size_t>(d.lk));
+            for (int64_t h = 0; h < d.h; ++h) {
+              const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
+              if (avx2)
+                x86::avx2::attn_probs_tile(xd, qp, kt, lsep, b, h, i0, pp);
+              else
+                x86::avx512::attn_probs_tile(xd, qp, kt, lsep, b, h, i0, pp);
+            }
+          }
+        },
+        4);
+  }
+  return Status::ok();
+}
+
+Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Tensor& out,
+                     const Tensor& lse, const AttentionParams& p, const Tensor& dout,
+                     const Tensor& dlse, const Tensor& dprobs, const AttentionGrads& g,
+                     KernelPath path, ScratchArena* scratch) {
+  GRASPRT_ASSIGN_OR_RETURN(const Dims d, dims_of(q, k, v, p));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "out", out));
+  GRASPRT_RETURN_IF_ERROR(
+      detail::check_shape("attention", "out", out, Shape{d.b, d.lq, d.h * d.dv}));
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "lse", lse));
+  GRASPRT_RETURN_IF_ERROR(detail::check_shape("attention", "lse", lse, Shape{d.b, d.h, d.lq}));
+  auto check_opt = [&](const Tensor& t, const char* name, const Shape& s) -> Status {
+    if (!t.defined() || t.raw() == nullptr) return Status::ok();
+    GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", name, t));
+    GRASPRT_RETURN_IF_ERROR(detail::check_shape("attention", name, t, s));
+    if (t.dtype() != q.dtype())
+      return make_error(ErrorCode::kInvalidArgument,
+                        std::string("attention: '") + name + "' dtype differs from q");
+    return Status::ok();
+  };
+  GRASPRT_RETURN_IF_ERROR(check_opt(dout, "dout", out.shape()));
+  GRASPRT_RETURN_IF_ERROR(check_opt(dlse, "dlse", lse.shape()));
+  GRASPRT_RETURN_IF_ERROR(check_opt(dprobs, "dprobs", Shape{d.b, d.lq, d.lk}));
+  if (g.dq) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "q", q, "dq", *g.dq));
+  if (g.dk) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "k", k, "dk", *g.dk));
+  if (g.dv) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "v", v, "dv", *g.dv));
+  GRASPRT_ASSIGN_OR_RETURN(KernelPath kp, detail::path_for(q.dtype(), path));
+  if (kp == KernelPath::kScalar) kp = KernelPath::kReference;
+  if ((d.dk > 1024 || d.dv > 1024) && kp != KernelPath::kReference)
+    return make_error(ErrorCode::kUnsupported, "attention: fast path supports head dims <= 1024");
+  if (q.dtype() == DType::kF64) {
+    ref_backward(d, q.data<double>(), k.data<double>(), v.data<double>(), opt<double>(dout),
+                 opt<double>(dlse), opt<double>(dprobs), g.dq ? g.dq->data<double>() : nullptr,
+                 g.dk ? g.dk->data<double>() : nullptr, g.dv ? g.dv->data<double>() : nullptr);
+    return Status::ok();
+  }
+  float* dq = g.dq ? g.dq->data<float>() : nullptr;
+  float* dk = g.dk ? g.dk->data<float>() : nullptr;
+  float* dv = g.dv ? g.dv->data<float>() : nullptr;
+  if (kp == KernelPath::kReference) {
+    ref_backward(d, q.data<float>(), k.data<float>(), v.data<float>(), opt<float>(dout),
+                 opt<float>(dlse), opt<float>(dprobs), dq, dk, dv);
+    return Status::ok();
+  }
+  const bool avx2 = kp == KernelPath::kAvx2;
+  const int64_t bk = block_keys(kp), lkp = padded(d.lk, bk);
+  const int threads = num_threads();
+  const size_t per_thread = static_cast<size_t>((d.dk + d.dv) * lkp);
+  Scratch buf;
+  GRASPRT_RETURN_IF_ERROR(
+      buf.take(scratch, static_cast<size_t>(threads) * per_thread * sizeof(float)));
+  const x86::AttnDims xd = x86_dims(d);
+  const int64_t tasks = d.b * d.h;
+  // One chunk per thread so each thread owns one scratch slice.
+  const int chunks = static_cast<int>(std::min<int64_t>(threads, tasks));
+#pragma omp parallel for num_threads(chunks) schedule(static, 1)
+  for (int c = 0; c < chunks; ++c) {
+    const Range r = static_chunk(tasks, c, chunks);
+    float* kt = buf.p + static_cast<size_t>(c) * per_thread;
+    float* vt = kt + d.dk * lkp;
+    for (int64_t t = r.begin; t < r.end; ++t) {
+      const int64_t b = t / d.h, h = t % d.h;
+      if (avx2)
+        x86::avx2::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
+                                 out.data<float>(), lse.data<float>(), opt<float>(dout),
+                                 opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv);
+      else
+        x86::avx512::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
+                                   out.data<float>(), lse.data<float>(), opt<float>(dout),
+                                   opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv);
+    }
+  }
+  return Status::ok();
+}
+
+}  // namespace grasprt::kernels

@@ -1,0 +1,112 @@
+// Harness cases for kernels/attention.hpp: self/cross, causal, sequence
+// lengths around the key block (32 on AVX2, 64 on AVX-512), the guidance
+// layers' shapes (256 queries x 77 keys cross, 256 x 256 self, probability
+// export), and a long sequence for the tiled path; plus argument errors.
+#include <gtest/gtest.h>
+
+#include "kernels/attention.hpp"
+#include "tests/common/op_harness.hpp"
+
+namespace grasprt::testing {
+namespace {
+
+using kernels::AttentionParams;
+using kernels::KernelPath;
+
+struct A {
+  int64_t b, lq, lk, h, dk, dv;
+  bool causal, probs;
+  const char* label;
+};
+
+OpCase attention_case(const A& a, uint64_t seed) {
+  OpCase c;
+  c.op = "attention";
+  c.label = a.label;
+  c.inputs = {case_input({a.b, a.lq, a.h * a.dk}, seed),
+              case_input({a.b, a.lk, a.h * a.dk}, seed + 1),
+              case_input({a.b, a.lk, a.h * a.dv}, seed + 2)};
+  c.output_shapes = {{a.b, a.lq, a.h * a.dv}, {a.b, a.h, a.lq}};
+  if (a.probs) c.output_shapes.push_back({a.b, a.lq, a.lk});
+  c.seed = seed;
+  const AttentionParams p{a.h, 0.0, a.causal};
+  c.attrs = {{"heads", a.h}, {"scale", 0.0}, {"causal", a.causal}, {"probs", a.probs}};
+  const bool probs = a.probs;
+  c.forward = [p, probs](std::span<const Tensor> in, std::span<Tensor> out, KernelPath k) {
+    return kernels::attention(in[0], in[1], in[2], p, out[0], &out[1], probs ? &out[2] : nullptr,
+                              k);
+  };
+  c.vjp = [p, probs](std::span<const Tensor> in, std::span<const Tensor> out,
+                     std::span<const Tensor> cot, std::span<Tensor> g, KernelPath k) {
+    return kernels::attention_vjp(in[0], in[1], in[2], out[0], out[1], p, cot[0], cot[1],
+                                  probs ? cot[2] : Tensor(), {&g[0], &g[1], &g[2]}, k);
+  };
+  return c;
+}
+
+GRASPRT_OP_CASES(attention_cases) {
+  const std::vector<A> as = {
+      {1, 7, 7, 2, 8, 8, false, false, "self_7_h2"},
+      {1, 7, 7, 2, 8, 8, true, true, "self_7_h2_causal"},
+      {2, 13, 5, 3, 5, 7, false, true, "cross_13x5_h3_dv7"},
+      {1, 1, 1, 1, 3, 3, false, true, "single_token"},
+      {1, 5, 31, 2, 16, 16, false, true, "keys31"},
+      {1, 5, 32, 2, 16, 16, false, false, "keys32"},
+      {1, 6, 33, 2, 16, 16, false, false, "keys33"},
+      {1, 9, 63, 1, 17, 9, false, true, "keys63"},
+      {1, 9, 64, 1, 17, 9, false, false, "keys64"},
+      {1, 9, 65, 1, 17, 9, true, false, "keys65_causalrect"},
+      {1, 66, 66, 2, 24, 24, true, true, "self_66_causal"},
+      {1, 256, 77, 8, 40, 40, false, true, "sd_cross_256x77"},
+      {1, 256, 256, 8, 40, 40, false, true, "sd_self_256"},
+      {1, 1024, 1024, 1, 64, 64, false, false, "long_1024"},
+      {1, 64, 64, 1, 512, 512, false, false, "vae_single_head_512"},
+  };
+  std::vector<OpCase> v;
+  uint64_t seed = 7000;
+  for (const A& a : as) {
+    v.push_back(attention_case(a, seed += 10));
+    // the small cases carry the finite-difference check
+    v.back().finite_diff = a.lq * a.lk * a.h * (a.dk + a.dv) <= 100000;
+  }
+  return v;
+}
+
+TEST(Attention, RejectsChannelsNotDivisibleByHeads) {
+  Tensor q = case_input({1, 4, 10}, 1), k = case_input({1, 4, 10}, 2),
+         v = case_input({1, 4, 10}, 3), o = case_input({1, 4, 10}, 4);
+  const Status st = kernels::attention(q, k, v, {3, 0, false}, o, nullptr, nullptr);
+  EXPECT_EQ(st.code(), ErrorCode::kShapeMismatch);
+  EXPECT_NE(st.message().find("must be multiples of heads (3)"), std::string::npos) << st.message();
+}
+
+TEST(Attention, RejectsKeyValueLengthMismatch) {
+  Tensor q = case_input({1, 4, 8}, 1), k = case_input({1, 5, 8}, 2), v = case_input({1, 6, 8}, 3),
+         o = case_input({1, 4, 8}, 4);
+  EXPECT_EQ(kernels::attention(q, k, v, {2, 0, false}, o, nullptr, nullptr).code(),
+            ErrorCode::kShapeMismatch);
+}
+
+TEST(Attention, ScratchArenaRunDoesNotAllocateAndMatches) {
+  Tensor q = case_input({1, 100, 64}, 1), k = case_input({1, 77, 64}, 2),
+         v = case_input({1, 77, 64}, 3);
+  Tensor o1 = Tensor::empty({1, 100, 64}, DType::kF32).value(),
+         o2 = Tensor::empty({1, 100, 64}, DType::kF32).value();
+  const AttentionParams p{2, 0, false};
+  ScratchArena arena(kernels::attention_scratch_bytes(q.shape(), k.shape(), v.shape(), p, false));
+  ASSERT_TRUE(
+      kernels::attention(q, k, v, p, o1, nullptr, nullptr, KernelPath::kBest, &arena).is_ok());
+  EXPECT_GT(arena.high_water(), 0u);
+  ASSERT_TRUE(
+      kernels::attention(q, k, v, p, o2, nullptr, nullptr, KernelPath::kBest, nullptr).is_ok());
+  EXPECT_EQ(rel_l2_any(o1, o2), 0.0);
+  ScratchArena tiny(64);
+  const Status st = kernels::attention(q, k, v, p, o1, nullptr, nullptr, KernelPath::kBest, &tiny);
+  const KernelPath best = kernels::resolve_path(KernelPath::kBest).value();
+  if (best == KernelPath::kAvx2 || best == KernelPath::kAvx512) {
+    EXPECT_EQ(st.code(), ErrorCode::kOutOfMemory);
+  }
+}
+
+}  // namespace
+}  // namespace grasprt::testing
