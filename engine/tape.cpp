@@ -141,6 +141,17 @@ Status Tape::save_borrowed(TapeNode* node, const Tensor& t) {
   return Status::ok();
 }
 
+Result<Tensor> Tape::alloc_saved(TapeNode* node, const Shape& shape, DType dtype) {
+  if (node == nullptr || node->n_saved >= kTapeMaxSaved)
+    return make_error(ErrorCode::kInternal, "tape: alloc_saved() on a null node or more than " +
+                                                std::to_string(kTapeMaxSaved) + " saved tensors");
+  GRASPRT_ASSIGN_OR_RETURN(std::byte * p,
+                           arena_take(static_cast<size_t>(shape.numel()) * dtype_size(dtype)));
+  Tensor t = Tensor::borrow(static_cast<void*>(p), shape, dtype);
+  node->saved[static_cast<size_t>(node->n_saved++)] = t;
+  return t;
+}
+
 Result<Tensor> Tape::grad_tensor(int32_t id) {
   const VarInfo& v = vars_[static_cast<size_t>(id)];
   return grad_ws_.tensor(grad_slot_[static_cast<size_t>(id)], v.shape, v.dtype);

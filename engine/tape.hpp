@@ -2,7 +2,9 @@
 // requested, then runs their vector-Jacobian products (VJPs) from a scalar
 // loss back to chosen inputs. Input gradients only (no weight gradients).
 //
-// Usage (the taped op wrappers in kernels/autodiff.hpp do the recording):
+// Usage (the taped op wrappers in kernels/autodiff.hpp do the recording;
+// tests/kernels/test_tape.cpp is a worked example checked against
+// torch.autograd):
 //
 //   Tape tape;
 //   tape.begin();                                // new pass; keeps capacity
@@ -115,11 +117,13 @@ class Tape {
   // A leaf whose gradient backward() may return (aliases `t`).
   Var input(Tensor t);
 
-  // Records a node with inputs `in` and outputs `out` (Vars whose .value the
-  // op has already written). If no input is tracked (or the tape is not
-  // recording) nothing is recorded, outputs stay constants and the result is
-  // nullptr. Otherwise each output gets a new id and the node is returned so
-  // the op can save what its VJP needs.
+  // Records a node with inputs `in` and outputs `out` (Vars whose .value
+  // holds the output tensors; their contents may be written after the call).
+  // The returned pointer is valid until the next record().
+  // If a taped op fails after recording, the pass is unusable: begin() again. If no input is
+  // tracked (or the tape is not recording) nothing is recorded, outputs stay constants and the
+  // result is nullptr. Otherwise each output gets a new id and the node is returned so the op can
+  // save what its VJP needs.
   TapeNode* record(const char* name, BackwardFn vjp, std::initializer_list<const Var*> in,
                    std::initializer_list<Var*> out);
   // Copies `t` into the saved-tensor arena and keeps the copy on `node`.
@@ -127,6 +131,9 @@ class Tape {
   // Keeps a view of `t` on `node` without copying: the caller keeps the
   // memory alive and unchanged until backward() returns.
   Status save_borrowed(TapeNode* node, const Tensor& t);
+  // A fresh arena tensor kept on `node`, for statistics the op's forward
+  // writes for its VJP (e.g. attention's log-sum-exp).
+  Result<Tensor> alloc_saved(TapeNode* node, const Shape& shape, DType dtype);
 
   // Backpropagates from `out` with cotangent `seed` (shape of out) or, with
   // the 1-element overload, from a scalar loss with seed 1. grads[i]
