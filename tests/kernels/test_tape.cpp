@@ -111,16 +111,14 @@ TEST(Tape, ExampleNetworkGradientMatchesTorchAutograd) {
   ASSERT_EQ(run_python("tests/kernels/tape_ref.py", {dir}, &out), 0) << out;
   const Tensor tl = read_npy(dir + "/loss.npy").value(), tg = read_npy(dir + "/grad_x.npy").value();
   EXPECT_NEAR(loss, element(tl, 0), 1e-5 * std::abs(element(tl, 0)));
-  // The softmax(100 * probs) term multiplies f32 rounding of the maps by 100,
-  // so this composite allows 1e-4 (each op alone meets 1e-5 in its harness case).
   const double e = rel_l2_any(gx, tg);
   std::printf("tape example: loss %.9g (torch %.9g), grad rel L2 vs torch.autograd %.3e\n", loss,
               element(tl, 0), e);
-  EXPECT_LE(e, 1e-4);
+  EXPECT_LE(e, kF32Tol);
   // and the reference path in f32 agrees with the fast one
   Tensor gr = Tensor::empty(net.x.shape(), DType::kF32).value();
   ASSERT_TRUE(net.grad(tape, net.x, KernelPath::kReference, &loss, gr).is_ok());
-  EXPECT_LE(rel_l2_any(gx, gr), 1e-4);
+  EXPECT_LE(rel_l2_any(gx, gr), kF32Tol);
 }
 
 TEST(Tape, ExampleNetworkGradientMatchesFiniteDifferencesInF64) {
