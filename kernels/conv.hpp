@@ -1,0 +1,79 @@
+// Dense 2-D and 3-D convolution (PyTorch Conv2d/Conv3d, groups = 1) and its
+// input VJP, as implicit-im2col GEMMs on the packed microkernels.
+//
+// Layouts (contiguous f32; kReference also takes f64):
+//   conv2d: x [N, Cin, H, W],    weight [Cout, Cin, kH, kW],     y [N, Cout, OH, OW]
+//   conv3d: x [N, Cin, D, H, W], weight [Cout, Cin, kD, kH, kW], y [N, Cout, OD, OH, OW]
+//   bias [Cout] or an undefined Tensor.
+// O = floor((I + 2 * padding - k) / stride) + 1 per spatial axis; the same
+// stride and padding apply on every axis (what the U-Nets use: k 1 or 3,
+// stride 1 or 2, padding 0 or 1); any k >= 1, stride >= 1, padding >= 0.
+//
+// Forward per image: Y[Cout, P] = W[Cout, K] * col(x)[K, P] + bias, with
+// K = Cin*kD*kH*kW and P = OD*OH*OW. W is packed once at create(); the im2col
+// matrix is never stored: its panels are gathered from x block by block
+// (1x1/stride-1/pad-0 convs read x directly). The output is written straight
+// into NCHW. VJP (operand packed at create when with_vjp): for stride 1 a
+// forward conv of dY with the flipped, transposed kernel and padding k-1-p;
+// otherwise dcol = W^T dY in column blocks scattered back (col2im) with
+// threads owning input channels.
+//
+// Weights may be kept in bf16 (WeightPrecision, see gemm.hpp): forward
+// then uses vdpbf16ps where the CPU has it; the VJP stays f32 with the
+// bf16-rounded weights.
+// Errors: kShapeMismatch (channels, rank, output shape), kInvalidArgument
+// (stride/padding, output smaller than 1, scratch too small, VJP without
+// with_vjp), kUnsupported (dtype).
+#pragma once
+
+#include "engine/tensor.hpp"
+#include "engine/workspace.hpp"
+#include "kernels/gemm.hpp"
+#include "kernels/gemm_bf16.hpp"
+#include "kernels/kernel_path.hpp"
+
+namespace grasprt::kernels {
+
+struct ConvParams {
+  int stride = 1;
+  int padding = 0;
+};
+
+class Conv {
+ public:
+  Conv() = default;
+  static Result<Conv> create(const Tensor& weight, const Tensor& bias, ConvParams params,
+                             KernelPath path = KernelPath::kBest, bool with_vjp = true,
+                             WeightPrecision precision = WeightPrecision::kF32);
+  // True when forward() runs the vdpbf16ps path.
+  bool uses_bf16() const { return use_bf16_; }
+
+  int spatial_rank() const { return spatial_; }  // 2 or 3
+  KernelPath path() const { return path_; }
+  Result<Shape> output_shape(const Shape& input) const;
+  // Scratch for one forward or VJP call on `input` (0 on kReference).
+  size_t scratch_bytes(const Shape& input) const;
+
+  Status forward(const Tensor& x, Tensor& y, ScratchArena* scratch = nullptr) const;
+  // dx (shape of x) = d<dy, conv(x)>/dx.
+  Status vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch = nullptr) const;
+
+ private:
+  KernelPath path_ = KernelPath::kReference;
+  int spatial_ = 2;
+  ConvParams params_;
+  int64_t cout_ = 0, cin_ = 0, kd_ = 1, kh_ = 1, kw_ = 1;
+  Tensor weight_, bias_;
+  PackedOperand w_;        // W [Cout, K] as the left operand
+  PackedBf16Operand w16_;  // the same in bf16, when use_bf16_
+  bool use_bf16_ = false;
+  // VJP operand. Stride 1 with padding <= k - 1 (every U-Net 3x3/1x1 conv):
+  // the flipped, channel-transposed kernel W'[ci, co, k-1-a, ...] as the
+  // left operand [Cin, Cout*taps], so dx = conv(dy, W', pad k-1-p) runs the
+  // forward implicit GEMM. Otherwise W^T [K, Cout] for dcol = W^T dy + col2im.
+  PackedOperand wt_;
+  bool vjp_by_conv_ = false;
+  bool with_vjp_ = false;
+};
+
+}  // namespace grasprt::kernels
