@@ -16,20 +16,29 @@ inline void dot_tile(const float* qp, int64_t d, const float* kt, float* s) {
   Simd::V a30 = Simd::zero(), a31 = Simd::zero(), a32 = Simd::zero(), a33 = Simd::zero();
   for (int64_t c = 0; c < d; ++c) {
     const float* kr = kt + c * BK;
-    const Simd::V k0 = Simd::load(kr), k1 = Simd::load(kr + W), k2 = Simd::load(kr + 2 * W), k3 = Simd::load(kr + 3 * W);
+    const Simd::V k0 = Simd::load(kr), k1 = Simd::load(kr + W), k2 = Simd::load(kr + 2 * W),
+                  k3 = Simd::load(kr + 3 * W);
     Simd::V b = Simd::set1(qp[c]);
-    a00 = Simd::fmadd(b, k0, a00), a01 = Simd::fmadd(b, k1, a01), a02 = Simd::fmadd(b, k2, a02), a03 = Simd::fmadd(b, k3, a03);
+    a00 = Simd::fmadd(b, k0, a00), a01 = Simd::fmadd(b, k1, a01), a02 = Simd::fmadd(b, k2, a02),
+    a03 = Simd::fmadd(b, k3, a03);
     b = Simd::set1(qp[d + c]);
-    a10 = Simd::fmadd(b, k0, a10), a11 = Simd::fmadd(b, k1, a11), a12 = Simd::fmadd(b, k2, a12), a13 = Simd::fmadd(b, k3, a13);
+    a10 = Simd::fmadd(b, k0, a10), a11 = Simd::fmadd(b, k1, a11), a12 = Simd::fmadd(b, k2, a12),
+    a13 = Simd::fmadd(b, k3, a13);
     b = Simd::set1(qp[2 * d + c]);
-    a20 = Simd::fmadd(b, k0, a20), a21 = Simd::fmadd(b, k1, a21), a22 = Simd::fmadd(b, k2, a22), a23 = Simd::fmadd(b, k3, a23);
+    a20 = Simd::fmadd(b, k0, a20), a21 = Simd::fmadd(b, k1, a21), a22 = Simd::fmadd(b, k2, a22),
+    a23 = Simd::fmadd(b, k3, a23);
     b = Simd::set1(qp[3 * d + c]);
-    a30 = Simd::fmadd(b, k0, a30), a31 = Simd::fmadd(b, k1, a31), a32 = Simd::fmadd(b, k2, a32), a33 = Simd::fmadd(b, k3, a33);
+    a30 = Simd::fmadd(b, k0, a30), a31 = Simd::fmadd(b, k1, a31), a32 = Simd::fmadd(b, k2, a32),
+    a33 = Simd::fmadd(b, k3, a33);
   }
-  Simd::store(s, a00), Simd::store(s + W, a01), Simd::store(s + 2 * W, a02), Simd::store(s + 3 * W, a03);
-  Simd::store(s + BK, a10), Simd::store(s + BK + W, a11), Simd::store(s + BK + 2 * W, a12), Simd::store(s + BK + 3 * W, a13);
-  Simd::store(s + 2 * BK, a20), Simd::store(s + 2 * BK + W, a21), Simd::store(s + 2 * BK + 2 * W, a22), Simd::store(s + 2 * BK + 3 * W, a23);
-  Simd::store(s + 3 * BK, a30), Simd::store(s + 3 * BK + W, a31), Simd::store(s + 3 * BK + 2 * W, a32), Simd::store(s + 3 * BK + 3 * W, a33);
+  Simd::store(s, a00), Simd::store(s + W, a01), Simd::store(s + 2 * W, a02),
+      Simd::store(s + 3 * W, a03);
+  Simd::store(s + BK, a10), Simd::store(s + BK + W, a11), Simd::store(s + BK + 2 * W, a12),
+      Simd::store(s + BK + 3 * W, a13);
+  Simd::store(s + 2 * BK, a20), Simd::store(s + 2 * BK + W, a21),
+      Simd::store(s + 2 * BK + 2 * W, a22), Simd::store(s + 2 * BK + 3 * W, a23);
+  Simd::store(s + 3 * BK, a30), Simd::store(s + 3 * BK + W, a31),
+      Simd::store(s + 3 * BK + 2 * W, a32), Simd::store(s + 3 * BK + 3 * W, a33);
 }
 
 // -inf for keys past the end and (causal) keys after the query.
@@ -45,26 +54,33 @@ inline void mask_tile(const AttnDims& a, int64_t i0, int64_t j0, float* s) {
 }
 
 // Scaled query rows i0..i0+3 of head h (zeros past Lq) into qp (4 x d).
-inline int64_t load_rows(const float* src, int64_t ld, int64_t len, int64_t d, int64_t i0, float mul, float* dst) {
+inline int64_t load_rows(const float* src, int64_t ld, int64_t len, int64_t d, int64_t i0,
+                         float mul, float* dst) {
   const int64_t rows = std::min<int64_t>(4, len - i0);
   for (int r = 0; r < 4; ++r)
     for (int64_t c = 0; c < d; ++c) dst[r * d + c] = r < rows ? src[(i0 + r) * ld + c] * mul : 0.0f;
   return rows;
 }
 
-inline int64_t key_end(const AttnDims& a, int64_t i0, int64_t rows) { return a.causal ? std::min(a.lk, i0 + rows) : a.lk; }
+inline int64_t key_end(const AttnDims& a, int64_t i0, int64_t rows) {
+  return a.causal ? std::min(a.lk, i0 + rows) : a.lk;
+}
 
 // acc[r][0..d) += sum_{c < n} p[r][c] * rows_[c][0..d)  (rows_ with stride ld).
-inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64_t ld, int64_t d, float* acc, int64_t acc_ld) {
+inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64_t ld, int64_t d,
+                            float* acc, int64_t acc_ld) {
   for (int64_t c0 = 0; c0 < d; c0 += 4 * W) {
     const int64_t left = std::min<int64_t>(4 * W, d - c0);
     Simd::V o[4][4];
     for (int r = 0; r < 4; ++r)
-      for (int u = 0; u < 4; ++u) o[r][u] = u * W < left ? Simd::load(acc + r * acc_ld + c0 + u * W, left - u * W) : Simd::zero();
+      for (int u = 0; u < 4; ++u)
+        o[r][u] =
+            u * W < left ? Simd::load(acc + r * acc_ld + c0 + u * W, left - u * W) : Simd::zero();
     for (int64_t j = 0; j < n; ++j) {
       const float* vr = rows_ + j * ld + c0;
       Simd::V vv[4];
-      for (int u = 0; u < 4; ++u) vv[u] = u * W < left ? Simd::load(vr + u * W, left - u * W) : Simd::zero();
+      for (int u = 0; u < 4; ++u)
+        vv[u] = u * W < left ? Simd::load(vr + u * W, left - u * W) : Simd::zero();
       for (int r = 0; r < 4; ++r) {
         const Simd::V pb = Simd::set1(p[r * BK + j]);
         for (int u = 0; u < 4; ++u) o[r][u] = Simd::fmadd(pb, vv[u], o[r][u]);
@@ -76,9 +92,34 @@ inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64
   }
 }
 
+// dst[j][0..d) += sum_r w[r][j] * rows_[r][0..d) for the block's n keys.
+inline void rank4_update(const float* w, int64_t n, const float* rows_, int64_t d, float* dst,
+                         int64_t ld) {
+  for (int64_t e = 0; e < d; e += W) {
+    const int64_t left = d - e;
+    const Simd::V r0 = Simd::load(rows_ + e, left), r1 = Simd::load(rows_ + d + e, left);
+    const Simd::V r2 = Simd::load(rows_ + 2 * d + e, left),
+                  r3 = Simd::load(rows_ + 3 * d + e, left);
+    for (int64_t j = 0; j < n; ++j) {
+      float* o = dst + j * ld + e;
+      Simd::V acc = left >= W ? Simd::load(o) : Simd::load(o, left);
+      acc = Simd::fmadd(Simd::set1(w[j]), r0, acc);
+      acc = Simd::fmadd(Simd::set1(w[BK + j]), r1, acc);
+      acc = Simd::fmadd(Simd::set1(w[2 * BK + j]), r2, acc);
+      acc = Simd::fmadd(Simd::set1(w[3 * BK + j]), r3, acc);
+      if (left >= W)
+        Simd::store(o, acc);
+      else
+        Simd::store(o, acc, left);
+    }
+  }
+}
+
 }  // namespace
 
-int64_t attn_block_keys() { return BK; }
+int64_t attn_block_keys() {
+  return BK;
+}
 
 void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
   const int64_t blocks = (len + BK - 1) / BK;
@@ -94,8 +135,8 @@ void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst)
   }
 }
 
-void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b, int64_t h, int64_t i0, float* out,
-                   float* lse) {
+void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
+                   int64_t h, int64_t i0, float* out, float* lse) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float acc[4 * kMaxD];
   alignas(64) float s[4 * BK];
@@ -110,7 +151,8 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
     mask_tile(a, i0, j0, s);
     for (int r = 0; r < 4; ++r) {
       float* sr = s + r * BK;
-      Simd::V mx = Simd::max(Simd::max(Simd::load(sr), Simd::load(sr + W)), Simd::max(Simd::load(sr + 2 * W), Simd::load(sr + 3 * W)));
+      Simd::V mx = Simd::max(Simd::max(Simd::load(sr), Simd::load(sr + W)),
+                             Simd::max(Simd::load(sr + 2 * W), Simd::load(sr + 3 * W)));
       // A NaN score may or may not win the max; either way exp(NaN - m) makes
       // l and the whole row NaN, as in the reference.
       const float mt = Simd::hmax(mx);
@@ -129,7 +171,9 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
       m[r] = mn;
       if (corr != 1.0f) {
         const Simd::V cv = Simd::set1(corr);
-        for (int64_t c = 0; c < a.dv; c += W) Simd::store(acc + r * a.dv + c, Simd::mul(cv, Simd::load(acc + r * a.dv + c, a.dv - c)), a.dv - c);
+        for (int64_t c = 0; c < a.dv; c += W)
+          Simd::store(acc + r * a.dv + c, Simd::mul(cv, Simd::load(acc + r * a.dv + c, a.dv - c)),
+                      a.dv - c);
       }
     }
     accumulate_rows(s, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, a.dv, acc, a.dv);
@@ -137,12 +181,15 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
   float* ob = out + b * a.lq * ldv + h * a.dv;
   for (int64_t r = 0; r < rows; ++r) {
     const Simd::V inv = Simd::set1(1.0f / l[r]);
-    for (int64_t c = 0; c < a.dv; c += W) Simd::store(ob + (i0 + r) * ldv + c, Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)), a.dv - c);
+    for (int64_t c = 0; c < a.dv; c += W)
+      Simd::store(ob + (i0 + r) * ldv + c, Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)),
+                  a.dv - c);
     lse[(b * a.h + h) * a.lq + i0 + r] = m[r] == __builtin_inff() ? m[r] : m[r] + std::log(l[r]);
   }
 }
 
-void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse, int64_t b, int64_t h, int64_t i0, float* probs) {
+void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,
+                     int64_t b, int64_t h, int64_t i0, float* probs) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float s[4 * BK];
   const int64_t ldq = a.h * a.dk;
@@ -155,7 +202,8 @@ void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const f
     for (int64_t r = 0; r < rows; ++r) {
       const float lr = lse[(b * a.h + h) * a.lq + i0 + r];
       // non-finite lse (NaN or +Inf scores): the whole row is NaN, as in the reference
-      const Simd::V lv = Simd::set1(std::isfinite(lr) ? lr : __builtin_nanf("")), hv = Simd::set1(inv_h);
+      const Simd::V lv = Simd::set1(std::isfinite(lr) ? lr : __builtin_nanf("")),
+                    hv = Simd::set1(inv_h);
       float* pr = probs + (b * a.lq + i0 + r) * a.lk + j0;
       for (int64_t c = 0; c < n; c += W) {
         const Simd::V p = Simd::mul(hv, Simd::exp(Simd::sub(Simd::load(s + r * BK + c), lv)));
@@ -165,8 +213,10 @@ void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const f
   }
 }
 
-void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v, const float* out, const float* lse, const float* dout,
-                   const float* dlse, const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq, float* dk, float* dv) {
+void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,
+                   const float* out, const float* lse, const float* dout, const float* dlse,
+                   const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq,
+                   float* dk, float* dv) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float gp[4 * kMaxD];   // dO rows
   alignas(64) float dqa[4 * kMaxD];  // sum_j dS K (unscaled)
@@ -189,15 +239,18 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   const float inv_h = 1.0f / static_cast<float>(a.h);
   for (int64_t i0 = 0; i0 < a.lq; i0 += 4) {
     const int64_t rows = load_rows(qb, ldk, a.lq, a.dk, i0, a.scale, qp);
-    if (gb) load_rows(gb, ldv, a.lq, a.dv, i0, 1.0f, gp);
-    else std::fill(gp, gp + 4 * a.dv, 0.0f);
+    if (gb)
+      load_rows(gb, ldv, a.lq, a.dv, i0, 1.0f, gp);
+    else
+      std::fill(gp, gp + 4 * a.dv, 0.0f);
     std::fill(dqa, dqa + 4 * a.dk, 0.0f);
     float lr[4], dd[4];
     for (int r = 0; r < 4; ++r) {
       lr[r] = r < rows ? lse[(b * a.h + h) * a.lq + i0 + r] : 0.0f;
       double d0 = 0;
       if (r < rows && gb)
-        for (int64_t c = 0; c < a.dv; ++c) d0 += static_cast<double>(gp[r * a.dv + c]) * ob[(i0 + r) * ldv + c];
+        for (int64_t c = 0; c < a.dv; ++c)
+          d0 += static_cast<double>(gp[r * a.dv + c]) * ob[(i0 + r) * ldv + c];
       if (r < rows && dlse) d0 -= dlse[(b * a.h + h) * a.lq + i0 + r];
       dd[r] = static_cast<float>(d0);
     }
@@ -210,7 +263,8 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
         for (int64_t r = 0; r < rows; ++r) {
           const float* da = dprobs + (b * a.lq + i0 + r) * a.lk + j0;
           double acc = 0;
-          for (int64_t c = 0; c < n; ++c) acc += static_cast<double>(std::exp(s[r * BK + c] - lr[r])) * da[c];
+          for (int64_t c = 0; c < n; ++c)
+            acc += static_cast<double>(std::exp(s[r * BK + c] - lr[r])) * da[c];
           dd[r] += static_cast<float>(acc) * inv_h;
         }
       }
@@ -224,40 +278,34 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
         const bool live = r < rows;
         const Simd::V lv = Simd::set1(lr[r]), dv_ = Simd::set1(dd[r]);
         for (int u = 0; u < 4; ++u) {
-          const Simd::V p = live ? Simd::exp(Simd::sub(Simd::load(s + r * BK + u * W), lv)) : Simd::zero();
+          const Simd::V p =
+              live ? Simd::exp(Simd::sub(Simd::load(s + r * BK + u * W), lv)) : Simd::zero();
           Simd::V g = Simd::load(dp + r * BK + u * W);
           if (dprobs && live) {
             const int64_t c0 = u * W;
-            const Simd::V da = c0 < n ? Simd::load(dprobs + (b * a.lq + i0 + r) * a.lk + j0 + c0, n - c0) : Simd::zero();
+            const Simd::V da =
+                c0 < n ? Simd::load(dprobs + (b * a.lq + i0 + r) * a.lk + j0 + c0, n - c0)
+                       : Simd::zero();
             g = Simd::fmadd(da, Simd::set1(inv_h), g);
           }
           Simd::store(s + r * BK + u * W, p);                                 // P
           Simd::store(dp + r * BK + u * W, Simd::mul(p, Simd::sub(g, dv_)));  // dS
         }
       }
-      // dV[j] += sum_r P[r][j] dO[r];  dK[j] += sum_r dS[r][j] qp[r] (qp holds scale * q)
-      for (int64_t c = 0; c < n; ++c) {
-        const int64_t j = j0 + c;
-        if (dvb)
-          for (int64_t e = 0; e < a.dv; e += W) {
-            Simd::V acc = Simd::load(dvb + j * ldv + e, a.dv - e);
-            for (int r = 0; r < 4; ++r) acc = Simd::fmadd(Simd::set1(s[r * BK + c]), Simd::load(gp + r * a.dv + e, a.dv - e), acc);
-            Simd::store(dvb + j * ldv + e, acc, a.dv - e);
-          }
-        if (dkb)
-          for (int64_t e = 0; e < a.dk; e += W) {
-            Simd::V acc = Simd::load(dkb + j * ldk + e, a.dk - e);
-            for (int r = 0; r < 4; ++r) acc = Simd::fmadd(Simd::set1(dp[r * BK + c]), Simd::load(qp + r * a.dk + e, a.dk - e), acc);
-            Simd::store(dkb + j * ldk + e, acc, a.dk - e);
-          }
-      }
+      // dV[j] += sum_r P[r][j] dO[r];  dK[j] += sum_r dS[r][j] qp[r] (qp holds scale * q).
+      // Channel vector outermost: the 4 query rows' vectors stay in registers
+      // across the block's keys.
+      if (dvb) rank4_update(s, n, gp, a.dv, dvb + j0 * ldv, ldv);
+      if (dkb) rank4_update(dp, n, qp, a.dk, dkb + j0 * ldk, ldk);
       if (dq) accumulate_rows(dp, n, kb + j0 * ldk, ldk, a.dk, dqa, a.dk);
     }
     if (dq) {
       float* dqb = dq + b * a.lq * ldk + h * a.dk;
       const Simd::V sv = Simd::set1(a.scale);
       for (int64_t r = 0; r < rows; ++r)
-        for (int64_t e = 0; e < a.dk; e += W) Simd::store(dqb + (i0 + r) * ldk + e, Simd::mul(sv, Simd::load(dqa + r * a.dk + e, a.dk - e)), a.dk - e);
+        for (int64_t e = 0; e < a.dk; e += W)
+          Simd::store(dqb + (i0 + r) * ldk + e,
+                      Simd::mul(sv, Simd::load(dqa + r * a.dk + e, a.dk - e)), a.dk - e);
     }
   }
 }
