@@ -182,7 +182,10 @@ Status Tape::plan_gradients(int32_t root, const std::vector<uint8_t>& needed) {
                                                         dtype_size(vars_[v].dtype))
                              : 0;
     const int first = !has ? 0 : static_cast<int32_t>(v) == root ? 0 : P - last_use[v];
-    const int last = !has ? 0 : vars_[v].producer < 0 ? P + 1 : P - vars_[v].producer;
+    // chosen inputs (leaves or intermediates) are copied out after the last step
+    const int last = !has                                      ? 0
+                     : (vars_[v].producer < 0 || wrt_flag_[v]) ? P + 1
+                                                               : P - vars_[v].producer;
     key.push_back(bytes);
     key.push_back(static_cast<size_t>(first));
     key.push_back(static_cast<size_t>(last + 1));  // +1 keeps "live to end" distinct
@@ -235,6 +238,7 @@ Status Tape::backward(const Var& out, const Tensor& seed, std::span<const Var> w
                           std::to_string(grads.size()) + " gradient tensors");
   const size_t nv = vars_.size();
   needed_.assign(nv, 0);
+  wrt_flag_.assign(nv, 0);
   for (size_t i = 0; i < wrt.size(); ++i) {
     if (!wrt[i].tracked() || static_cast<size_t>(wrt[i].id) >= nv)
       return make_error(ErrorCode::kInvalidArgument,
@@ -247,6 +251,7 @@ Status Tape::backward(const Var& out, const Tensor& seed, std::span<const Var> w
                                                        ", expected " + wrt[i].value.describe() +
                                                        " contiguous");
     needed_[static_cast<size_t>(wrt[i].id)] = 1;
+    wrt_flag_[static_cast<size_t>(wrt[i].id)] = 1;
   }
   const int32_t root = out.id;
   const int32_t P = vars_[static_cast<size_t>(root)].producer;

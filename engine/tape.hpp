@@ -178,6 +178,7 @@ class Tape {
   Workspace grad_ws_;
   std::vector<uint8_t> grad_ready_;
   std::vector<uint8_t> needed_;
+  std::vector<uint8_t> wrt_flag_;
   std::vector<int32_t> last_use_;
   std::vector<size_t> key_scratch_;
   int64_t allocations_ = 0;

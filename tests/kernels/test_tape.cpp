@@ -209,6 +209,38 @@ TEST(Tape, ConstantOnlyOpsAreNotRecordedAndUnusedInputsGetZero) {
   EXPECT_LE(rel_l2_any(gu, ref), 1e-7);
 }
 
+TEST(Tape, GradientOfAnIntermediateSurvivesLaterSteps) {
+  // z = silu(x); w = gelu(z); u = quick_gelu(w); l = sum(u): ask for d l / d z
+  // (an intermediate) together with d l / d x; z's buffer must not be reused.
+  Tape tape;
+  tape.begin();
+  const Var x = tape.input(case_input({64}, 1));
+  Tensor b1 = Tensor::empty({64}, DType::kF32).value(),
+         b2 = Tensor::empty({64}, DType::kF32).value(),
+         b3 = Tensor::empty({64}, DType::kF32).value(),
+         b4 = Tensor::empty({1}, DType::kF32).value();
+  const Var z = ad::activation(tape, kernels::Activation::kSilu, x, b1).value();
+  const Var w = ad::activation(tape, kernels::Activation::kGelu, z, b2).value();
+  const Var u = ad::activation(tape, kernels::Activation::kQuickGelu, w, b3).value();
+  const Var l = ad::reduce(tape, kernels::ReduceOp::kSum, u, 0, b4).value();
+  Tensor gz = Tensor::empty({64}, DType::kF32).value(),
+         gx = Tensor::empty({64}, DType::kF32).value();
+  const Var wrt[] = {z, x};
+  Tensor grads[] = {gz, gx};
+  ASSERT_TRUE(tape.backward(l, wrt, grads).is_ok());
+  // by hand: gz = gelu'(z) * qgelu'(w); gx = gz * silu'(x)
+  Tensor ones = Tensor::empty({64}, DType::kF32).value(),
+         t1 = Tensor::empty({64}, DType::kF32).value(),
+         t2 = Tensor::empty({64}, DType::kF32).value(),
+         t3 = Tensor::empty({64}, DType::kF32).value();
+  for (int i = 0; i < 64; ++i) ones.data<float>()[i] = 1;
+  ASSERT_TRUE(kernels::activation_vjp(kernels::Activation::kQuickGelu, w.value, ones, t1).is_ok());
+  ASSERT_TRUE(kernels::activation_vjp(kernels::Activation::kGelu, z.value, t1, t2).is_ok());
+  ASSERT_TRUE(kernels::activation_vjp(kernels::Activation::kSilu, x.value, t2, t3).is_ok());
+  EXPECT_LE(rel_l2_any(gz, t2), 1e-7);
+  EXPECT_LE(rel_l2_any(gx, t3), 1e-7);
+}
+
 TEST(Tape, RejectsUntrackedInputsAndNonScalarLoss) {
   Tape tape;
   tape.begin();
