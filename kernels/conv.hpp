@@ -13,9 +13,14 @@
 // K = Cin*kD*kH*kW and P = OD*OH*OW. W is packed once at create(); the im2col
 // matrix is never stored: its panels are gathered from x block by block
 // (1x1/stride-1/pad-0 convs read x directly). The output is written straight
-// into NCHW. VJP: dcol = W^T dY in column blocks (W^T packed at create when
-// with_vjp), scattered back (col2im) with threads owning input channels.
+// into NCHW. VJP (operand packed at create when with_vjp): for stride 1 a
+// forward conv of dY with the flipped, transposed kernel and padding k-1-p;
+// otherwise dcol = W^T dY in column blocks scattered back (col2im) with
+// threads owning input channels.
 //
+// Weights may be kept in bf16 (WeightPrecision, see gemm.hpp): forward
+// then uses vdpbf16ps where the CPU has it; the VJP stays f32 with the
+// bf16-rounded weights.
 // Errors: kShapeMismatch (channels, rank, output shape), kInvalidArgument
 // (stride/padding, output smaller than 1, scratch too small, VJP without
 // with_vjp), kUnsupported (dtype).
@@ -24,6 +29,7 @@
 #include "engine/tensor.hpp"
 #include "engine/workspace.hpp"
 #include "kernels/gemm.hpp"
+#include "kernels/gemm_bf16.hpp"
 #include "kernels/kernel_path.hpp"
 
 namespace grasprt::kernels {
@@ -37,7 +43,10 @@ class Conv {
  public:
   Conv() = default;
   static Result<Conv> create(const Tensor& weight, const Tensor& bias, ConvParams params,
-                             KernelPath path = KernelPath::kBest, bool with_vjp = true);
+                             KernelPath path = KernelPath::kBest, bool with_vjp = true,
+                             WeightPrecision precision = WeightPrecision::kF32);
+  // True when forward() runs the vdpbf16ps path.
+  bool uses_bf16() const { return use_bf16_; }
 
   int spatial_rank() const { return spatial_; }  // 2 or 3
   KernelPath path() const { return path_; }
@@ -55,8 +64,15 @@ class Conv {
   ConvParams params_;
   int64_t cout_ = 0, cin_ = 0, kd_ = 1, kh_ = 1, kw_ = 1;
   Tensor weight_, bias_;
-  PackedOperand w_;   // W [Cout, K] as the left operand
-  PackedOperand wt_;  // W^T [K, Cout] as the left operand (VJP)
+  PackedOperand w_;        // W [Cout, K] as the left operand
+  PackedBf16Operand w16_;  // the same in bf16, when use_bf16_
+  bool use_bf16_ = false;
+  // VJP operand. Stride 1 with padding <= k - 1 (every U-Net 3x3/1x1 conv):
+  // the flipped, channel-transposed kernel W'[ci, co, k-1-a, ...] as the
+  // left operand [Cin, Cout*taps], so dx = conv(dy, W', pad k-1-p) runs the
+  // forward implicit GEMM. Otherwise W^T [K, Cout] for dcol = W^T dy + col2im.
+  PackedOperand wt_;
+  bool vjp_by_conv_ = false;
   bool with_vjp_ = false;
 };
 
