@@ -52,8 +52,8 @@ bool swap_roles(double a1, double a2) {
 
 }  // namespace
 
-Eigen::Vector3d pair_features(const Eigen::Vector3d& p1, const Eigen::Vector3d& n1, const Eigen::Vector3d& p2,
-                              const Eigen::Vector3d& n2) {
+Eigen::Vector3d pair_features(const Eigen::Vector3d& p1, const Eigen::Vector3d& n1,
+                              const Eigen::Vector3d& p2, const Eigen::Vector3d& n2) {
   Eigen::Vector3d d = p2 - p1;
   const double len = d.norm();
   if (len == 0.0) return Eigen::Vector3d::Zero();
@@ -76,17 +76,21 @@ Eigen::Vector3d pair_features(const Eigen::Vector3d& p1, const Eigen::Vector3d& 
   return {std::atan2(w.dot(*t), u->dot(*t)), v.dot(*t), phi};
 }
 
-Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const NeighborLists& nl, const FpfhParams& params) {
+Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const NeighborLists& nl,
+                                  const FpfhParams& params) {
   const size_t n = cloud.points.size();
-  if (n == 0) return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: the point cloud is empty");
-  if (!cloud.has_normals()) return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: the point cloud has no normals");
+  if (n == 0)
+    return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: the point cloud is empty");
+  if (!cloud.has_normals())
+    return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: the point cloud has no normals");
   if (nl.count.size() != n) {
     return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: neighbour lists cover " +
-                                                       std::to_string(nl.count.size()) + " points, cloud has " +
-                                                       std::to_string(n));
+                                                       std::to_string(nl.count.size()) +
+                                                       " points, cloud has " + std::to_string(n));
   }
   if (!(params.radius > 0) || params.max_nn < 1) {
-    return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: radius must be > 0 and max_nn >= 1");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "compute_fpfh: radius must be > 0 and max_nn >= 1");
   }
   const double r2 = params.radius * params.radius;
   const size_t stride = static_cast<size_t>(nl.max_nn);
@@ -102,9 +106,11 @@ Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const NeighborLists& 
           const int* idx = &nl.index[i * stride];
           for (int j = 1; j < k; ++j) {
             const size_t q = static_cast<size_t>(idx[j]);
-            const Eigen::Vector3d f = pair_features(cloud.points[i], cloud.normals[i], cloud.points[q], cloud.normals[q]);
+            const Eigen::Vector3d f =
+                pair_features(cloud.points[i], cloud.normals[i], cloud.points[q], cloud.normals[q]);
             // Open3D's exact expressions (same rounding at bin edges).
-            h[clamp_bin(std::floor(11 * (f(0) + std::numbers::pi) / (2.0 * std::numbers::pi)))] += incr;
+            h[clamp_bin(std::floor(11 * (f(0) + std::numbers::pi) / (2.0 * std::numbers::pi)))] +=
+                incr;
             h[11 + clamp_bin(std::floor(11 * (f(1) + 1.0) * 0.5))] += incr;
             h[22 + clamp_bin(std::floor(11 * (f(2) + 1.0) * 0.5))] += incr;
           }
@@ -145,7 +151,8 @@ Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const NeighborLists& 
 }
 
 Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const FpfhParams& params) {
-  if (cloud.points.empty()) return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: the point cloud is empty");
+  if (cloud.points.empty())
+    return make_error(ErrorCode::kInvalidArgument, "compute_fpfh: the point cloud is empty");
   const KdTree3 tree = build_tree(cloud.points);
   const NeighborLists nl = search_hybrid_all(tree, cloud.points, params.radius, params.max_nn);
   return compute_fpfh(cloud, nl, params);

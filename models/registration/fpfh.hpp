@@ -39,14 +39,15 @@ struct FpfhFeatures {
 };
 
 // (theta, alpha, phi) for one pair, Open3D's ComputePairFeatures.
-Eigen::Vector3d pair_features(const Eigen::Vector3d& p1, const Eigen::Vector3d& n1, const Eigen::Vector3d& p2,
-                              const Eigen::Vector3d& n2);
+Eigen::Vector3d pair_features(const Eigen::Vector3d& p1, const Eigen::Vector3d& n1,
+                              const Eigen::Vector3d& p2, const Eigen::Vector3d& n2);
 
 // `neighbors` must be hybrid lists of the cloud against itself with
 // params' radius and max_nn (or longer: entries beyond are ignored).
 // Errors: kInvalidArgument if the cloud is empty, lacks normals or the lists
 // do not match it.
-Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const NeighborLists& neighbors, const FpfhParams& params);
+Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const NeighborLists& neighbors,
+                                  const FpfhParams& params);
 
 // Convenience: builds the tree and searches with params' radius and max_nn.
 Result<FpfhFeatures> compute_fpfh(const PointCloud& cloud, const FpfhParams& params);

@@ -1,5 +1,6 @@
 #include "models/registration/grasp_pose.hpp"
 
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -26,13 +27,20 @@ GraspPose failed(ErrorCode code, std::string reason, const StepTimes& times) {
 
 }  // namespace
 
-Result<GripperModel> make_gripper_model(const TriangleMesh& mesh, std::string name, const GraspParams& params) {
-  GRASPRT_ASSIGN_OR_RETURN(PointCloud samples, sample_surface(mesh, params.model_samples, params.model_seed));
+Result<GripperModel> make_gripper_model(const TriangleMesh& mesh, std::string name,
+                                        const GraspParams& params) {
   GripperModel m;
   m.name = std::move(name);
-  GRASPRT_ASSIGN_OR_RETURN(m.tips, finger_tips(samples.points, params.approach, params.tip_depth));
+  GRASPRT_ASSIGN_OR_RETURN(m.dense, sample_surface(mesh, params.model_samples, params.model_seed));
+  {
+    GRASPRT_ASSIGN_OR_RETURN(PointCloud tip_cloud,
+                             sample_surface(mesh, params.tip_samples, params.model_seed + 1));
+    GRASPRT_ASSIGN_OR_RETURN(m.tips,
+                             finger_tips(tip_cloud.points, params.approach, params.tip_depth));
+  }
+  m.dense_tree = build_tree(m.dense.points);
   StepTimes t;
-  GRASPRT_ASSIGN_OR_RETURN(m.prepared, prepare_cloud(samples, m.name, params.registration, &t));
+  GRASPRT_ASSIGN_OR_RETURN(m.prepared, prepare_cloud(m.dense, m.name, params.registration, &t));
   return m;
 }
 
@@ -56,27 +64,51 @@ GraspPose grasp_from_transform(const FingerTips& tips, const Eigen::Matrix4d& M)
   return g;
 }
 
-Result<GraspPose> estimate_grasp_pose(const GripperModel& model, const PointCloud& shape, const GraspParams& params) {
+Result<GraspPose> estimate_grasp_pose(const GripperModel& model, const PointCloud& shape,
+                                      const GraspParams& params) {
   if (!(params.min_fitness >= 0 && params.min_fitness <= 1)) {
     return make_error(ErrorCode::kInvalidArgument, "grasp pose: min_fitness must be in [0, 1]");
   }
   StepTimes times;
-  GRASPRT_ASSIGN_OR_RETURN(PreparedCloud target, prepare_cloud(shape, "gripper shape", params.registration, &times));
-  Result<PipelineResult> reg = register_prepared(model.prepared, target, params.registration, times);
+  GRASPRT_ASSIGN_OR_RETURN(PreparedCloud target,
+                           prepare_cloud(shape, "gripper shape", params.registration, &times));
+  Result<PipelineResult> reg =
+      register_prepared(model.prepared, target, params.registration, times);
   if (!reg.is_ok()) {
     if (reg.status().code() == ErrorCode::kInvalidArgument) return reg.status();
     return failed(reg.status().code(), reg.status().message(), times);
   }
-  const RegistrationResult& r = reg->refined;
+  // Final refinement: shape -> dense model, then inverted.
+  Eigen::Matrix4d T = reg->refined.transform;
+  {
+    const auto t0 = std::chrono::steady_clock::now();
+    PointCloud sub;
+    const size_t stride = std::max<size_t>(
+        1, shape.size() / static_cast<size_t>(std::max<int64_t>(1, params.refine_points)));
+    for (size_t i = 0; i < shape.size(); i += stride) sub.points.push_back(shape.points[i]);
+    IcpParams ip;
+    ip.max_correspondence_distance = params.registration.resolved_icp_distance();
+    ip.max_iteration = params.refine_max_iteration;
+    ip.relative_fitness = params.registration.icp_relative_fitness;
+    ip.relative_rmse = params.registration.icp_relative_rmse;
+    Result<RegistrationResult> fine =
+        icp_registration(sub, model.dense, model.dense_tree, T.inverse(), ip);
+    if (fine.is_ok()) T = fine->transform.inverse();
+    reg->times.icp += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  const RegistrationResult r = evaluate_registration(
+      model.prepared.cloud, target.tree, params.registration.resolved_icp_distance(), T);
   if (r.fitness < params.min_fitness) {
     return failed(ErrorCode::kNoConvergence,
                   "registration fitness " + std::to_string(r.fitness) + " is below min_fitness " +
-                      std::to_string(params.min_fitness) + " (inlier RMSE " + std::to_string(r.inlier_rmse) + " m)",
+                      std::to_string(params.min_fitness) + " (inlier RMSE " +
+                      std::to_string(r.inlier_rmse) + " m)",
                   reg->times);
   }
   GraspPose g = grasp_from_transform(model.tips, r.transform);
   if (!(g.width > 0) || !g.R.allFinite()) {
-    return failed(ErrorCode::kNoConvergence, "degenerate finger tips after registration", reg->times);
+    return failed(ErrorCode::kNoConvergence, "degenerate finger tips after registration",
+                  reg->times);
   }
   g.fitness = r.fitness;
   g.inlier_rmse = r.inlier_rmse;

@@ -12,9 +12,11 @@ namespace {
 void add_box(TriangleMesh* m, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
   const int b = static_cast<int>(m->vertices.size());
   for (int i = 0; i < 8; ++i) {
-    m->vertices.emplace_back((i & 1) ? hi.x() : lo.x(), (i & 2) ? hi.y() : lo.y(), (i & 4) ? hi.z() : lo.z());
+    m->vertices.emplace_back((i & 1) ? hi.x() : lo.x(), (i & 2) ? hi.y() : lo.y(),
+                             (i & 4) ? hi.z() : lo.z());
   }
-  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
   for (const auto& q : quads) {
     m->triangles.emplace_back(b + q[0], b + q[1], b + q[2]);
     m->triangles.emplace_back(b + q[0], b + q[2], b + q[3]);
@@ -53,15 +55,17 @@ Result<TriangleMesh> make_gripper_mesh(const GripperDimensions& d) {
                   {"finger_width", d.finger_width},   {"finger_thickness", d.finger_thickness}};
   for (const auto& p : positive) {
     if (!(p.v > 0) || !std::isfinite(p.v)) {
-      return make_error(ErrorCode::kInvalidArgument, std::string("gripper dimension ") + p.name + " must be > 0, got " +
-                                                         std::to_string(p.v));
+      return make_error(
+          ErrorCode::kInvalidArgument,
+          std::string("gripper dimension ") + p.name + " must be > 0, got " + std::to_string(p.v));
     }
   }
-  if (!(d.opening >= 0) || d.opening + 2 * d.finger_thickness > d.palm_width || d.finger_width > d.palm_depth ||
-      2 * d.flange_radius > std::min(d.palm_width, d.palm_depth)) {
-    return make_error(ErrorCode::kInvalidArgument,
-                      "gripper dimensions are inconsistent: need 0 <= opening, opening + 2 finger_thickness <= "
-                      "palm_width, finger_width <= palm_depth and 2 flange_radius <= palm size");
+  if (!(d.opening >= 0) || d.opening + 2 * d.finger_thickness > d.palm_width ||
+      d.finger_width > d.palm_depth || 2 * d.flange_radius > std::min(d.palm_width, d.palm_depth)) {
+    return make_error(
+        ErrorCode::kInvalidArgument,
+        "gripper dimensions are inconsistent: need 0 <= opening, opening + 2 finger_thickness <= "
+        "palm_width, finger_width <= palm_depth and 2 flange_radius <= palm size");
   }
   TriangleMesh m;
   add_cylinder(&m, d.flange_radius, 0.0, d.flange_height, 48);
@@ -73,11 +77,14 @@ Result<TriangleMesh> make_gripper_mesh(const GripperDimensions& d) {
   return m;
 }
 
-Result<FingerTips> finger_tips(const std::vector<Eigen::Vector3d>& pts, const Eigen::Vector3d& approach_in,
-                               double tip_depth) {
-  if (pts.size() < 2) return make_error(ErrorCode::kInvalidArgument, "finger_tips: the gripper model has fewer than 2 points");
+Result<FingerTips> finger_tips(const std::vector<Eigen::Vector3d>& pts,
+                               const Eigen::Vector3d& approach_in, double tip_depth) {
+  if (pts.size() < 2)
+    return make_error(ErrorCode::kInvalidArgument,
+                      "finger_tips: the gripper model has fewer than 2 points");
   if (!(approach_in.norm() > 0) || !(tip_depth > 0)) {
-    return make_error(ErrorCode::kInvalidArgument, "finger_tips: need a nonzero approach direction and tip_depth > 0");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "finger_tips: need a nonzero approach direction and tip_depth > 0");
   }
   const Eigen::Vector3d a = approach_in.normalized();
   FingerTips ft;
@@ -113,8 +120,9 @@ Result<FingerTips> finger_tips(const std::vector<Eigen::Vector3d>& pts, const Ei
       }
     }
     if (n1 == 0 || n2 == 0) {
-      return make_error(ErrorCode::kInvalidArgument, "finger_tips: the " + std::to_string(tip.size()) +
-                                                         " tip points do not form two fingers");
+      return make_error(
+          ErrorCode::kInvalidArgument,
+          "finger_tips: the " + std::to_string(tip.size()) + " tip points do not form two fingers");
     }
     m1 /= n1;
     m2 /= n2;

@@ -37,7 +37,9 @@ Result<TriangleMesh> make_gripper_mesh(const GripperDimensions& dims);
 // Distance between the finger-tip key points of the shipped model:
 // the two tip regions are symmetric slabs, so their centroids sit at the
 // finger centres: opening + finger_thickness.
-inline double gripper_tip_distance(const GripperDimensions& d) { return d.opening + d.finger_thickness; }
+inline double gripper_tip_distance(const GripperDimensions& d) {
+  return d.opening + d.finger_thickness;
+}
 
 // Finger-tip key points of a gripper model, in its own frame: the points
 // within `tip_depth` of the farthest extent along `approach` (the subsets
@@ -50,7 +52,7 @@ struct FingerTips {
   Eigen::Vector3d centroid;  // of all model points
   Eigen::Vector3d p1, p2;
 };
-Result<FingerTips> finger_tips(const std::vector<Eigen::Vector3d>& model_points, const Eigen::Vector3d& approach,
-                               double tip_depth);
+Result<FingerTips> finger_tips(const std::vector<Eigen::Vector3d>& model_points,
+                               const Eigen::Vector3d& approach, double tip_depth);
 
 }  // namespace grasprt::registration

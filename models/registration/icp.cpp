@@ -18,7 +18,8 @@ struct Matches {
 };
 
 // Nearest-target matching of the (already transformed) source points.
-void match(const std::vector<Eigen::Vector3d>& src, const KdTree3& tree, double max_dist, Matches* m) {
+void match(const std::vector<Eigen::Vector3d>& src, const KdTree3& tree, double max_dist,
+           Matches* m) {
   const int64_t n = static_cast<int64_t>(src.size());
   const int64_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<int64_t> cnt(static_cast<size_t>(blocks));
@@ -56,8 +57,8 @@ void match(const std::vector<Eigen::Vector3d>& src, const KdTree3& tree, double 
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 
-bool point_to_plane_step(const std::vector<Eigen::Vector3d>& src, const PointCloud& target, const Matches& m,
-                         Eigen::Matrix4d* D) {
+bool point_to_plane_step(const std::vector<Eigen::Vector3d>& src, const PointCloud& target,
+                         const Matches& m, Eigen::Matrix4d* D) {
   const int64_t n = static_cast<int64_t>(src.size());
   const int64_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<Mat6> jtj(static_cast<size_t>(blocks));
@@ -98,8 +99,8 @@ bool point_to_plane_step(const std::vector<Eigen::Vector3d>& src, const PointClo
   return true;
 }
 
-bool point_to_point_step(const std::vector<Eigen::Vector3d>& src, const PointCloud& target, const Matches& m,
-                         Eigen::Matrix4d* D) {
+bool point_to_point_step(const std::vector<Eigen::Vector3d>& src, const PointCloud& target,
+                         const Matches& m, Eigen::Matrix4d* D) {
   std::vector<Eigen::Vector3d> s, t;
   s.reserve(static_cast<size_t>(m.eval.num_inliers));
   t.reserve(static_cast<size_t>(m.eval.num_inliers));
@@ -118,17 +119,21 @@ Result<RegistrationResult> icp_registration(const PointCloud& source, const Poin
                                             const IcpParams& p) {
   if (source.empty() || target.empty()) {
     return make_error(ErrorCode::kInvalidArgument, std::string("icp_registration: the ") +
-                                                       (source.empty() ? "source" : "target") + " cloud is empty");
+                                                       (source.empty() ? "source" : "target") +
+                                                       " cloud is empty");
   }
   if (target_tree.size() != static_cast<int>(target.size())) {
-    return make_error(ErrorCode::kInvalidArgument, "icp_registration: the kd-tree was not built on the target cloud");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "icp_registration: the kd-tree was not built on the target cloud");
   }
   if (p.method == IcpMethod::kPointToPlane && !target.has_normals()) {
-    return make_error(ErrorCode::kInvalidArgument, "icp_registration: point-to-plane ICP needs target normals");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "icp_registration: point-to-plane ICP needs target normals");
   }
   if (!(p.max_correspondence_distance > 0) || p.max_iteration < 0 || !init.allFinite()) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "icp_registration: need max_correspondence_distance > 0, max_iteration >= 0 and a finite init");
+                      "icp_registration: need max_correspondence_distance > 0, max_iteration >= 0 "
+                      "and a finite init");
   }
   const int min_matches = p.method == IcpMethod::kPointToPlane ? 6 : 3;
   Eigen::Matrix4d T = init;
@@ -145,17 +150,18 @@ Result<RegistrationResult> icp_registration(const PointCloud& source, const Poin
   for (; iter < p.max_iteration; ++iter) {
     if (m.eval.num_inliers < min_matches) {
       return make_error(ErrorCode::kNoConvergence,
-                        "ICP: only " + std::to_string(m.eval.num_inliers) + " correspondences within " +
-                            std::to_string(p.max_correspondence_distance) + " m at iteration " + std::to_string(iter) +
-                            ", need " + std::to_string(min_matches));
+                        "ICP: only " + std::to_string(m.eval.num_inliers) +
+                            " correspondences within " +
+                            std::to_string(p.max_correspondence_distance) + " m at iteration " +
+                            std::to_string(iter) + ", need " + std::to_string(min_matches));
     }
     Eigen::Matrix4d D;
     const bool ok = p.method == IcpMethod::kPointToPlane ? point_to_plane_step(src, target, m, &D)
-                                                          : point_to_point_step(src, target, m, &D);
+                                                         : point_to_point_step(src, target, m, &D);
     if (!ok) {
       return make_error(ErrorCode::kNoConvergence,
-                        "ICP: the linear system is singular at iteration " + std::to_string(iter) + " (" +
-                            std::to_string(m.eval.num_inliers) + " correspondences)");
+                        "ICP: the linear system is singular at iteration " + std::to_string(iter) +
+                            " (" + std::to_string(m.eval.num_inliers) + " correspondences)");
     }
     T = D * T;
     const Eigen::Matrix3d R = D.topLeftCorner<3, 3>();
@@ -163,7 +169,8 @@ Result<RegistrationResult> icp_registration(const PointCloud& source, const Poin
     parallel_for(
         static_cast<int64_t>(src.size()),
         [&](int64_t b, int64_t e) {
-          for (int64_t i = b; i < e; ++i) src[static_cast<size_t>(i)] = R * src[static_cast<size_t>(i)] + t;
+          for (int64_t i = b; i < e; ++i)
+            src[static_cast<size_t>(i)] = R * src[static_cast<size_t>(i)] + t;
         },
         1024);
     const RegistrationResult prev = m.eval;

@@ -42,7 +42,8 @@ class KdTree {
     // Reorder the coordinates into leaf order so leaf scans are contiguous.
     std::vector<Scalar> reordered(pts_.size());
     for (int i = 0; i < n_; ++i) {
-      std::copy_n(&pts_[static_cast<size_t>(order_[i]) * Dim], Dim, &reordered[static_cast<size_t>(i) * Dim]);
+      std::copy_n(&pts_[static_cast<size_t>(order_[i]) * Dim], Dim,
+                  &reordered[static_cast<size_t>(i) * Dim]);
     }
     pts_.swap(reordered);
   }
@@ -51,7 +52,8 @@ class KdTree {
 
   // Hybrid search. Writes up to max_nn (index, squared distance) pairs into
   // `out` (resized), nearest first; returns their count.
-  int search_hybrid(const Scalar* q, Scalar radius, int max_nn, std::vector<std::pair<Scalar, int>>* out) const {
+  int search_hybrid(const Scalar* q, Scalar radius, int max_nn,
+                    std::vector<std::pair<Scalar, int>>* out) const {
     out->clear();
     if (n_ == 0 || max_nn <= 0) return 0;
     Heap h{out, static_cast<size_t>(max_nn), radius * radius};
@@ -65,7 +67,8 @@ class KdTree {
   int nearest(const Scalar* q, Scalar max_d2, Scalar* d2) const {
     int best = -1;
     Scalar best_d2 = max_d2;
-    if (n_ > 0) search_nearest(0, q, &best, &best_d2);
+    Scalar off[Dim] = {};
+    if (n_ > 0) search_nearest(0, q, Scalar(0), off, &best, &best_d2);
     *d2 = best_d2;
     return best;
   }
@@ -121,9 +124,11 @@ class KdTree {
       if (hi[d] - lo[d] > hi[dim] - lo[dim]) dim = d;
     if (!(hi[dim] > lo[dim])) return;  // all points identical: keep as a leaf
     const int mid = begin + (end - begin) / 2;
-    std::nth_element(order_.begin() + begin, order_.begin() + mid, order_.begin() + end, [&](int a, int b) {
-      return pts_[static_cast<size_t>(a) * Dim + dim] < pts_[static_cast<size_t>(b) * Dim + dim];
-    });
+    std::nth_element(order_.begin() + begin, order_.begin() + mid, order_.begin() + end,
+                     [&](int a, int b) {
+                       return pts_[static_cast<size_t>(a) * Dim + dim] <
+                              pts_[static_cast<size_t>(b) * Dim + dim];
+                     });
     const int child = static_cast<int>(nodes_.size());
     nodes_.emplace_back();
     nodes_.emplace_back();
@@ -158,11 +163,30 @@ class KdTree {
     if (diff * diff < h.bound) search(first == nd.child ? nd.child + 1 : nd.child, q, h);
   }
 
-  void search_nearest(int id, const Scalar* q, int* best, Scalar* best_d2) const {
+  // Exact 1-NN with Arya-Mount incremental distances: `off[d]` is the
+  // query's squared offset from the current cell along d, `rd` their sum
+  // (a lower bound on the distance to anything in the cell), which prunes
+  // far better than the single split-plane distance in 33-D.
+  void search_nearest(int id, const Scalar* q, Scalar rd, Scalar* off, int* best,
+                      Scalar* best_d2) const {
     const Node& nd = nodes_[id];
     if (nd.dim < 0) {
       for (int i = nd.begin; i < nd.end; ++i) {
-        const Scalar d2 = dist2(q, &pts_[static_cast<size_t>(i) * Dim]);
+        const Scalar* p = &pts_[static_cast<size_t>(i) * Dim];
+        Scalar d2 = 0;
+        int d = 0;
+        // Partial distance: stop a candidate once it exceeds the best.
+        for (; d + 4 <= Dim; d += 4) {
+          const Scalar a = q[d] - p[d], b = q[d + 1] - p[d + 1], c = q[d + 2] - p[d + 2],
+                       e = q[d + 3] - p[d + 3];
+          d2 += a * a + b * b + c * c + e * e;
+          if (d2 > *best_d2) break;
+        }
+        if (d + 4 <= Dim) continue;
+        for (; d < Dim; ++d) {
+          const Scalar a = q[d] - p[d];
+          d2 += a * a;
+        }
         if (d2 < *best_d2 || (d2 == *best_d2 && *best >= 0 && order_[i] < *best)) {
           *best_d2 = d2;
           *best = order_[i];
@@ -172,8 +196,15 @@ class KdTree {
     }
     const Scalar diff = q[nd.dim] - nd.split;
     const int first = diff < 0 ? nd.child : nd.child + 1;
-    search_nearest(first, q, best, best_d2);
-    if (diff * diff <= *best_d2) search_nearest(first == nd.child ? nd.child + 1 : nd.child, q, best, best_d2);
+    search_nearest(first, q, rd, off, best, best_d2);
+    const Scalar cut = diff * diff;
+    const Scalar saved = off[nd.dim];
+    const Scalar rd2 = rd + cut - saved;
+    if (rd2 <= *best_d2) {
+      off[nd.dim] = cut;
+      search_nearest(first == nd.child ? nd.child + 1 : nd.child, q, rd2, off, best, best_d2);
+      off[nd.dim] = saved;
+    }
   }
 
   int n_ = 0;

@@ -9,8 +9,8 @@ KdTree3 build_tree(const std::vector<Eigen::Vector3d>& points) {
   return KdTree3(points.empty() ? nullptr : points[0].data(), static_cast<int64_t>(points.size()));
 }
 
-NeighborLists search_hybrid_all(const KdTree3& tree, const std::vector<Eigen::Vector3d>& queries, double radius,
-                                int max_nn) {
+NeighborLists search_hybrid_all(const KdTree3& tree, const std::vector<Eigen::Vector3d>& queries,
+                                double radius, int max_nn) {
   NeighborLists nl;
   nl.max_nn = max_nn;
   const int64_t n = static_cast<int64_t>(queries.size());
@@ -23,7 +23,8 @@ NeighborLists search_hybrid_all(const KdTree3& tree, const std::vector<Eigen::Ve
         std::vector<std::pair<double, int>> buf;
         buf.reserve(static_cast<size_t>(max_nn));
         for (int64_t i = b; i < e; ++i) {
-          const int k = tree.search_hybrid(queries[static_cast<size_t>(i)].data(), radius, max_nn, &buf);
+          const int k =
+              tree.search_hybrid(queries[static_cast<size_t>(i)].data(), radius, max_nn, &buf);
           nl.count[static_cast<size_t>(i)] = k;
           for (int j = 0; j < k; ++j) {
             nl.index[static_cast<size_t>(i * max_nn + j)] = buf[static_cast<size_t>(j)].second;

@@ -27,7 +27,7 @@ struct NeighborLists {
 };
 
 // Queries every point of `queries` against `tree` (parallel, deterministic).
-NeighborLists search_hybrid_all(const KdTree3& tree, const std::vector<Eigen::Vector3d>& queries, double radius,
-                                int max_nn);
+NeighborLists search_hybrid_all(const KdTree3& tree, const std::vector<Eigen::Vector3d>& queries,
+                                double radius, int max_nn);
 
 }  // namespace grasprt::registration

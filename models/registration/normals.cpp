@@ -35,14 +35,16 @@ Eigen::Vector3d pca_normal(const std::vector<Eigen::Vector3d>& points, const int
 
 Status estimate_normals(PointCloud* cloud, const NeighborLists& nl, const NormalParams& params) {
   const size_t n = cloud->points.size();
-  if (n == 0) return make_error(ErrorCode::kInvalidArgument, "estimate_normals: the point cloud is empty");
+  if (n == 0)
+    return make_error(ErrorCode::kInvalidArgument, "estimate_normals: the point cloud is empty");
   if (nl.count.size() != n) {
     return make_error(ErrorCode::kInvalidArgument, "estimate_normals: neighbour lists cover " +
-                                                       std::to_string(nl.count.size()) + " points, cloud has " +
-                                                       std::to_string(n));
+                                                       std::to_string(nl.count.size()) +
+                                                       " points, cloud has " + std::to_string(n));
   }
   if (!(params.radius > 0) || params.max_nn < 1) {
-    return make_error(ErrorCode::kInvalidArgument, "estimate_normals: radius must be > 0 and max_nn >= 1");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "estimate_normals: radius must be > 0 and max_nn >= 1");
   }
   const double r2 = params.radius * params.radius;
   const Eigen::Vector3d c = centroid(cloud->points);
@@ -77,7 +79,8 @@ Status estimate_normals(PointCloud* cloud, const NeighborLists& nl, const Normal
 }
 
 Status estimate_normals(PointCloud* cloud, const NormalParams& params) {
-  if (cloud->points.empty()) return make_error(ErrorCode::kInvalidArgument, "estimate_normals: the point cloud is empty");
+  if (cloud->points.empty())
+    return make_error(ErrorCode::kInvalidArgument, "estimate_normals: the point cloud is empty");
   const KdTree3 tree = build_tree(cloud->points);
   const NeighborLists nl = search_hybrid_all(tree, cloud->points, params.radius, params.max_nn);
   return estimate_normals(cloud, nl, params);

@@ -30,7 +30,8 @@ struct NormalParams {
 // FPFH's, is trimmed to the first max_nn within radius, which is exactly the
 // smaller search's answer). Errors: kInvalidArgument for an empty cloud or
 // lists of the wrong size.
-Status estimate_normals(PointCloud* cloud, const NeighborLists& neighbors, const NormalParams& params);
+Status estimate_normals(PointCloud* cloud, const NeighborLists& neighbors,
+                        const NormalParams& params);
 
 // Convenience: builds the tree and searches with params' radius and max_nn.
 Status estimate_normals(PointCloud* cloud, const NormalParams& params);

@@ -14,10 +14,11 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
-Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view name, const PipelineParams& p,
-                                    StepTimes* times) {
+Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view name,
+                                    const PipelineParams& p, StepTimes* times) {
   if (!(p.voxel_size > 0)) {
-    return make_error(ErrorCode::kInvalidArgument, "registration: voxel_size must be > 0, got " + std::to_string(p.voxel_size));
+    return make_error(ErrorCode::kInvalidArgument,
+                      "registration: voxel_size must be > 0, got " + std::to_string(p.voxel_size));
   }
   GRASPRT_RETURN_IF_ERROR(validate_cloud(input, name, 3));
   PreparedCloud out;
@@ -25,15 +26,18 @@ Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view na
   if (p.downsample) {
     GRASPRT_ASSIGN_OR_RETURN(out.cloud, voxel_downsample(input, p.voxel_size));
     out.cloud.normals.clear();
-    GRASPRT_RETURN_IF_ERROR(validate_cloud(
-        out.cloud, std::string(name) + " (after voxel down-sampling at " + std::to_string(p.voxel_size) + " m)", 3));
+    GRASPRT_RETURN_IF_ERROR(validate_cloud(out.cloud,
+                                           std::string(name) + " (after voxel down-sampling at " +
+                                               std::to_string(p.voxel_size) + " m)",
+                                           3));
   } else {
     out.cloud.points = input.points;
   }
   times->downsample += seconds_since(t0);
 
   t0 = std::chrono::steady_clock::now();
-  const NormalParams np{p.resolved_normal_radius(), p.normal_max_nn, p.orientation, Eigen::Vector3d::Zero()};
+  const NormalParams np{p.resolved_normal_radius(), p.normal_max_nn, p.orientation,
+                        Eigen::Vector3d::Zero()};
   const FpfhParams fp{p.resolved_feature_radius(), p.feature_max_nn};
   out.tree = build_tree(out.cloud.points);
   // One search serves both: normals use the prefix within their smaller radius / count.
@@ -62,8 +66,8 @@ Result<PipelineResult> register_prepared(const PreparedCloud& source, const Prep
   rp.confidence = p.ransac_confidence;
   rp.seed = p.seed;
   auto t0 = std::chrono::steady_clock::now();
-  GRASPRT_ASSIGN_OR_RETURN(r.global, ransac_registration(source.cloud, target.cloud, target.tree, source.features,
-                                                         target.features, rp));
+  GRASPRT_ASSIGN_OR_RETURN(r.global, ransac_registration(source.cloud, target.cloud, target.tree,
+                                                         source.features, target.features, rp));
   times.ransac += seconds_since(t0);
 
   IcpParams ip;
@@ -73,13 +77,15 @@ Result<PipelineResult> register_prepared(const PreparedCloud& source, const Prep
   ip.relative_fitness = p.icp_relative_fitness;
   ip.relative_rmse = p.icp_relative_rmse;
   t0 = std::chrono::steady_clock::now();
-  GRASPRT_ASSIGN_OR_RETURN(r.refined, icp_registration(source.cloud, target.cloud, target.tree, r.global.transform, ip));
+  GRASPRT_ASSIGN_OR_RETURN(
+      r.refined, icp_registration(source.cloud, target.cloud, target.tree, r.global.transform, ip));
   times.icp += seconds_since(t0);
   r.times = times;
   return r;
 }
 
-Result<PipelineResult> register_clouds(const PointCloud& source, const PointCloud& target, const PipelineParams& p) {
+Result<PipelineResult> register_clouds(const PointCloud& source, const PointCloud& target,
+                                       const PipelineParams& p) {
   StepTimes times;
   GRASPRT_ASSIGN_OR_RETURN(PreparedCloud s, prepare_cloud(source, "source", p, &times));
   GRASPRT_ASSIGN_OR_RETURN(PreparedCloud t, prepare_cloud(target, "target", p, &times));

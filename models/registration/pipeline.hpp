@@ -29,15 +29,25 @@ struct PipelineParams {
   bool mutual_filter = true;
   double icp_distance = 0;  // 0 -> 1.0 v
   IcpMethod icp_method = IcpMethod::kPointToPlane;
-  int icp_max_iteration = 30;
+  // Tighter than Open3D's defaults (30, 1e-6, 1e-6): its rmse criterion is
+  // absolute (metres), and 1e-6 m stops mm-scale problems after 3 steps.
+  int icp_max_iteration = 60;
   double icp_relative_fitness = 1e-6;
-  double icp_relative_rmse = 1e-6;
+  double icp_relative_rmse = 1e-8;
   uint64_t seed = 0;
 
-  double resolved_normal_radius() const { return normal_radius > 0 ? normal_radius : 2 * voxel_size; }
-  double resolved_feature_radius() const { return feature_radius > 0 ? feature_radius : 5 * voxel_size; }
-  double resolved_ransac_distance() const { return ransac_distance > 0 ? ransac_distance : 1.5 * voxel_size; }
-  double resolved_icp_distance() const { return icp_distance > 0 ? icp_distance : 1.0 * voxel_size; }
+  double resolved_normal_radius() const {
+    return normal_radius > 0 ? normal_radius : 2 * voxel_size;
+  }
+  double resolved_feature_radius() const {
+    return feature_radius > 0 ? feature_radius : 5 * voxel_size;
+  }
+  double resolved_ransac_distance() const {
+    return ransac_distance > 0 ? ransac_distance : 1.5 * voxel_size;
+  }
+  double resolved_icp_distance() const {
+    return icp_distance > 0 ? icp_distance : 1.0 * voxel_size;
+  }
 };
 
 // Seconds per step (wall clock).
@@ -56,11 +66,11 @@ struct PreparedCloud {
 
 // Errors: kInvalidArgument (validate_cloud on the input and on the
 // down-sampled cloud, named `name`; bad parameters).
-Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view name, const PipelineParams& params,
-                                    StepTimes* times);
+Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view name,
+                                    const PipelineParams& params, StepTimes* times);
 
 struct PipelineResult {
-  RegistrationResult global;  // RANSAC
+  RegistrationResult global;   // RANSAC
   RegistrationResult refined;  // ICP, starting from global.transform
   StepTimes times;
   int64_t source_points = 0, target_points = 0;  // after down-sampling
@@ -70,6 +80,7 @@ struct PipelineResult {
 // Errors: as prepare_cloud, ransac_registration and icp_registration.
 Result<PipelineResult> register_prepared(const PreparedCloud& source, const PreparedCloud& target,
                                          const PipelineParams& params, StepTimes times = {});
-Result<PipelineResult> register_clouds(const PointCloud& source, const PointCloud& target, const PipelineParams& params);
+Result<PipelineResult> register_clouds(const PointCloud& source, const PointCloud& target,
+                                       const PipelineParams& params);
 
 }  // namespace grasprt::registration

@@ -8,18 +8,22 @@ namespace grasprt::registration {
 
 Status validate_cloud(const PointCloud& cloud, std::string_view name, size_t min_points) {
   const std::string n(name);
-  if (cloud.points.empty()) return make_error(ErrorCode::kInvalidArgument, "point cloud '" + n + "' is empty");
+  if (cloud.points.empty())
+    return make_error(ErrorCode::kInvalidArgument, "point cloud '" + n + "' is empty");
   if (cloud.points.size() < min_points) {
-    return make_error(ErrorCode::kInvalidArgument, "point cloud '" + n + "' has " + std::to_string(cloud.points.size()) +
-                                                       " points, need at least " + std::to_string(min_points));
+    return make_error(ErrorCode::kInvalidArgument,
+                      "point cloud '" + n + "' has " + std::to_string(cloud.points.size()) +
+                          " points, need at least " + std::to_string(min_points));
   }
   if (!cloud.normals.empty() && cloud.normals.size() != cloud.points.size()) {
-    return make_error(ErrorCode::kInvalidArgument, "point cloud '" + n + "' has " + std::to_string(cloud.normals.size()) +
-                                                       " normals for " + std::to_string(cloud.points.size()) + " points");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "point cloud '" + n + "' has " + std::to_string(cloud.normals.size()) +
+                          " normals for " + std::to_string(cloud.points.size()) + " points");
   }
   for (size_t i = 0; i < cloud.points.size(); ++i) {
     if (!cloud.points[i].allFinite()) {
-      return make_error(ErrorCode::kInvalidArgument, "point cloud '" + n + "' point " + std::to_string(i) + " is not finite");
+      return make_error(ErrorCode::kInvalidArgument,
+                        "point cloud '" + n + "' point " + std::to_string(i) + " is not finite");
     }
   }
   // Degeneracy: the spread along the second principal axis must be a
@@ -41,9 +45,10 @@ Status validate_cloud(const PointCloud& cloud, std::string_view name, size_t min
 Status validate_mesh(const TriangleMesh& mesh, std::string_view name) {
   const std::string n(name);
   if (mesh.vertices.empty() || mesh.triangles.empty()) {
-    return make_error(ErrorCode::kInvalidArgument, "mesh '" + n + "' has " + std::to_string(mesh.vertices.size()) +
-                                                       " vertices and " + std::to_string(mesh.triangles.size()) +
-                                                       " triangles; need both");
+    return make_error(ErrorCode::kInvalidArgument,
+                      "mesh '" + n + "' has " + std::to_string(mesh.vertices.size()) +
+                          " vertices and " + std::to_string(mesh.triangles.size()) +
+                          " triangles; need both");
   }
   const int nv = static_cast<int>(mesh.vertices.size());
   double area = 0.0;
@@ -51,16 +56,19 @@ Status validate_mesh(const TriangleMesh& mesh, std::string_view name) {
     const Eigen::Vector3i& f = mesh.triangles[t];
     for (int k = 0; k < 3; ++k) {
       if (f(k) < 0 || f(k) >= nv) {
-        return make_error(ErrorCode::kInvalidArgument, "mesh '" + n + "' triangle " + std::to_string(t) +
-                                                           " has vertex index " + std::to_string(f(k)) + " outside [0, " +
-                                                           std::to_string(nv) + ")");
+        return make_error(ErrorCode::kInvalidArgument,
+                          "mesh '" + n + "' triangle " + std::to_string(t) + " has vertex index " +
+                              std::to_string(f(k)) + " outside [0, " + std::to_string(nv) + ")");
       }
     }
-    area += (mesh.vertices[f(1)] - mesh.vertices[f(0)]).cross(mesh.vertices[f(2)] - mesh.vertices[f(0)]).norm();
+    area += (mesh.vertices[f(1)] - mesh.vertices[f(0)])
+                .cross(mesh.vertices[f(2)] - mesh.vertices[f(0)])
+                .norm();
   }
   for (size_t i = 0; i < mesh.vertices.size(); ++i) {
     if (!mesh.vertices[i].allFinite()) {
-      return make_error(ErrorCode::kInvalidArgument, "mesh '" + n + "' vertex " + std::to_string(i) + " is not finite");
+      return make_error(ErrorCode::kInvalidArgument,
+                        "mesh '" + n + "' vertex " + std::to_string(i) + " is not finite");
     }
   }
   if (!(area > 0.0) || !std::isfinite(area)) {
@@ -88,7 +96,8 @@ PointCloud transformed(const PointCloud& cloud, const Eigen::Matrix4d& T) {
   return out;
 }
 
-void bounding_box(const std::vector<Eigen::Vector3d>& points, Eigen::Vector3d* lo, Eigen::Vector3d* hi) {
+void bounding_box(const std::vector<Eigen::Vector3d>& points, Eigen::Vector3d* lo,
+                  Eigen::Vector3d* hi) {
   if (points.empty()) {
     *lo = *hi = Eigen::Vector3d::Zero();
     return;

@@ -45,6 +45,7 @@ PointCloud transformed(const PointCloud& cloud, const Eigen::Matrix4d& T);
 void transform_in_place(PointCloud& cloud, const Eigen::Matrix4d& T);
 
 // Axis-aligned bounding box; both zero for an empty list.
-void bounding_box(const std::vector<Eigen::Vector3d>& points, Eigen::Vector3d* lo, Eigen::Vector3d* hi);
+void bounding_box(const std::vector<Eigen::Vector3d>& points, Eigen::Vector3d* lo,
+                  Eigen::Vector3d* hi);
 
 }  // namespace grasprt::registration

@@ -14,18 +14,21 @@ namespace {
 
 using FeatureTree = KdTree<kFpfhBins, float>;
 
-std::vector<float> to_float(const FpfhFeatures& f) { return std::vector<float>(f.values.begin(), f.values.end()); }
+std::vector<float> to_float(const FpfhFeatures& f) {
+  return std::vector<float>(f.values.begin(), f.values.end());
+}
 
 // nn[i] = nearest row of `tree` to row i of `queries`.
-std::vector<int> nearest_rows(const FeatureTree& tree, const std::vector<float>& queries, int64_t n) {
+std::vector<int> nearest_rows(const FeatureTree& tree, const std::vector<float>& queries,
+                              int64_t n) {
   std::vector<int> nn(static_cast<size_t>(n), -1);
   parallel_for(
       n,
       [&](int64_t b, int64_t e) {
         for (int64_t i = b; i < e; ++i) {
           float d2;
-          nn[static_cast<size_t>(i)] =
-              tree.nearest(&queries[static_cast<size_t>(i) * kFpfhBins], std::numeric_limits<float>::infinity(), &d2);
+          nn[static_cast<size_t>(i)] = tree.nearest(&queries[static_cast<size_t>(i) * kFpfhBins],
+                                                    std::numeric_limits<float>::infinity(), &d2);
         }
       },
       16);
@@ -39,8 +42,8 @@ struct Hypothesis {
 
 // Scores T like evaluate_registration, but stops (returning false) once the
 // match count cannot reach `need` any more.
-bool score_bounded(const PointCloud& source, const KdTree3& tree, double max_dist, const Eigen::Matrix4d& T,
-                   int64_t need, RegistrationResult* out) {
+bool score_bounded(const PointCloud& source, const KdTree3& tree, double max_dist,
+                   const Eigen::Matrix4d& T, int64_t need, RegistrationResult* out) {
   const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
   const Eigen::Vector3d t = T.topRightCorner<3, 1>();
   const double max_d2 = max_dist * max_dist;
@@ -66,14 +69,15 @@ bool score_bounded(const PointCloud& source, const KdTree3& tree, double max_dis
 
 }  // namespace
 
-Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFeatures& target, bool mutual_filter,
-                                        int ransac_n) {
+Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFeatures& target,
+                                        bool mutual_filter, int ransac_n) {
   const std::vector<float> sf = to_float(source), tf = to_float(target);
   const FeatureTree ttree(tf.data(), target.num_points);
   const std::vector<int> s2t = nearest_rows(ttree, sf, source.num_points);
   Correspondences all;
   all.reserve(static_cast<size_t>(source.num_points));
-  for (int64_t i = 0; i < source.num_points; ++i) all.emplace_back(static_cast<int>(i), s2t[static_cast<size_t>(i)]);
+  for (int64_t i = 0; i < source.num_points; ++i)
+    all.emplace_back(static_cast<int>(i), s2t[static_cast<size_t>(i)]);
   if (!mutual_filter) return all;
   const FeatureTree stree(sf.data(), source.num_points);
   const std::vector<int> t2s = nearest_rows(stree, tf, target.num_points);
@@ -85,11 +89,14 @@ Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFe
 }
 
 Result<RegistrationResult> ransac_registration(const PointCloud& source, const PointCloud& target,
-                                               const KdTree3& target_tree, const FpfhFeatures& source_features,
-                                               const FpfhFeatures& target_features, const RansacParams& p) {
+                                               const KdTree3& target_tree,
+                                               const FpfhFeatures& source_features,
+                                               const FpfhFeatures& target_features,
+                                               const RansacParams& p) {
   if (source.empty() || target.empty()) {
     return make_error(ErrorCode::kInvalidArgument, std::string("ransac_registration: the ") +
-                                                       (source.empty() ? "source" : "target") + " cloud is empty");
+                                                       (source.empty() ? "source" : "target") +
+                                                       " cloud is empty");
   }
   if (source_features.num_points != static_cast<int64_t>(source.size()) ||
       target_features.num_points != static_cast<int64_t>(target.size()) ||
@@ -97,16 +104,20 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
     return make_error(ErrorCode::kInvalidArgument,
                       "ransac_registration: features/tree do not match the clouds (" +
                           std::to_string(source_features.num_points) + " source features for " +
-                          std::to_string(source.size()) + " points, " + std::to_string(target_features.num_points) +
-                          " target features for " + std::to_string(target.size()) + " points)");
+                          std::to_string(source.size()) + " points, " +
+                          std::to_string(target_features.num_points) + " target features for " +
+                          std::to_string(target.size()) + " points)");
   }
-  if (p.ransac_n < 3 || !(p.max_correspondence_distance > 0) || p.max_iteration < 1 || !(p.confidence > 0) ||
-      p.confidence > 1 || p.edge_length_ratio < 0 || p.edge_length_ratio >= 1) {
+  if (p.ransac_n < 3 || !(p.max_correspondence_distance > 0) || p.max_iteration < 1 ||
+      !(p.confidence > 0) || p.confidence > 1 || p.edge_length_ratio < 0 ||
+      p.edge_length_ratio >= 1) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "ransac_registration: need ransac_n >= 3, max_correspondence_distance > 0, max_iteration >= 1, "
+                      "ransac_registration: need ransac_n >= 3, max_correspondence_distance > 0, "
+                      "max_iteration >= 1, "
                       "confidence in (0, 1] and edge_length_ratio in [0, 1)");
   }
-  const Correspondences corres = feature_correspondences(source_features, target_features, p.mutual_filter, p.ransac_n);
+  const Correspondences corres =
+      feature_correspondences(source_features, target_features, p.mutual_filter, p.ransac_n);
   const int nc = static_cast<int>(corres.size());
   if (nc < p.ransac_n) {
     return make_error(ErrorCode::kNoConvergence, "RANSAC: only " + std::to_string(nc) +
@@ -116,7 +127,8 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
 
   const int n = p.ransac_n;
   const double tau = p.max_correspondence_distance;
-  // Fixed batch size (independent of the thread count) keeps results identical for any thread count.
+  // Fixed batch size (independent of the thread count) keeps results identical for any thread
+  // count.
   constexpr int kBatch = 256;
   std::vector<Hypothesis> batch(kBatch);
   RegistrationResult best;
@@ -127,7 +139,8 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
   bool stop = false;
   while (!stop && it < p.max_iteration && it < est_k) {
     const int64_t count = std::min<int64_t>(kBatch, p.max_iteration - it);
-    const int64_t need = have_best ? best.num_inliers : 0;  // match count that could still beat the best
+    const int64_t need =
+        have_best ? best.num_inliers : 0;  // match count that could still beat the best
     parallel_for(
         count,
         [&](int64_t b, int64_t e) {
@@ -186,21 +199,23 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
       const Eigen::Vector3d tr = best.transform.topRightCorner<3, 1>();
       int64_t inl = 0;
       for (const auto& [i, j] : corres) {
-        if ((R * source.points[static_cast<size_t>(i)] + tr - target.points[static_cast<size_t>(j)]).squaredNorm() <
-            tau * tau)
+        if ((R * source.points[static_cast<size_t>(i)] + tr - target.points[static_cast<size_t>(j)])
+                .squaredNorm() < tau * tau)
           ++inl;
       }
       const double w = static_cast<double>(inl) / nc;
       if (w <= 0.0 || p.confidence >= 1.0) continue;
-      const double k_est = w >= 1.0 ? 0.0 : std::log(1.0 - p.confidence) / std::log(1.0 - std::pow(w, n));
+      const double k_est =
+          w >= 1.0 ? 0.0 : std::log(1.0 - p.confidence) / std::log(1.0 - std::pow(w, n));
       if (k_est < static_cast<double>(est_k)) est_k = static_cast<int64_t>(std::ceil(k_est));
     }
   }
   if (!have_best) {
-    return make_error(ErrorCode::kNoConvergence, "RANSAC: none of " + std::to_string(it) +
-                                                     " hypotheses from " + std::to_string(nc) +
-                                                     " feature correspondences passed the edge-length and distance "
-                                                     "checks");
+    return make_error(ErrorCode::kNoConvergence,
+                      "RANSAC: none of " + std::to_string(it) + " hypotheses from " +
+                          std::to_string(nc) +
+                          " feature correspondences passed the edge-length and distance "
+                          "checks");
   }
   best.iterations = static_cast<int>(it);
   best.validations = validations;

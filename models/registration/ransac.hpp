@@ -42,14 +42,16 @@ struct RansacParams {
 using Correspondences = std::vector<std::pair<int, int>>;
 
 // Nearest-neighbour correspondences in feature space (see above).
-Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFeatures& target, bool mutual_filter,
-                                        int ransac_n);
+Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFeatures& target,
+                                        bool mutual_filter, int ransac_n);
 
 // Errors: kInvalidArgument for empty clouds, features that do not match the
 // clouds or bad parameters; kNoConvergence (naming the counts) when no
 // hypothesis passes the checkers.
 Result<RegistrationResult> ransac_registration(const PointCloud& source, const PointCloud& target,
-                                               const KdTree3& target_tree, const FpfhFeatures& source_features,
-                                               const FpfhFeatures& target_features, const RansacParams& params);
+                                               const KdTree3& target_tree,
+                                               const FpfhFeatures& source_features,
+                                               const FpfhFeatures& target_features,
+                                               const RansacParams& params);
 
 }  // namespace grasprt::registration

@@ -7,7 +7,8 @@
 namespace grasprt::registration {
 
 RegistrationResult evaluate_registration(const PointCloud& source, const KdTree3& target_tree,
-                                         double max_correspondence_distance, const Eigen::Matrix4d& T) {
+                                         double max_correspondence_distance,
+                                         const Eigen::Matrix4d& T) {
   constexpr int64_t kBlock = 256;
   const int64_t n = static_cast<int64_t>(source.size());
   const int64_t blocks = (n + kBlock - 1) / kBlock;

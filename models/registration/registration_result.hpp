@@ -18,9 +18,9 @@ struct RegistrationResult {
   double fitness = 0.0;
   double inlier_rmse = 0.0;
   int64_t num_inliers = 0;
-  int iterations = 0;      // RANSAC hypotheses drawn / ICP iterations run
+  int iterations = 0;       // RANSAC hypotheses drawn / ICP iterations run
   int64_t validations = 0;  // RANSAC: hypotheses that passed the checkers
-  bool converged = false;  // ICP: stopped by the relative criteria, not the cap
+  bool converged = false;   // ICP: stopped by the relative criteria, not the cap
 
   // Open3D's IsBetterRANSACThan: higher fitness, then lower RMSE.
   bool better_than(const RegistrationResult& o) const {
@@ -31,6 +31,7 @@ struct RegistrationResult {
 // Evaluates `T` as described above. Deterministic for any thread count
 // (sums are combined over fixed blocks in order).
 RegistrationResult evaluate_registration(const PointCloud& source, const KdTree3& target_tree,
-                                         double max_correspondence_distance, const Eigen::Matrix4d& T);
+                                         double max_correspondence_distance,
+                                         const Eigen::Matrix4d& T);
 
 }  // namespace grasprt::registration

@@ -37,7 +37,8 @@ inline void save_cloud_npy(const std::string& path, const PointCloud& pc, bool w
     if (with_normals)
       for (int k = 0; k < 3; ++k) buf[i * cols + 3 + k] = pc.normals[i](k);
   }
-  const Tensor t = Tensor::borrow(buf.data(), Shape({static_cast<int64_t>(pc.size()), cols}), DType::kF64);
+  const Tensor t =
+      Tensor::borrow(buf.data(), Shape({static_cast<int64_t>(pc.size()), cols}), DType::kF64);
   if (!write_npy(path, t).is_ok()) throw std::runtime_error("cannot write " + path);
 }
 

@@ -87,11 +87,13 @@ TEST(Fpfh, MatchesOpen3dValueForValue) {
   const std::string dir = grasprt::testing::temp_dir();
   testing::save_cloud_npy(dir + "/cloud.npy", pc, true);
   std::string out;
-  const int rc = grasprt::testing::run_python("tests/registration/open3d_oracle.py",
-                                              {"fpfh", dir + "/cloud.npy", "0.025", "100", dir + "/fpfh.npy"}, &out);
+  const int rc = grasprt::testing::run_python(
+      "tests/registration/open3d_oracle.py",
+      {"fpfh", dir + "/cloud.npy", "0.025", "100", dir + "/fpfh.npy"}, &out);
   ASSERT_EQ(rc, 0) << out;
   const Tensor ref = read_npy(dir + "/fpfh.npy").value();
-  (void)write_npy(dir + "/ours.npy", Tensor::borrow(ours.values.data(), Shape({3000, 33}), DType::kF64));
+  (void)write_npy(dir + "/ours.npy",
+                  Tensor::borrow(ours.values.data(), Shape({3000, 33}), DType::kF64));
   ASSERT_EQ(ref.dim(0), 3000);
   ASSERT_EQ(ref.dim(1), 33);
   const double* r = ref.data<double>();

@@ -21,7 +21,8 @@ TEST(Normals, SphereNormalsAreRadial) {
   const int n = 4000;
   const Eigen::Vector3d centre(0.3, -0.2, 0.5);
   for (int i = 0; i < n; ++i) {
-    const double z = 1 - 2 * (i + 0.5) / n, r = std::sqrt(1 - z * z), a = i * std::numbers::pi * (3 - std::sqrt(5.0));
+    const double z = 1 - 2 * (i + 0.5) / n, r = std::sqrt(1 - z * z),
+                 a = i * std::numbers::pi * (3 - std::sqrt(5.0));
     pc.points.push_back(centre + 0.1 * Eigen::Vector3d(r * std::cos(a), r * std::sin(a), z));
   }
   ASSERT_TRUE(estimate_normals(&pc, NormalParams{0.015, 30}).is_ok());
@@ -41,8 +42,10 @@ TEST(Normals, PlaneNormalsExactAndOrientationRules) {
   const Eigen::Vector3d e1 = nrm.unitOrthogonal(), e2 = nrm.cross(e1);
   Philox rng(2);
   PointCloud pc;
-  for (int i = 0; i < 2000; ++i) pc.points.push_back(Eigen::Vector3d(1, 1, 1) + e1 * rng.uniform_f64() + e2 * rng.uniform_f64());
-  NormalParams p{0.08, 30, NormalOrientation::kTowardsViewpoint, Eigen::Vector3d(1, 1, 1) + 5 * nrm};
+  for (int i = 0; i < 2000; ++i)
+    pc.points.push_back(Eigen::Vector3d(1, 1, 1) + e1 * rng.uniform_f64() + e2 * rng.uniform_f64());
+  NormalParams p{0.08, 30, NormalOrientation::kTowardsViewpoint,
+                 Eigen::Vector3d(1, 1, 1) + 5 * nrm};
   ASSERT_TRUE(estimate_normals(&pc, p).is_ok());
   for (const auto& n : pc.normals) EXPECT_NEAR((n - nrm).norm(), 0.0, 1e-9);
   p.viewpoint = Eigen::Vector3d(1, 1, 1) - 5 * nrm;
@@ -64,7 +67,8 @@ TEST(Normals, TooFewNeighboursGiveOpen3dDefault) {
 TEST(KdTree, HybridAndNearestMatchBruteForce) {
   Philox rng(9);
   std::vector<Eigen::Vector3d> pts(3000);
-  for (auto& p : pts) p = Eigen::Vector3d(rng.uniform_f64(), rng.uniform_f64(), rng.uniform_f64() * 0.1);
+  for (auto& p : pts)
+    p = Eigen::Vector3d(rng.uniform_f64(), rng.uniform_f64(), rng.uniform_f64() * 0.1);
   const KdTree3 tree = build_tree(pts);
   std::vector<std::pair<double, int>> got;
   for (int q = 0; q < 200; ++q) {

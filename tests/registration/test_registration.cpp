@@ -29,7 +29,9 @@ GraspParams default_grasp_params() {
 }
 
 const GripperModel& shipped_model() {
-  static const GripperModel m = make_gripper_model(make_gripper_mesh({}).value(), "franka-like", default_grasp_params()).value();
+  static const GripperModel m =
+      make_gripper_model(make_gripper_mesh({}).value(), "franka-like", default_grasp_params())
+          .value();
   return m;
 }
 
@@ -58,10 +60,11 @@ PointCloud observed_shape(const Eigen::Matrix4d& pose, uint64_t seed, double sig
 
 // Pose error at the gripper centroid, modulo the half turn about the
 // approach axis that maps the two-finger gripper onto itself.
-void pose_error(const Eigen::Matrix4d& est, const Eigen::Matrix4d& truth, const Eigen::Vector3d& c, double* trans,
-                double* rot) {
+void pose_error(const Eigen::Matrix4d& est, const Eigen::Matrix4d& truth, const Eigen::Vector3d& c,
+                double* trans, double* rot) {
   Eigen::Matrix4d flip = Eigen::Matrix4d::Identity();
-  flip.topLeftCorner<3, 3>() = Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  flip.topLeftCorner<3, 3>() =
+      Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   // The half turn is about the model's z axis through the centroid's x/y.
   Eigen::Matrix4d about_c = Eigen::Matrix4d::Identity();
   about_c.topRightCorner<3, 1>() = Eigen::Vector3d(c.x(), c.y(), 0);
@@ -71,7 +74,8 @@ void pose_error(const Eigen::Matrix4d& est, const Eigen::Matrix4d& truth, const 
   for (const Eigen::Matrix4d& t : {truth, Eigen::Matrix4d(truth * sym)}) {
     const Eigen::Vector3d pe = est.topLeftCorner<3, 3>() * c + est.topRightCorner<3, 1>();
     const Eigen::Vector3d pt = t.topLeftCorner<3, 3>() * c + t.topRightCorner<3, 1>();
-    const double a = rotation_angle(est.topLeftCorner<3, 3>() * t.topLeftCorner<3, 3>().transpose());
+    const double a =
+        rotation_angle(est.topLeftCorner<3, 3>() * t.topLeftCorner<3, 3>().transpose());
     if (a < *rot) {
       *rot = a;
       *trans = (pe - pt).norm();
@@ -104,14 +108,15 @@ TEST(Registration, RecoversHundredSeededPosesWithNoiseAndCrop) {
     }
     const bool good = g.success && te <= 0.002 && re <= 2 * kDeg;
     if (!good) {
-      std::printf("trial %d: success=%d fitness=%.3f trans_err=%.2f mm rot_err=%.2f deg %s\n", trial, g.success,
-                  g.fitness, te * 1e3, re / kDeg, g.failure_reason.c_str());
+      std::printf("trial %d: success=%d fitness=%.3f trans_err=%.2f mm rot_err=%.2f deg %s\n",
+                  trial, g.success, g.fitness, te * 1e3, re / kDeg, g.failure_reason.c_str());
     }
     ok += good;
   }
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("synthetic recovery: %d/100 within 2 mm and 2 deg; worst width error %.3f mm; %.2f s\n", ok,
-              worst_width_err * 1e3, secs);
+  std::printf(
+      "synthetic recovery: %d/100 within 2 mm and 2 deg; worst width error %.3f mm; %.2f s\n", ok,
+      worst_width_err * 1e3, secs);
   EXPECT_GE(ok, 95);
   EXPECT_LE(worst_width_err, 1e-3);
 }
@@ -120,9 +125,9 @@ TEST(Registration, ModelWidthAndTipsMatchTheParametricModel) {
   for (double opening : {0.0, 0.04, 0.08}) {
     GripperDimensions d;
     d.opening = opening;
-    const PointCloud pc = testing::gripper_cloud(40000, 4, d);
+    const PointCloud pc = testing::gripper_cloud(400000, 4, d);
     const FingerTips ft = finger_tips(pc.points, Eigen::Vector3d::UnitZ(), 0.01).value();
-    EXPECT_NEAR((ft.p2 - ft.p1).norm(), gripper_tip_distance(d), 1e-3) << "opening " << opening;
+    EXPECT_NEAR((ft.p2 - ft.p1).norm(), gripper_tip_distance(d), 5e-4) << "opening " << opening;
     EXPECT_NEAR(ft.p1.z(), d.flange_height + d.palm_height + d.finger_length - 0.004, 1.5e-3);
     const GraspPose g = grasp_from_transform(ft, Eigen::Matrix4d::Identity());
     // Identity pose: grasp axis = +x, approach = +z.
@@ -160,7 +165,8 @@ TEST(Registration, IcpPointToPlaneAndPointToPointRefineSmallOffsets) {
   ASSERT_TRUE(estimate_normals(&tgt, NormalParams{0.01, 30}).is_ok());
   const KdTree3 tree = build_tree(tgt.points);
   Eigen::Matrix4d init = Eigen::Matrix4d::Identity();
-  init.topLeftCorner<3, 3>() = Eigen::AngleAxisd(2 * kDeg, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  init.topLeftCorner<3, 3>() =
+      Eigen::AngleAxisd(2 * kDeg, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
   init.topRightCorner<3, 1>() = Eigen::Vector3d(0.002, -0.001, 0.0015);
   for (IcpMethod m : {IcpMethod::kPointToPlane, IcpMethod::kPointToPoint}) {
     IcpParams ip;
@@ -199,8 +205,10 @@ TEST(Registration, FitnessAndRmseAtLeastAsGoodAsOpen3d) {
   for (int k = 0; k < 4; ++k) {
     const Eigen::Matrix4d truth = random_pose(rng, 0.2);
     StepTimes t;
-    const PreparedCloud s = prepare_cloud(testing::gripper_cloud(20000, 1), "source", p, &t).value();
-    const PreparedCloud g = prepare_cloud(observed_shape(truth, 50 + k, 5e-4, 0.15), "target", p, &t).value();
+    const PreparedCloud s =
+        prepare_cloud(testing::gripper_cloud(20000, 1), "source", p, &t).value();
+    const PreparedCloud g =
+        prepare_cloud(observed_shape(truth, 50 + k, 5e-4, 0.15), "target", p, &t).value();
     p.seed = static_cast<uint64_t>(k);
     const PipelineResult ours = register_prepared(s, g, p).value();
     PointCloud sp, tp;
@@ -212,16 +220,22 @@ TEST(Registration, FitnessAndRmseAtLeastAsGoodAsOpen3d) {
     std::string out;
     const int rc = grasprt::testing::run_python(
         "tests/registration/open3d_oracle.py",
-        {"register", dir + "/src.npy", dir + "/tgt.npy", "0.005", "0.005", std::to_string(k), dir + "/ours.npy",
-         dir + "/o3d.json"},
+        {"register", dir + "/src.npy", dir + "/tgt.npy", "0.005", "0.005", std::to_string(k),
+         dir + "/ours.npy", dir + "/o3d.json"},
         &out);
     ASSERT_EQ(rc, 0) << out;
     std::ifstream in(dir + "/o3d.json");
     const nlohmann::json j = nlohmann::json::parse(in);
     const double of = j["open3d_fitness"], orm = j["open3d_inlier_rmse"];
     const double mf = j["ours_fitness"], mr = j["ours_inlier_rmse"];
-    std::printf("case %d: ours fitness %.5f rmse %.6f | Open3D fitness %.5f rmse %.6f (our own eval %.5f %.6f)\n", k,
-                mf, mr, of, orm, ours.refined.fitness, ours.refined.inlier_rmse);
+    std::printf("  ransac fitness ours %.4f (%d its) / open3d %.4f; icp its %d converged %d\n",
+                ours.global.fitness, ours.global.iterations,
+                static_cast<double>(j["open3d_ransac_fitness"]), ours.refined.iterations,
+                ours.refined.converged);
+    std::printf(
+        "case %d: ours fitness %.5f rmse %.6f | Open3D fitness %.5f rmse %.6f (our own eval %.5f "
+        "%.6f)\n",
+        k, mf, mr, of, orm, ours.refined.fitness, ours.refined.inlier_rmse);
     // Our evaluation agrees with Open3D's on our transform.
     EXPECT_NEAR(mf, ours.refined.fitness, 1e-9);
     EXPECT_NEAR(mr, ours.refined.inlier_rmse, 1e-9);
@@ -241,7 +255,8 @@ TEST(Registration, BadInputsGetSpecificErrors) {
   auto e = estimate_grasp_pose(model, PointCloud{}, gp);
   ASSERT_FALSE(e.is_ok());
   EXPECT_EQ(e.status().code(), ErrorCode::kInvalidArgument);
-  EXPECT_NE(e.status().message().find("'gripper shape' is empty"), std::string::npos) << e.status().message();
+  EXPECT_NE(e.status().message().find("'gripper shape' is empty"), std::string::npos)
+      << e.status().message();
   // Collinear points: degenerate.
   PointCloud line;
   for (int i = 0; i < 100; ++i) line.points.emplace_back(i * 0.001, 2 * i * 0.001, 0.5);
@@ -253,13 +268,15 @@ TEST(Registration, BadInputsGetSpecificErrors) {
   nan_pc.points[17].y() = NAN;
   auto n = estimate_grasp_pose(model, nan_pc, gp);
   ASSERT_FALSE(n.is_ok());
-  EXPECT_NE(n.status().message().find("point 17 is not finite"), std::string::npos) << n.status().message();
+  EXPECT_NE(n.status().message().find("point 17 is not finite"), std::string::npos)
+      << n.status().message();
   // Down-sampling that leaves too little.
   PointCloud tiny;
   tiny.points = {{0, 0, 0}, {0.001, 0, 0}, {0, 0.001, 0}, {0.001, 0.001, 0}};
   auto t = estimate_grasp_pose(model, tiny, gp);
   ASSERT_FALSE(t.is_ok());
-  EXPECT_NE(t.status().message().find("after voxel down-sampling"), std::string::npos) << t.status().message();
+  EXPECT_NE(t.status().message().find("after voxel down-sampling"), std::string::npos)
+      << t.status().message();
 }
 
 TEST(Registration, UnregistrableShapeIsAFailedGraspWithReasonNotAPose) {
@@ -268,7 +285,9 @@ TEST(Registration, UnregistrableShapeIsAFailedGraspWithReasonNotAPose) {
   gp.registration.ransac_max_iteration = 20000;
   PointCloud noise;
   Philox rng(5);
-  for (int i = 0; i < 600; ++i) noise.points.emplace_back(rng.uniform_f64() * 0.3, rng.uniform_f64() * 0.3, rng.uniform_f64() * 0.3);
+  for (int i = 0; i < 600; ++i)
+    noise.points.emplace_back(rng.uniform_f64() * 0.3, rng.uniform_f64() * 0.3,
+                              rng.uniform_f64() * 0.3);
   const GraspPose g = estimate_grasp_pose(model, noise, gp).value();
   EXPECT_FALSE(g.success);
   EXPECT_EQ(g.failure_code, ErrorCode::kNoConvergence);

@@ -17,5 +17,8 @@ struct Command {
 };
 
 int cmd_info(int argc, char** argv);
+int cmd_register(int argc, char** argv);
+int cmd_grasp_pose(int argc, char** argv);
+int cmd_make_gripper(int argc, char** argv);
 
 }  // namespace grasprt::cli

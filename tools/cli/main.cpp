@@ -11,6 +11,9 @@ namespace {
 // One line per sub-command.
 constexpr Command kCommands[] = {
     {"info", "print the build, CPU features and selected kernel ISA", cmd_info},
+    {"register", "register two meshes / point clouds (FPFH + RANSAC + ICP), JSON out", cmd_register},
+    {"grasp-pose", "grasp (R, T, width) from a generated gripper shape, JSON out", cmd_grasp_pose},
+    {"make-gripper", "write the parametric two-finger gripper mesh (PLY/OBJ)", cmd_make_gripper},
 };
 
 void usage() {
