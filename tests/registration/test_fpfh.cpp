@@ -106,20 +106,13 @@ TEST(Fpfh, MatchesOpen3dValueForValue) {
       den += r[i * 33 + c] * r[i * 33 + c];
     }
     const double rel = std::sqrt(num / std::max(den, 1e-300));
-    if (rel > 1e-4) {
-      ++bad;
-      if (bad <= 3) {
-        std::printf("point %lld rel %.3g\n ours:", static_cast<long long>(i), rel);
-        for (int c = 0; c < 33; ++c) std::printf(" %.2f", ours.row(i)[c]);
-        std::printf("\n o3d: ");
-        for (int c = 0; c < 33; ++c) std::printf(" %.2f", r[i * 33 + c]);
-        std::printf("\n");
-      }
-    }
+    bad += rel > 1e-4;
     worst = std::max(worst, rel);
   }
-  std::printf("%d points above 1e-4\n", bad);
-  std::printf("FPFH vs Open3D: worst per-point relative error %.3g over 3000 points\n", worst);
+
+  std::printf(
+      "FPFH vs Open3D: worst per-point relative error %.3g over 3000 points (%d above 1e-4)\n",
+      worst, bad);
   EXPECT_LE(worst, 1e-4);
 }
 
