@@ -5,11 +5,15 @@
 // Clouds are used as given (no down-sampling); v = 1.2 x mean spacing.
 //
 // Counters: *_share = fraction of our time per step; open3d_s = Open3D's
-// median end-to-end seconds; speedup = open3d_s / ours.
+// median end-to-end seconds; speedup = open3d_s / ours; *_cpu_s and
+// cpu_speedup compare process CPU seconds (both sides use 2 threads), which
+// stays meaningful when other jobs share the cores.
 #include <benchmark/benchmark.h>
 
+#include <time.h>
 #include <unistd.h>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -40,6 +44,12 @@ double mesh_area(const TriangleMesh& m) {
     a += 0.5 *
          (m.vertices[f(1)] - m.vertices[f(0)]).cross(m.vertices[f(2)] - m.vertices[f(0)]).norm();
   return a;
+}
+
+double process_cpu_seconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 Problem make_problem(int64_t n) {
@@ -84,14 +94,16 @@ nlohmann::json open3d_anchor(const Problem& p, int reps) {
   save(dir + "/tgt.npy", p.target);
   const PipelineParams pp = params_for(p);
   std::string root = __FILE__;  // <repo>/bench/bench_registration.cpp
-  root = root.substr(0, root.rfind('/'));
-  root = root.substr(0, root.rfind('/'));
-  const std::string cmd = "cd '" + root +
-                          "' && env -u OPENBLAS_CORETYPE OMP_NUM_THREADS=2 taskset -c 0,1 "
-                          "/usr/bin/python3 bench/open3d_anchor.py " +
-                          dir + "/src.npy " + dir + "/tgt.npy " + std::to_string(pp.voxel_size) +
-                          " " + std::to_string(pp.resolved_icp_distance()) + " " +
-                          std::to_string(reps) + " 2>/dev/null";
+  root = root.rfind('/') == std::string::npos ? "." : root.substr(0, root.rfind('/'));
+  root = root.rfind('/') == std::string::npos ? "." : root.substr(0, root.rfind('/'));
+  if (const char* env = std::getenv("GRASPRT_SOURCE_DIR")) root = env;
+  const std::string cmd =
+      "cd '" + root +
+      "' && env -u OPENBLAS_CORETYPE OMP_NUM_THREADS=" + std::to_string(num_threads()) +
+      " taskset -c 0,1 "
+      "/usr/bin/python3 bench/open3d_anchor.py " +
+      dir + "/src.npy " + dir + "/tgt.npy " + std::to_string(pp.voxel_size) + " " +
+      std::to_string(pp.resolved_icp_distance()) + " " + std::to_string(reps) + " 2>/dev/null";
   std::string out;
   if (FILE* f = popen(cmd.c_str(), "r")) {
     char buf[4096];
@@ -117,8 +129,11 @@ void BM_Registration(benchmark::State& state) {
   double fitness = 0, rmse = 0;
   int runs = 0;
   (void)register_clouds(p.source, p.target, pp);  // warm-up
+  double cpu = 0;
   for (auto _ : state) {
+    const double c0 = process_cpu_seconds();
     const auto r = register_clouds(p.source, p.target, pp);
+    cpu += process_cpu_seconds() - c0;
     if (!r.is_ok()) {
       state.SkipWithError(r.status().to_string().c_str());
       return;
@@ -137,23 +152,29 @@ void BM_Registration(benchmark::State& state) {
   state.counters["ransac_share"] = sum.ransac / total;
   state.counters["icp_share"] = sum.icp / total;
   state.counters["ours_s"] = total / runs;
+  state.counters["ours_cpu_s"] = cpu / runs;
   state.counters["fitness"] = fitness;
   state.counters["rmse_mm"] = rmse * 1e3;
   if (!std::getenv("GRASPRT_BENCH_NO_OPEN3D")) {
-    const nlohmann::json o = open3d_anchor(p, n >= 50000 ? 3 : 5);
+    const nlohmann::json o = open3d_anchor(p, n >= 50000 ? 1 : (n >= 10000 ? 2 : 3));
     if (o.contains("total")) {
       const double ot = o["total"];
       state.counters["open3d_s"] = ot;
       state.counters["open3d_fitness"] = static_cast<double>(o["fitness"]);
       state.counters["speedup"] = ot / (total / runs);
+      const double oc = o["cpu_total"];
+      state.counters["open3d_cpu_s"] = oc;
+      state.counters["cpu_speedup"] = oc / (cpu / runs);
       std::fprintf(stderr,
                    "n=%lld: ours %.4f s (normals %.4f fpfh %.4f ransac %.4f icp %.4f) | Open3D "
                    "%.4f s (normals %.4f "
-                   "fpfh %.4f ransac %.4f icp %.4f) | ratio %.2fx\n",
+                   "fpfh %.4f ransac %.4f icp %.4f) | ratio %.2fx | CPU s ours %.4f Open3D %.4f "
+                   "ratio %.2fx\n",
                    static_cast<long long>(n), total / runs, sum.normals / runs, sum.fpfh / runs,
                    sum.ransac / runs, sum.icp / runs, ot, static_cast<double>(o["normals"]),
                    static_cast<double>(o["fpfh"]), static_cast<double>(o["ransac"]),
-                   static_cast<double>(o["icp"]), ot / (total / runs));
+                   static_cast<double>(o["icp"]), ot / (total / runs), cpu / runs, oc,
+                   oc / (cpu / runs));
     }
   }
 }
@@ -169,7 +190,10 @@ BENCHMARK(BM_Registration)
 
 int main(int argc, char** argv) {
   grasprt::pin_to_cores(2);
-  grasprt::set_num_threads(2);
+  // GRASPRT_BENCH_THREADS=1 compares single-threaded work (Open3D gets the
+  // same OMP_NUM_THREADS); the default and the reported targets use 2.
+  const char* t = std::getenv("GRASPRT_BENCH_THREADS");
+  grasprt::set_num_threads(t ? std::max(1, std::atoi(t)) : 2);
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();

@@ -1,3 +1,9 @@
+// GCC 12 at -O1 with AVX-512 reports a false -Wmaybe-uninitialized inside
+// Eigen's LDLT (an intrinsic's deliberately undefined operand).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
 #include "models/registration/icp.hpp"
 
 #include <Eigen/Cholesky>
