@@ -17,6 +17,8 @@ namespace grasprt::registration {
 namespace {
 
 constexpr int64_t kBlock = 256;
+// Blocks per thread below which a loop stays on one thread (< ~2k points).
+constexpr int64_t kMinBlocks = 4;
 
 struct Matches {
   std::vector<int> target;  // per source point; -1 = no match
@@ -32,23 +34,26 @@ void match(const std::vector<Eigen::Vector3d>& src, const KdTree3& tree, double 
   std::vector<double> err(static_cast<size_t>(blocks));
   m->target.resize(static_cast<size_t>(n));
   const double max_d2 = max_dist * max_dist;
-  parallel_for(blocks, [&](int64_t b, int64_t e) {
-    for (int64_t blk = b; blk < e; ++blk) {
-      int64_t c = 0;
-      double s = 0;
-      for (int64_t i = blk * kBlock; i < std::min(n, (blk + 1) * kBlock); ++i) {
-        double d2;
-        const int j = tree.nearest(src[static_cast<size_t>(i)].data(), max_d2, &d2);
-        m->target[static_cast<size_t>(i)] = j;
-        if (j >= 0) {
-          ++c;
-          s += d2;
+  parallel_for(
+      blocks,
+      [&](int64_t b, int64_t e) {
+        for (int64_t blk = b; blk < e; ++blk) {
+          int64_t c = 0;
+          double s = 0;
+          for (int64_t i = blk * kBlock; i < std::min(n, (blk + 1) * kBlock); ++i) {
+            double d2;
+            const int j = tree.nearest(src[static_cast<size_t>(i)].data(), max_d2, &d2);
+            m->target[static_cast<size_t>(i)] = j;
+            if (j >= 0) {
+              ++c;
+              s += d2;
+            }
+          }
+          cnt[static_cast<size_t>(blk)] = c;
+          err[static_cast<size_t>(blk)] = s;
         }
-      }
-      cnt[static_cast<size_t>(blk)] = c;
-      err[static_cast<size_t>(blk)] = s;
-    }
-  });
+      },
+      kMinBlocks);
   int64_t c = 0;
   double s = 0;
   for (int64_t blk = 0; blk < blocks; ++blk) {
@@ -69,27 +74,30 @@ bool point_to_plane_step(const std::vector<Eigen::Vector3d>& src, const PointClo
   const int64_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<Mat6> jtj(static_cast<size_t>(blocks));
   std::vector<Vec6> jtr(static_cast<size_t>(blocks));
-  parallel_for(blocks, [&](int64_t b, int64_t e) {
-    for (int64_t blk = b; blk < e; ++blk) {
-      Mat6 A = Mat6::Zero();
-      Vec6 g = Vec6::Zero();
-      for (int64_t i = blk * kBlock; i < std::min(n, (blk + 1) * kBlock); ++i) {
-        const int j = m.target[static_cast<size_t>(i)];
-        if (j < 0) continue;
-        const Eigen::Vector3d& s = src[static_cast<size_t>(i)];
-        const Eigen::Vector3d& t = target.points[static_cast<size_t>(j)];
-        const Eigen::Vector3d& nt = target.normals[static_cast<size_t>(j)];
-        Vec6 J;
-        J.head<3>() = s.cross(nt);
-        J.tail<3>() = nt;
-        const double r = (s - t).dot(nt);
-        A.selfadjointView<Eigen::Upper>().rankUpdate(J);
-        g += J * r;
-      }
-      jtj[static_cast<size_t>(blk)] = A;
-      jtr[static_cast<size_t>(blk)] = g;
-    }
-  });
+  parallel_for(
+      blocks,
+      [&](int64_t b, int64_t e) {
+        for (int64_t blk = b; blk < e; ++blk) {
+          Mat6 A = Mat6::Zero();
+          Vec6 g = Vec6::Zero();
+          for (int64_t i = blk * kBlock; i < std::min(n, (blk + 1) * kBlock); ++i) {
+            const int j = m.target[static_cast<size_t>(i)];
+            if (j < 0) continue;
+            const Eigen::Vector3d& s = src[static_cast<size_t>(i)];
+            const Eigen::Vector3d& t = target.points[static_cast<size_t>(j)];
+            const Eigen::Vector3d& nt = target.normals[static_cast<size_t>(j)];
+            Vec6 J;
+            J.head<3>() = s.cross(nt);
+            J.tail<3>() = nt;
+            const double r = (s - t).dot(nt);
+            A.selfadjointView<Eigen::Upper>().rankUpdate(J);
+            g += J * r;
+          }
+          jtj[static_cast<size_t>(blk)] = A;
+          jtr[static_cast<size_t>(blk)] = g;
+        }
+      },
+      kMinBlocks);
   Mat6 A = Mat6::Zero();
   Vec6 g = Vec6::Zero();
   for (int64_t blk = 0; blk < blocks; ++blk) {

@@ -64,7 +64,7 @@ void mutual_nearest(const FpfhFeatures& src, const FpfhFeatures& tgt, std::vecto
   // Column minima per row block, merged afterwards (order-independent).
   std::vector<Best> col_best(static_cast<size_t>(row_blocks * nt));
   parallel_for(row_blocks, [&](int64_t b, int64_t e) {
-    std::vector<float> acc(static_cast<size_t>(kCols)), cbd(static_cast<size_t>(nt));
+    std::vector<float> acc(static_cast<size_t>(4 * kCols)), cbd(static_cast<size_t>(nt));
     std::vector<int> cbi(static_cast<size_t>(nt));
     for (int64_t rb = b; rb < e; ++rb) {
       const int64_t r0 = rb * kRows, r1 = std::min(ns, r0 + kRows);
@@ -74,38 +74,56 @@ void mutual_nearest(const FpfhFeatures& src, const FpfhFeatures& tgt, std::vecto
       for (int64_t tile = 0; tile < col_tiles; ++tile) {
         const int64_t c0 = tile * kCols, cn = std::min(kCols, nt - c0);
         const float* tk = &tt[static_cast<size_t>(tile * K * kCols)];
-        for (int64_t r = r0; r < r1; ++r) {
-          const float* sr = &sf[static_cast<size_t>(r * K)];
-          float* a = acc.data();
-          for (int64_t c = 0; c < kCols; ++c) a[c] = 0.0f;
+        for (int64_t rq = r0; rq < r1; rq += 4) {
+          // Four rows share each load of the target tile (register blocking);
+          // every element still sums k = 0..32 in order, as a single row would.
+          const int64_t rows = std::min<int64_t>(4, r1 - rq);
+          float* a0 = acc.data();
+          float* a1 = a0 + kCols;
+          float* a2 = a1 + kCols;
+          float* a3 = a2 + kCols;
+          std::fill(acc.begin(), acc.end(), 0.0f);
+          const float* s0 = &sf[static_cast<size_t>(rq * K)];
+          const float* s1 = rows > 1 ? s0 + K : s0;
+          const float* s2 = rows > 2 ? s0 + 2 * K : s0;
+          const float* s3 = rows > 3 ? s0 + 3 * K : s0;
           for (int k = 0; k < K; ++k) {
-            const float sv = sr[k];
+            const float v0 = s0[k], v1 = s1[k], v2 = s2[k], v3 = s3[k];
             const float* t = tk + k * kCols;
 #pragma omp simd
-            for (int64_t c = 0; c < kCols; ++c) a[c] += sv * t[c];
+            for (int64_t c = 0; c < kCols; ++c) {
+              a0[c] += v0 * t[c];
+              a1[c] += v1 * t[c];
+              a2[c] += v2 * t[c];
+              a3[c] += v3 * t[c];
+            }
           }
-          // Squared distances, then the row minimum (first index on ties)
-          // and the running column minima (rows ascend, so strict < keeps
-          // the lowest row on ties); all three loops vectorise.
-          const float snr = sn[static_cast<size_t>(r)];
-          const float* tnc = &tn[static_cast<size_t>(c0)];
-          float m = std::numeric_limits<float>::infinity();
+          for (int64_t q = 0; q < rows; ++q) {
+            const int64_t r = rq + q;
+            float* a = acc.data() + q * kCols;
+            // Squared distances, then the row minimum (first index on ties)
+            // and the running column minima (rows ascend, so strict < keeps
+            // the lowest row on ties); all three loops vectorise.
+            const float snr = sn[static_cast<size_t>(r)];
+            const float* tnc = &tn[static_cast<size_t>(c0)];
+            float m = std::numeric_limits<float>::infinity();
 #pragma omp simd reduction(min : m)
-          for (int64_t c = 0; c < cn; ++c) {
-            a[c] = std::max(0.0f, snr + tnc[c] - 2.0f * a[c]);
-            m = std::min(m, a[c]);
-          }
-          int64_t arg = 0;
-          while (a[arg] != m) ++arg;
-          row_best[static_cast<size_t>(r)].offer(m, static_cast<int>(c0 + arg));
-          float* cd = &cbd[static_cast<size_t>(c0)];
-          int* ci = &cbi[static_cast<size_t>(c0)];
-          const int ri = static_cast<int>(r);
+            for (int64_t c = 0; c < cn; ++c) {
+              a[c] = std::max(0.0f, snr + tnc[c] - 2.0f * a[c]);
+              m = std::min(m, a[c]);
+            }
+            int64_t arg = 0;
+            while (a[arg] != m) ++arg;
+            row_best[static_cast<size_t>(r)].offer(m, static_cast<int>(c0 + arg));
+            float* cd = &cbd[static_cast<size_t>(c0)];
+            int* ci = &cbi[static_cast<size_t>(c0)];
+            const int ri = static_cast<int>(r);
 #pragma omp simd
-          for (int64_t c = 0; c < cn; ++c) {
-            const bool better = a[c] < cd[c];
-            cd[c] = better ? a[c] : cd[c];
-            ci[c] = better ? ri : ci[c];
+            for (int64_t c = 0; c < cn; ++c) {
+              const bool better = a[c] < cd[c];
+              cd[c] = better ? a[c] : cd[c];
+              ci[c] = better ? ri : ci[c];
+            }
           }
         }
       }
