@@ -7,29 +7,143 @@
 #include "engine/rng.hpp"
 #include "engine/threads.hpp"
 #include "models/registration/kd_tree.hpp"
+
 #include "models/registration/rigid_transform.hpp"
 
 namespace grasprt::registration {
 namespace {
 
-using FeatureTree = KdTree<kFpfhBins, float>;
+// Nearest neighbours in FPFH space, both directions from one pass over the
+// squared-distance matrix |s|^2 + |t|^2 - 2 s.t, computed in fixed
+// 256 x 1024 float tiles (a small vectorised GEMM; the 33-D kd-tree visits
+// most of its leaves for these features and is several times slower). Ties go
+// to the lower index; the (distance, index) minimum is order-independent
+// and every tile is computed the same way for any thread count, so the
+// result is deterministic.
+struct Best {
+  float d2 = std::numeric_limits<float>::infinity();
+  int idx = -1;
+  void offer(float d, int i) {
+    if (d < d2 || (d == d2 && i < idx)) {
+      d2 = d;
+      idx = i;
+    }
+  }
+};
 
-std::vector<float> to_float(const FpfhFeatures& f) { return std::vector<float>(f.values.begin(), f.values.end()); }
-
-// nn[i] = nearest row of `tree` to row i of `queries`.
-std::vector<int> nearest_rows(const FeatureTree& tree, const std::vector<float>& queries, int64_t n) {
-  std::vector<int> nn(static_cast<size_t>(n), -1);
-  parallel_for(
-      n,
-      [&](int64_t b, int64_t e) {
-        for (int64_t i = b; i < e; ++i) {
-          float d2;
-          nn[static_cast<size_t>(i)] =
-              tree.nearest(&queries[static_cast<size_t>(i) * kFpfhBins], std::numeric_limits<float>::infinity(), &d2);
+void mutual_nearest(const FpfhFeatures& src, const FpfhFeatures& tgt, std::vector<int>* s2t,
+                    std::vector<int>* t2s) {
+  constexpr int64_t kRows = 256, kCols = 1024;
+  constexpr int K = kFpfhBins;
+  const int64_t ns = src.num_points, nt = tgt.num_points;
+  const int64_t col_tiles = (nt + kCols - 1) / kCols;
+  // Target features transposed per column tile: tt[tile][k][c] (zero padded).
+  std::vector<float> tt(static_cast<size_t>(col_tiles * K * kCols), 0.0f);
+  std::vector<float> tn(static_cast<size_t>(nt)), sn(static_cast<size_t>(ns));
+  for (int64_t j = 0; j < nt; ++j) {
+    float n2 = 0;
+    for (int k = 0; k < K; ++k) {
+      const float v = static_cast<float>(tgt.values[static_cast<size_t>(j * K + k)]);
+      tt[static_cast<size_t>((j / kCols) * K * kCols + k * kCols + j % kCols)] = v;
+      n2 += v * v;
+    }
+    tn[static_cast<size_t>(j)] = n2;
+  }
+  std::vector<float> sf(static_cast<size_t>(ns * K));
+  for (int64_t i = 0; i < ns; ++i) {
+    float n2 = 0;
+    for (int k = 0; k < K; ++k) {
+      const float v = static_cast<float>(src.values[static_cast<size_t>(i * K + k)]);
+      sf[static_cast<size_t>(i * K + k)] = v;
+      n2 += v * v;
+    }
+    sn[static_cast<size_t>(i)] = n2;
+  }
+  const int64_t row_blocks = (ns + kRows - 1) / kRows;
+  std::vector<Best> row_best(static_cast<size_t>(ns));
+  // Column minima per row block, merged afterwards (order-independent).
+  std::vector<Best> col_best(static_cast<size_t>(row_blocks * nt));
+  parallel_for(row_blocks, [&](int64_t b, int64_t e) {
+    std::vector<float> acc(static_cast<size_t>(4 * kCols)), cbd(static_cast<size_t>(nt));
+    std::vector<int> cbi(static_cast<size_t>(nt));
+    for (int64_t rb = b; rb < e; ++rb) {
+      const int64_t r0 = rb * kRows, r1 = std::min(ns, r0 + kRows);
+      Best* cb = &col_best[static_cast<size_t>(rb * nt)];
+      std::fill(cbd.begin(), cbd.end(), std::numeric_limits<float>::infinity());
+      std::fill(cbi.begin(), cbi.end(), -1);
+      for (int64_t tile = 0; tile < col_tiles; ++tile) {
+        const int64_t c0 = tile * kCols, cn = std::min(kCols, nt - c0);
+        const float* tk = &tt[static_cast<size_t>(tile * K * kCols)];
+        for (int64_t rq = r0; rq < r1; rq += 4) {
+          // Four rows share each load of the target tile (register blocking);
+          // every element still sums k = 0..32 in order, as a single row would.
+          const int64_t rows = std::min<int64_t>(4, r1 - rq);
+          float* a0 = acc.data();
+          float* a1 = a0 + kCols;
+          float* a2 = a1 + kCols;
+          float* a3 = a2 + kCols;
+          std::fill(acc.begin(), acc.end(), 0.0f);
+          const float* s0 = &sf[static_cast<size_t>(rq * K)];
+          const float* s1 = rows > 1 ? s0 + K : s0;
+          const float* s2 = rows > 2 ? s0 + 2 * K : s0;
+          const float* s3 = rows > 3 ? s0 + 3 * K : s0;
+          for (int k = 0; k < K; ++k) {
+            const float v0 = s0[k], v1 = s1[k], v2 = s2[k], v3 = s3[k];
+            const float* t = tk + k * kCols;
+#pragma omp simd
+            for (int64_t c = 0; c < kCols; ++c) {
+              a0[c] += v0 * t[c];
+              a1[c] += v1 * t[c];
+              a2[c] += v2 * t[c];
+              a3[c] += v3 * t[c];
+            }
+          }
+          for (int64_t q = 0; q < rows; ++q) {
+            const int64_t r = rq + q;
+            float* a = acc.data() + q * kCols;
+            // Squared distances, then the row minimum (first index on ties)
+            // and the running column minima (rows ascend, so strict < keeps
+            // the lowest row on ties); all three loops vectorise.
+            const float snr = sn[static_cast<size_t>(r)];
+            const float* tnc = &tn[static_cast<size_t>(c0)];
+            float m = std::numeric_limits<float>::infinity();
+#pragma omp simd reduction(min : m)
+            for (int64_t c = 0; c < cn; ++c) {
+              a[c] = std::max(0.0f, snr + tnc[c] - 2.0f * a[c]);
+              m = std::min(m, a[c]);
+            }
+            int64_t arg = 0;
+            while (a[arg] != m) ++arg;
+            row_best[static_cast<size_t>(r)].offer(m, static_cast<int>(c0 + arg));
+            float* cd = &cbd[static_cast<size_t>(c0)];
+            int* ci = &cbi[static_cast<size_t>(c0)];
+            const int ri = static_cast<int>(r);
+#pragma omp simd
+            for (int64_t c = 0; c < cn; ++c) {
+              const bool better = a[c] < cd[c];
+              cd[c] = better ? a[c] : cd[c];
+              ci[c] = better ? ri : ci[c];
+            }
+          }
         }
-      },
-      16);
-  return nn;
+      }
+      for (int64_t c = 0; c < nt; ++c)
+        cb[c] = Best{cbd[static_cast<size_t>(c)], cbi[static_cast<size_t>(c)]};
+    }
+  });
+  s2t->resize(static_cast<size_t>(ns));
+  for (int64_t i = 0; i < ns; ++i)
+    (*s2t)[static_cast<size_t>(i)] = row_best[static_cast<size_t>(i)].idx;
+  if (!t2s) return;
+  t2s->resize(static_cast<size_t>(nt));
+  for (int64_t j = 0; j < nt; ++j) {
+    Best m;
+    for (int64_t rb = 0; rb < row_blocks; ++rb) {
+      const Best& c = col_best[static_cast<size_t>(rb * nt + j)];
+      m.offer(c.d2, c.idx);
+    }
+    (*t2s)[static_cast<size_t>(j)] = m.idx;
+  }
 }
 
 struct Hypothesis {
@@ -39,8 +153,8 @@ struct Hypothesis {
 
 // Scores T like evaluate_registration, but stops (returning false) once the
 // match count cannot reach `need` any more.
-bool score_bounded(const PointCloud& source, const KdTree3& tree, double max_dist, const Eigen::Matrix4d& T,
-                   int64_t need, RegistrationResult* out) {
+bool score_bounded(const PointCloud& source, const KdTree3& tree, double max_dist,
+                   const Eigen::Matrix4d& T, int64_t need, RegistrationResult* out) {
   const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
   const Eigen::Vector3d t = T.topRightCorner<3, 1>();
   const double max_d2 = max_dist * max_dist;
@@ -66,17 +180,15 @@ bool score_bounded(const PointCloud& source, const KdTree3& tree, double max_dis
 
 }  // namespace
 
-Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFeatures& target, bool mutual_filter,
-                                        int ransac_n) {
-  const std::vector<float> sf = to_float(source), tf = to_float(target);
-  const FeatureTree ttree(tf.data(), target.num_points);
-  const std::vector<int> s2t = nearest_rows(ttree, sf, source.num_points);
+Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFeatures& target,
+                                        bool mutual_filter, int ransac_n) {
+  std::vector<int> s2t, t2s;
+  mutual_nearest(source, target, &s2t, mutual_filter ? &t2s : nullptr);
   Correspondences all;
   all.reserve(static_cast<size_t>(source.num_points));
-  for (int64_t i = 0; i < source.num_points; ++i) all.emplace_back(static_cast<int>(i), s2t[static_cast<size_t>(i)]);
+  for (int64_t i = 0; i < source.num_points; ++i)
+    all.emplace_back(static_cast<int>(i), s2t[static_cast<size_t>(i)]);
   if (!mutual_filter) return all;
-  const FeatureTree stree(sf.data(), source.num_points);
-  const std::vector<int> t2s = nearest_rows(stree, tf, target.num_points);
   Correspondences mutual;
   for (const auto& [i, j] : all) {
     if (j >= 0 && t2s[static_cast<size_t>(j)] == i) mutual.emplace_back(i, j);
@@ -85,11 +197,14 @@ Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFe
 }
 
 Result<RegistrationResult> ransac_registration(const PointCloud& source, const PointCloud& target,
-                                               const KdTree3& target_tree, const FpfhFeatures& source_features,
-                                               const FpfhFeatures& target_features, const RansacParams& p) {
+                                               const KdTree3& target_tree,
+                                               const FpfhFeatures& source_features,
+                                               const FpfhFeatures& target_features,
+                                               const RansacParams& p) {
   if (source.empty() || target.empty()) {
     return make_error(ErrorCode::kInvalidArgument, std::string("ransac_registration: the ") +
-                                                       (source.empty() ? "source" : "target") + " cloud is empty");
+                                                       (source.empty() ? "source" : "target") +
+                                                       " cloud is empty");
   }
   if (source_features.num_points != static_cast<int64_t>(source.size()) ||
       target_features.num_points != static_cast<int64_t>(target.size()) ||
@@ -97,16 +212,20 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
     return make_error(ErrorCode::kInvalidArgument,
                       "ransac_registration: features/tree do not match the clouds (" +
                           std::to_string(source_features.num_points) + " source features for " +
-                          std::to_string(source.size()) + " points, " + std::to_string(target_features.num_points) +
-                          " target features for " + std::to_string(target.size()) + " points)");
+                          std::to_string(source.size()) + " points, " +
+                          std::to_string(target_features.num_points) + " target features for " +
+                          std::to_string(target.size()) + " points)");
   }
-  if (p.ransac_n < 3 || !(p.max_correspondence_distance > 0) || p.max_iteration < 1 || !(p.confidence > 0) ||
-      p.confidence > 1 || p.edge_length_ratio < 0 || p.edge_length_ratio >= 1) {
+  if (p.ransac_n < 3 || !(p.max_correspondence_distance > 0) || p.max_iteration < 1 ||
+      !(p.confidence > 0) || p.confidence > 1 || p.edge_length_ratio < 0 ||
+      p.edge_length_ratio >= 1) {
     return make_error(ErrorCode::kInvalidArgument,
-                      "ransac_registration: need ransac_n >= 3, max_correspondence_distance > 0, max_iteration >= 1, "
+                      "ransac_registration: need ransac_n >= 3, max_correspondence_distance > 0, "
+                      "max_iteration >= 1, "
                       "confidence in (0, 1] and edge_length_ratio in [0, 1)");
   }
-  const Correspondences corres = feature_correspondences(source_features, target_features, p.mutual_filter, p.ransac_n);
+  const Correspondences corres =
+      feature_correspondences(source_features, target_features, p.mutual_filter, p.ransac_n);
   const int nc = static_cast<int>(corres.size());
   if (nc < p.ransac_n) {
     return make_error(ErrorCode::kNoConvergence, "RANSAC: only " + std::to_string(nc) +
@@ -116,7 +235,8 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
 
   const int n = p.ransac_n;
   const double tau = p.max_correspondence_distance;
-  // Fixed batch size (independent of the thread count) keeps results identical for any thread count.
+  // Fixed batch size (independent of the thread count) keeps results identical for any thread
+  // count.
   constexpr int kBatch = 256;
   std::vector<Hypothesis> batch(kBatch);
   RegistrationResult best;
@@ -127,7 +247,8 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
   bool stop = false;
   while (!stop && it < p.max_iteration && it < est_k) {
     const int64_t count = std::min<int64_t>(kBatch, p.max_iteration - it);
-    const int64_t need = have_best ? best.num_inliers : 0;  // match count that could still beat the best
+    const int64_t need =
+        have_best ? best.num_inliers : 0;  // match count that could still beat the best
     parallel_for(
         count,
         [&](int64_t b, int64_t e) {
@@ -186,21 +307,23 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
       const Eigen::Vector3d tr = best.transform.topRightCorner<3, 1>();
       int64_t inl = 0;
       for (const auto& [i, j] : corres) {
-        if ((R * source.points[static_cast<size_t>(i)] + tr - target.points[static_cast<size_t>(j)]).squaredNorm() <
-            tau * tau)
+        if ((R * source.points[static_cast<size_t>(i)] + tr - target.points[static_cast<size_t>(j)])
+                .squaredNorm() < tau * tau)
           ++inl;
       }
       const double w = static_cast<double>(inl) / nc;
       if (w <= 0.0 || p.confidence >= 1.0) continue;
-      const double k_est = w >= 1.0 ? 0.0 : std::log(1.0 - p.confidence) / std::log(1.0 - std::pow(w, n));
+      const double k_est =
+          w >= 1.0 ? 0.0 : std::log(1.0 - p.confidence) / std::log(1.0 - std::pow(w, n));
       if (k_est < static_cast<double>(est_k)) est_k = static_cast<int64_t>(std::ceil(k_est));
     }
   }
   if (!have_best) {
-    return make_error(ErrorCode::kNoConvergence, "RANSAC: none of " + std::to_string(it) +
-                                                     " hypotheses from " + std::to_string(nc) +
-                                                     " feature correspondences passed the edge-length and distance "
-                                                     "checks");
+    return make_error(ErrorCode::kNoConvergence,
+                      "RANSAC: none of " + std::to_string(it) + " hypotheses from " +
+                          std::to_string(nc) +
+                          " feature correspondences passed the edge-length and distance "
+                          "checks");
   }
   best.iterations = static_cast<int>(it);
   best.validations = validations;

@@ -87,11 +87,13 @@ TEST(Fpfh, MatchesOpen3dValueForValue) {
   const std::string dir = grasprt::testing::temp_dir();
   testing::save_cloud_npy(dir + "/cloud.npy", pc, true);
   std::string out;
-  const int rc = grasprt::testing::run_python("tests/registration/open3d_oracle.py",
-                                              {"fpfh", dir + "/cloud.npy", "0.025", "100", dir + "/fpfh.npy"}, &out);
+  const int rc = grasprt::testing::run_python(
+      "tests/registration/open3d_oracle.py",
+      {"fpfh", dir + "/cloud.npy", "0.025", "100", dir + "/fpfh.npy"}, &out);
   ASSERT_EQ(rc, 0) << out;
   const Tensor ref = read_npy(dir + "/fpfh.npy").value();
-  (void)write_npy(dir + "/ours.npy", Tensor::borrow(ours.values.data(), Shape({3000, 33}), DType::kF64));
+  (void)write_npy(dir + "/ours.npy",
+                  Tensor::borrow(ours.values.data(), Shape({3000, 33}), DType::kF64));
   ASSERT_EQ(ref.dim(0), 3000);
   ASSERT_EQ(ref.dim(1), 33);
   const double* r = ref.data<double>();
@@ -104,20 +106,13 @@ TEST(Fpfh, MatchesOpen3dValueForValue) {
       den += r[i * 33 + c] * r[i * 33 + c];
     }
     const double rel = std::sqrt(num / std::max(den, 1e-300));
-    if (rel > 1e-4) {
-      ++bad;
-      if (bad <= 3) {
-        std::printf("point %lld rel %.3g\n ours:", static_cast<long long>(i), rel);
-        for (int c = 0; c < 33; ++c) std::printf(" %.2f", ours.row(i)[c]);
-        std::printf("\n o3d: ");
-        for (int c = 0; c < 33; ++c) std::printf(" %.2f", r[i * 33 + c]);
-        std::printf("\n");
-      }
-    }
+    bad += rel > 1e-4;
     worst = std::max(worst, rel);
   }
-  std::printf("%d points above 1e-4\n", bad);
-  std::printf("FPFH vs Open3D: worst per-point relative error %.3g over 3000 points\n", worst);
+
+  std::printf(
+      "FPFH vs Open3D: worst per-point relative error %.3g over 3000 points (%d above 1e-4)\n",
+      worst, bad);
   EXPECT_LE(worst, 1e-4);
 }
 

@@ -23,5 +23,8 @@ int cmd_verify(int argc, char** argv);
 int cmd_make_sample(int argc, char** argv);
 int cmd_sketch(int argc, char** argv);
 int cmd_instruction(int argc, char** argv);
+int cmd_register(int argc, char** argv);
+int cmd_grasp_pose(int argc, char** argv);
+int cmd_make_gripper(int argc, char** argv);
 
 }  // namespace grasprt::cli

@@ -17,6 +17,9 @@ constexpr Command kCommands[] = {
     {"make-sample", "write a small sample .grw weights file", cmd_make_sample},
     {"sketch", "object image -> object sketch and its corner cells", cmd_sketch},
     {"instruction", "tokenize a grasp instruction; print its slots and key tokens", cmd_instruction},
+    {"register", "register two meshes / point clouds (FPFH + RANSAC + ICP), JSON out", cmd_register},
+    {"grasp-pose", "grasp (R, T, width) from a generated gripper shape, JSON out", cmd_grasp_pose},
+    {"make-gripper", "write the parametric two-finger gripper mesh (PLY/OBJ)", cmd_make_gripper},
 };
 
 void usage() {
