@@ -200,7 +200,9 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
   if (!backward)
     return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
            static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64;
-  return static_cast<size_t>(num_threads()) * static_cast<size_t>((dk + dv) * lk) * sizeof(float) +
+  // per thread: packed K and V, plus private dK/dV partials when heads are split
+  return static_cast<size_t>(num_threads()) * static_cast<size_t>((dk + dv) * (lk + k[1])) *
+             sizeof(float) +
          128;
 }
 
@@ -350,30 +352,72 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   const bool avx2 = kp == KernelPath::kAvx2;
   const int64_t bk = block_keys(kp), lkp = padded(d.lk, bk);
   const int threads = num_threads();
-  const size_t per_thread = static_cast<size_t>((d.dk + d.dv) * lkp);
+  const int64_t tasks = d.b * d.h;
+  // Fewer (batch, head) tasks than threads (e.g. the VAE's single head):
+  // split each head's queries over the threads, with private dK/dV partial
+  // sums added in thread order afterwards (deterministic).
+  const bool split = tasks < threads && d.lq >= 8 * threads;
+  const size_t per_thread = static_cast<size_t>((d.dk + d.dv) * lkp) +
+                            (split ? static_cast<size_t>((d.dk + d.dv) * d.lk) : 0);
   Scratch buf;
   GRASPRT_RETURN_IF_ERROR(
       buf.take(scratch, static_cast<size_t>(threads) * per_thread * sizeof(float)));
   const x86::AttnDims xd = x86_dims(d);
-  const int64_t tasks = d.b * d.h;
-  // One chunk per thread so each thread owns one scratch slice.
-  const int chunks = static_cast<int>(std::min<int64_t>(threads, tasks));
-#pragma omp parallel for num_threads(chunks) schedule(static, 1)
-  for (int c = 0; c < chunks; ++c) {
-    const Range r = static_chunk(tasks, c, chunks);
-    float* kt = buf.p + static_cast<size_t>(c) * per_thread;
+  auto run_head = [&](int64_t t, float* slot, int64_t i0, int64_t i1, bool partial) {
+    const int64_t b = t / d.h, h = t % d.h;
+    float* kt = slot;
     float* vt = kt + d.dk * lkp;
-    for (int64_t t = r.begin; t < r.end; ++t) {
-      const int64_t b = t / d.h, h = t % d.h;
-      if (avx2)
-        x86::avx2::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
+    float* dkp = partial && dk ? vt + d.dv * lkp : nullptr;
+    float* dvp = partial && dv ? vt + d.dv * lkp + d.dk * d.lk : nullptr;
+    if (avx2)
+      x86::avx2::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
+                               out.data<float>(), lse.data<float>(), opt<float>(dout),
+                               opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
+                               i1, dkp, dvp);
+    else
+      x86::avx512::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                  out.data<float>(), lse.data<float>(), opt<float>(dout),
-                                 opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv);
-      else
-        x86::avx512::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
-                                   out.data<float>(), lse.data<float>(), opt<float>(dout),
-                                   opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv);
+                                 opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
+                                 i1, dkp, dvp);
+  };
+  if (!split) {
+    // One chunk per thread so each thread owns one scratch slice.
+    const int chunks = static_cast<int>(std::min<int64_t>(threads, tasks));
+#pragma omp parallel for num_threads(chunks) schedule(static, 1)
+    for (int c = 0; c < chunks; ++c) {
+      const Range r = static_chunk(tasks, c, chunks);
+      for (int64_t t = r.begin; t < r.end; ++t)
+        run_head(t, buf.p + static_cast<size_t>(c) * per_thread, 0, d.lq, false);
     }
+    return Status::ok();
+  }
+  const int64_t tiles = (d.lq + 3) / 4;
+  const int64_t ldk = d.h * d.dk, ldv = d.h * d.dv;
+  for (int64_t t = 0; t < tasks; ++t) {
+#pragma omp parallel for num_threads(threads) schedule(static, 1)
+    for (int c = 0; c < threads; ++c) {
+      const Range r = static_chunk(tiles, c, threads);  // whole 4-row tiles per thread
+      run_head(t, buf.p + static_cast<size_t>(c) * per_thread, r.begin * 4,
+               std::min(d.lq, r.end * 4), true);
+    }
+    const int64_t b = t / d.h, h = t % d.h;
+    parallel_for(d.lk, [&](int64_t j0, int64_t j1) {
+      for (int c = 0; c < threads; ++c) {
+        const float* part = buf.p + static_cast<size_t>(c) * per_thread + (d.dk + d.dv) * lkp;
+        for (int64_t j = j0; j < j1; ++j) {
+          if (dk) {
+            float* o = dk + (b * d.lk + j) * ldk + h * d.dk;
+            const float* pk = part + j * d.dk;
+            for (int64_t e = 0; e < d.dk; ++e) o[e] = c == 0 ? pk[e] : o[e] + pk[e];
+          }
+          if (dv) {
+            float* o = dv + (b * d.lk + j) * ldv + h * d.dv;
+            const float* pv = part + d.dk * d.lk + j * d.dv;
+            for (int64_t e = 0; e < d.dv; ++e) o[e] = c == 0 ? pv[e] : o[e] + pv[e];
+          }
+        }
+      }
+    });
   }
   return Status::ok();
 }

@@ -21,7 +21,9 @@
 // VJP: the cotangents of out, lse and probs may each be undefined (zero);
 // the FlashAttention-2 recurrence with D_i = <dO_i, O_i> - dlse_i +
 // (1/H) sum_j P_ij dA_ij. Fast-path parallelism: forward over (batch, head,
-// query tile), VJP over (batch, head); both deterministic.
+// query tile), VJP over (batch, head), or over query tiles of each head
+// with private dK/dV partials when there are fewer heads than threads; all
+// deterministic for a given thread count.
 // Scratch: pass a ScratchArena of at least attention_scratch_bytes(...) to
 // run without allocating; with nullptr the op allocates what it needs.
 #pragma once

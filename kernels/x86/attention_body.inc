@@ -216,7 +216,8 @@ void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const f
 void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,
                    const float* out, const float* lse, const float* dout, const float* dlse,
                    const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq,
-                   float* dk, float* dv) {
+                   float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,
+                   float* dv_part) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float gp[4 * kMaxD];   // dO rows
   alignas(64) float dqa[4 * kMaxD];  // sum_j dS K (unscaled)
@@ -230,17 +231,20 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   const float* gb = dout ? dout + b * a.lq * ldv + h * a.dv : nullptr;
   attn_pack(kb, ldk, a.lk, a.dk, kt);
   attn_pack(vb, ldv, a.lk, a.dv, vt);
-  float* dkb = dk ? dk + b * a.lk * ldk + h * a.dk : nullptr;
-  float* dvb = dv ? dv + b * a.lk * ldv + h * a.dv : nullptr;
+  // dK/dV go to the output rows of this head, or to a private partial sum
+  // (lk x d, packed) when the head's queries are split over threads.
+  float* dkb = dk ? (dk_part ? dk_part : dk + b * a.lk * ldk + h * a.dk) : nullptr;
+  float* dvb = dv ? (dv_part ? dv_part : dv + b * a.lk * ldv + h * a.dv) : nullptr;
+  const int64_t ldk_out = dk_part ? a.dk : ldk, ldv_out = dv_part ? a.dv : ldv;
   for (int64_t j = 0; j < a.lk; ++j) {
-    if (dkb) std::fill(dkb + j * ldk, dkb + j * ldk + a.dk, 0.0f);
-    if (dvb) std::fill(dvb + j * ldv, dvb + j * ldv + a.dv, 0.0f);
+    if (dkb) std::fill(dkb + j * ldk_out, dkb + j * ldk_out + a.dk, 0.0f);
+    if (dvb) std::fill(dvb + j * ldv_out, dvb + j * ldv_out + a.dv, 0.0f);
   }
   const float inv_h = 1.0f / static_cast<float>(a.h);
-  for (int64_t i0 = 0; i0 < a.lq; i0 += 4) {
-    const int64_t rows = load_rows(qb, ldk, a.lq, a.dk, i0, a.scale, qp);
+  for (int64_t i0 = i_begin; i0 < i_end; i0 += 4) {
+    const int64_t rows = load_rows(qb, ldk, i_end, a.dk, i0, a.scale, qp);
     if (gb)
-      load_rows(gb, ldv, a.lq, a.dv, i0, 1.0f, gp);
+      load_rows(gb, ldv, i_end, a.dv, i0, 1.0f, gp);
     else
       std::fill(gp, gp + 4 * a.dv, 0.0f);
     std::fill(dqa, dqa + 4 * a.dk, 0.0f);
@@ -295,8 +299,8 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
       // dV[j] += sum_r P[r][j] dO[r];  dK[j] += sum_r dS[r][j] qp[r] (qp holds scale * q).
       // Channel vector outermost: the 4 query rows' vectors stay in registers
       // across the block's keys.
-      if (dvb) rank4_update(s, n, gp, a.dv, dvb + j0 * ldv, ldv);
-      if (dkb) rank4_update(dp, n, qp, a.dk, dkb + j0 * ldk, ldk);
+      if (dvb) rank4_update(s, n, gp, a.dv, dvb + j0 * ldv_out, ldv_out);
+      if (dkb) rank4_update(dp, n, qp, a.dk, dkb + j0 * ldk_out, ldk_out);
       if (dq) accumulate_rows(dp, n, kb + j0 * ldk, ldk, a.dk, dqa, a.dk);
     }
     if (dq) {

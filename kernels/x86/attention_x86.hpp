@@ -24,7 +24,8 @@ struct AttnDims {
   void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,          \
                      const float* out, const float* lse, const float* dout, const float* dlse,   \
                      const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq, \
-                     float* dk, float* dv);
+                     float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,       \
+                     float* dv_part);
 namespace avx512 {
 GRASPRT_ATTN_DECLS
 }
