@@ -1,6 +1,8 @@
 #include "tests/common/op_harness.hpp"
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cstring>
@@ -413,27 +415,108 @@ Tensor read_f64(const std::string& path) {
   return t->dtype() == DType::kF64 ? std::move(t).value() : t->to(DType::kF64).value();
 }
 
-// Runs torch_ref.py once for every selected case.
+// FNV-1a over everything that determines a case's PyTorch result.
+struct Fnv {
+  uint64_t h = 1469598103934665603ull;
+  void add(const void* p, size_t n) {
+    const auto* b = static_cast<const unsigned char*>(p);
+    for (size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  }
+  void add(const std::string& str) { add(str.data(), str.size() + 1); }
+};
+
+// Runs tests/kernels/torch_ref.py ONCE for all registered cases of this
+// binary and caches the results in the build tree, keyed by a hash of the
+// cases: a direct run of the binary and every per-test process that ctest
+// starts share one python process (the first one computes under a file
+// lock, the others wait and read). The cache lives in
+// <build>/test_tmp/torch_oracle_<hash>/; any change to a case changes the hash.
 class TorchOracle : public ::testing::Environment {
  public:
   void SetUp() override {
-    std::vector<Entry*> sel;
-    for (Entry& e : registry())
-      if (e.info && e.info->should_run()) sel.push_back(&e);
-    if (sel.empty()) return;
+    std::vector<Entry*> all;
+    bool any = false;
+    Fnv fnv;
+    for (Entry& e : registry()) {
+      all.push_back(&e);
+      any = any || (e.info && e.info->should_run());
+      const OpCase& c = e.c;
+      fnv.add(c.op);
+      fnv.add(c.label);
+      fnv.add(c.attrs.dump());
+      for (const Tensor& t : c.inputs) {
+        fnv.add(t.shape().to_string());
+        fnv.add(t.raw(), t.nbytes());
+      }
+      for (const Shape& sh : c.output_shapes) fnv.add(sh.to_string());
+      const uint64_t flags[4] = {c.seed, c.vjp ? 1u : 0u,
+                                 c.check_nonfinite && c.torch_nonfinite ? 1u : 0u,
+                                 c.differentiable.size()};
+      fnv.add(flags, sizeof flags);
+      for (bool d : c.differentiable) fnv.add(&d, 1);
+    }
+    if (!any) return;
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(fnv.h));
+    const std::filesystem::path root = std::filesystem::path(GRASPRT_BINARY_DIR) / "test_tmp";
+    const std::filesystem::path dir = root / (std::string("torch_oracle_") + hex);
+    std::filesystem::create_directories(root);
+    if (!std::filesystem::exists(dir / "results.json")) {
+      const std::string lock_path =
+          (root / (std::string("torch_oracle_") + hex + ".lock")).string();
+      const int fd = ::open(lock_path.c_str(), O_CREAT | O_RDWR, 0644);
+      if (fd >= 0) ::flock(fd, LOCK_EX);
+      if (!std::filesystem::exists(dir / "results.json")) compute(all, dir);
+      if (fd >= 0) {
+        ::flock(fd, LOCK_UN);
+        ::close(fd);
+      }
+      // no torch (and GRASPRT_ALLOW_NO_TORCH=1) leaves no results: cases run without parity
+      if (!oracle_error().empty() || !std::filesystem::exists(dir / "results.json")) return;
+    }
+    std::ifstream rs(dir / "results.json");
+    nlohmann::json results = nlohmann::json::parse(rs, nullptr, false);
+    if (results.is_discarded()) {
+      oracle_error() =
+          "cached PyTorch results in " + dir.string() + " are unreadable (delete the folder)";
+      return;
+    }
+    for (const auto& r : results) {
+      const size_t i = r["id"].get<size_t>();
+      if (i >= all.size() || !all[i]->info || !all[i]->info->should_run()) continue;
+      Entry& e = *all[i];
+      const std::string p = (dir / ("c" + std::to_string(i) + "_")).string();
+      e.torch.error = r.value("error", "");
+      for (size_t k = 0; k < e.c.output_shapes.size() && e.torch.error.empty(); ++k)
+        e.torch.outputs.push_back(read_f64(p + "out" + std::to_string(k) + ".npy"));
+      if (e.c.vjp && e.torch.error.empty())
+        for (size_t k = 0; k < e.c.inputs.size(); ++k)
+          e.torch.grads.push_back(
+              is_diff(e.c, k) ? read_f64(p + "grad" + std::to_string(k) + ".npy") : Tensor());
+      if (e.c.check_nonfinite && e.c.torch_nonfinite && e.torch.error.empty())
+        for (size_t k = 0; k < e.c.output_shapes.size(); ++k)
+          e.torch.nonfinite_outputs.push_back(read_f64(p + "nf" + std::to_string(k) + ".npy"));
+      e.torch_ready = true;
+    }
+  }
+
+ private:
+  // Writes every case's inputs + the manifest into `dir` and runs the
+  // oracle; torch_ref.py writes results.json last (atomically).
+  static void compute(const std::vector<Entry*>& all, const std::filesystem::path& dir) {
     if (!have_torch()) {
       if (std::getenv("GRASPRT_ALLOW_NO_TORCH") == nullptr)
         oracle_error() = "PyTorch is not importable by " GRASPRT_PYTHON
                          " (install python3-torch; GRASPRT_ALLOW_NO_TORCH=1 skips parity)";
+      else
+        oracle_error().clear();
       return;
     }
-    const std::filesystem::path dir = std::filesystem::path(GRASPRT_BINARY_DIR) / "test_tmp" /
-                                      ("op_harness." + std::to_string(::getpid()));
     std::filesystem::remove_all(dir);
     std::filesystem::create_directories(dir);
     nlohmann::json manifest = nlohmann::json::array();
-    for (size_t i = 0; i < sel.size(); ++i) {
-      const OpCase& c = sel[i]->c;
+    for (size_t i = 0; i < all.size(); ++i) {
+      const OpCase& c = all[i]->c;
       const std::string p = (dir / ("c" + std::to_string(i) + "_")).string();
       nlohmann::json j;
       j["id"] = i;
@@ -471,35 +554,9 @@ class TorchOracle : public ::testing::Environment {
     { std::ofstream(mpath) << manifest.dump(1); }
     std::string out;
     const int rc = run_python("tests/kernels/torch_ref.py", {mpath}, &out);
-    if (rc != 0) {
+    if (rc != 0 || !std::filesystem::exists(dir / "results.json"))
       oracle_error() =
           "tests/kernels/torch_ref.py failed (exit " + std::to_string(rc) + "):\n" + out;
-      return;
-    }
-    std::ifstream rs(dir / "results.json");
-    nlohmann::json results = nlohmann::json::parse(rs, nullptr, false);
-    if (results.is_discarded()) {
-      oracle_error() = "tests/kernels/torch_ref.py wrote no readable results.json:\n" + out;
-      return;
-    }
-    for (const auto& r : results) {
-      const size_t i = r["id"].get<size_t>();
-      if (i >= sel.size()) continue;
-      Entry& e = *sel[i];
-      const std::string p = manifest[i]["prefix"].get<std::string>();
-      e.torch.error = r.value("error", "");
-      for (size_t k = 0; k < e.c.output_shapes.size() && e.torch.error.empty(); ++k)
-        e.torch.outputs.push_back(read_f64(p + "out" + std::to_string(k) + ".npy"));
-      if (e.c.vjp && e.torch.error.empty())
-        for (size_t k = 0; k < e.c.inputs.size(); ++k)
-          e.torch.grads.push_back(
-              is_diff(e.c, k) ? read_f64(p + "grad" + std::to_string(k) + ".npy") : Tensor());
-      if (manifest[i].contains("nonfinite_input0") && e.torch.error.empty())
-        for (size_t k = 0; k < e.c.output_shapes.size(); ++k)
-          e.torch.nonfinite_outputs.push_back(read_f64(p + "nf" + std::to_string(k) + ".npy"));
-      e.torch_ready = true;
-    }
-    if (std::getenv("GRASPRT_KEEP_TEST_TMP") == nullptr) std::filesystem::remove_all(dir);
   }
 };
 

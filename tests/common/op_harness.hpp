@@ -19,10 +19,12 @@
 //      reference VJPs match torch.autograd's input gradients.
 // A failure prints a one-line repro (ISA cap + gtest filter).
 //
-// PyTorch: ONE /usr/bin/python3 process serves the whole test binary. Before
-// the first test, the harness writes every selected case's inputs and
-// cotangents as .npy files plus a JSON manifest and runs
-// tests/kernels/torch_ref.py, which imports every tests/kernels/torch_refs/*.py
+// PyTorch: ONE /usr/bin/python3 process serves the whole test binary, also
+// under ctest's one-process-per-test runs: before the first test, the
+// harness writes every registered case's inputs and cotangents as .npy files
+// plus a JSON manifest into a build-tree cache keyed by a hash of the cases
+// (<build>/test_tmp/torch_oracle_<hash>/, computed once under a file lock)
+// and runs tests/kernels/torch_ref.py, which imports every tests/kernels/torch_refs/*.py
 // module; each module exports REFS = {"op_name": fn(inputs, attrs) -> [outputs]}.
 // To add an op: write its reference function in a new module there and a
 // GRASPRT_OP_CASES table in your own tests/kernels/test_<op>.cpp.
