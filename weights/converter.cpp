@@ -39,10 +39,10 @@ Result<ConvertSummary> convert_safetensors(const ConvertOptions& options) {
   if (options.dtype && !is_float(*options.dtype)) {
     return make_error(ErrorCode::kInvalidArgument, "--dtype must be f32, f16 or bf16");
   }
-  std::vector<const NameMap*> maps;
+  std::vector<NameTable> maps;
   for (const auto& m : options.maps) {
-    GRASPRT_ASSIGN_OR_RETURN(const NameMap* nm, find_name_map(m));
-    maps.push_back(nm);
+    GRASPRT_ASSIGN_OR_RETURN(NameTable table, make_name_table(m));
+    maps.push_back(std::move(table));
   }
   Writer w;
   ConvertSummary sum;
@@ -61,8 +61,8 @@ Result<ConvertSummary> convert_safetensors(const ConvertOptions& options) {
     for (const auto& [k, v] : h.metadata) meta.set(with_prefix(in.prefix, "safetensors." + k), v);
     for (const SafetensorsTensor& t : h.tensors) {
       MappedName mapped{t.name};
-      for (const NameMap* m : maps) {
-        MappedName step = apply_name_map(*m, mapped.name);
+      for (const NameTable& m : maps) {
+        MappedName step = apply_name_table(m, mapped.name);
         mapped.changed = mapped.changed || step.changed;
         mapped.squeeze_1x1 = mapped.squeeze_1x1 || step.squeeze_1x1;
         mapped.name = std::move(step.name);

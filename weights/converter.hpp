@@ -22,7 +22,7 @@ struct ConvertSource {
 struct ConvertOptions {
   std::vector<ConvertSource> inputs;   // safetensors files
   std::vector<ConvertSource> configs;  // JSON configs -> "[prefix.]config.*"
-  std::vector<std::string> maps;       // name_maps applied in order to source names
+  std::vector<std::string> maps;       // name map specs applied in order to source names
   std::optional<FileDType> dtype;      // f32, f16 or bf16: converts floating tensors
   std::string output;
 };

@@ -193,31 +193,32 @@ TEST(Safetensors, MergeWithPrefixesMapsAndConfig) {
 }
 
 TEST(Safetensors, NameMapRules) {
-  const NameMap& vae = *find_name_map("ldm_vae").value();
-  EXPECT_EQ(apply_name_map(vae, "first_stage_model.encoder.down.2.downsample.conv.bias").name,
+  const NameTable vae = make_name_table("ldm_vae").value();
+  EXPECT_EQ(apply_name_table(vae, "first_stage_model.encoder.down.2.downsample.conv.bias").name,
             "encoder.down_blocks.2.downsamplers.0.conv.bias");
-  EXPECT_EQ(apply_name_map(vae, "decoder.up.3.upsample.conv.weight").name,
+  EXPECT_EQ(apply_name_table(vae, "decoder.up.3.upsample.conv.weight").name,
             "decoder.up_blocks.0.upsamplers.0.conv.weight");
-  EXPECT_EQ(apply_name_map(vae, "decoder.mid.block_2.norm1.weight").name,
+  EXPECT_EQ(apply_name_table(vae, "decoder.mid.block_2.norm1.weight").name,
             "decoder.mid_block.resnets.1.norm1.weight");
-  EXPECT_EQ(apply_name_map(vae, "encoder.mid.attn_1.norm.bias").name,
+  EXPECT_EQ(apply_name_table(vae, "encoder.mid.attn_1.norm.bias").name,
             "encoder.mid_block.attentions.0.group_norm.bias");
-  EXPECT_EQ(apply_name_map(vae, "encoder.norm_out.weight").name, "encoder.conv_norm_out.weight");
-  const auto proj = apply_name_map(vae, "decoder.mid.attn_1.proj_out.weight");
+  EXPECT_EQ(apply_name_table(vae, "encoder.norm_out.weight").name, "encoder.conv_norm_out.weight");
+  const auto proj = apply_name_table(vae, "decoder.mid.attn_1.proj_out.weight");
   EXPECT_EQ(proj.name, "decoder.mid_block.attentions.0.to_out.0.weight");
   EXPECT_TRUE(proj.squeeze_1x1);
-  const auto same = apply_name_map(vae, "quant_conv.weight");
+  const auto same = apply_name_table(vae, "quant_conv.weight");
   EXPECT_FALSE(same.changed);
-  const NameMap& legacy = *find_name_map("diffusers_vae_legacy_attention").value();
-  EXPECT_EQ(apply_name_map(legacy, "decoder.mid_block.attentions.0.proj_attn.bias").name,
+  const NameTable legacy = make_name_table("diffusers_vae_legacy_attention").value();
+  EXPECT_EQ(apply_name_table(legacy, "decoder.mid_block.attentions.0.proj_attn.bias").name,
             "decoder.mid_block.attentions.0.to_out.0.bias");
-  EXPECT_EQ(apply_name_map(legacy, "encoder.mid_block.attentions.0.query.weight").name,
+  EXPECT_EQ(apply_name_table(legacy, "encoder.mid_block.attentions.0.query.weight").name,
             "encoder.mid_block.attentions.0.to_q.weight");
-  const NameMap& clip = *find_name_map("ldm_clip_text").value();
+  const NameTable clip = make_name_table("ldm_clip_text").value();
   EXPECT_EQ(
-      apply_name_map(clip, "cond_stage_model.transformer.text_model.final_layer_norm.weight").name,
+      apply_name_table(clip, "cond_stage_model.transformer.text_model.final_layer_norm.weight")
+          .name,
       "text_model.final_layer_norm.weight");
-  auto missing = find_name_map("nope");
+  auto missing = make_name_table("nope");
   EXPECT_EQ(missing.status().code(), ErrorCode::kNotFound);
   EXPECT_NE(missing.status().message().find("ldm_vae"), std::string::npos);
 }

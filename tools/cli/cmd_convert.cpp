@@ -1,5 +1,5 @@
 // `grasprt convert [PREFIX=]IN.safetensors ... -o OUT.grw [--config [PREFIX=]cfg.json[,...]]
-//                  [--dtype f32|f16|bf16] [--map NAME[,NAME...]]` (docs/weights-format.md §10).
+//                  [--dtype f32|f16|bf16] [--map NAME[:KEY=N...][,NAME...]]` (docs/weights-format.md §10).
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -17,7 +17,7 @@ namespace {
 constexpr const char* kUsage =
     "usage: grasprt convert [PREFIX=]IN.safetensors [[PREFIX=]IN2.safetensors ...] -o OUT.grw\n"
     "         [--config [PREFIX=]config.json[,[PREFIX=]config2.json]] [--dtype f32|f16|bf16]\n"
-    "         [--map NAME[,NAME]]   (grasprt convert --list-maps)\n"
+    "         [--map NAME[:KEY=N...][,NAME...]]   (grasprt convert --list-maps)\n"
     "Merges safetensors files into one .grw. PREFIX=FILE prefixes that file's tensor names\n"
     "with 'PREFIX.'; a config becomes typed metadata '[PREFIX.]config.*'.\n";
 
@@ -60,7 +60,12 @@ int cmd_convert(int argc, char** argv) {
     return 0;
   }
   if (args->has("list-maps")) {
-    for (const auto& m : weights::name_maps()) std::printf("%-32s %s\n", m.name, m.summary);
+    for (const auto& m : weights::name_maps()) {
+      std::printf("%-32s %s\n", m.name, m.summary);
+      for (const auto& p : m.params) {
+        std::printf("%-32s   :%s=N  %s (default %lld)\n", "", p.name, p.meaning, p.default_value);
+      }
+    }
     return 0;
   }
   weights::ConvertOptions opt;
