@@ -20,3 +20,15 @@ message(STATUS "${out}")
 if(rc OR NOT out MATCHES "embedded OK")
   message(FATAL_ERROR "consumer run failed: ${rc}")
 endif()
+# The weights C API on a file written by the CLI.
+execute_process(COMMAND ${BUILD}/bin/grasprt make-sample -o ${WORK}/sample.grw
+  RESULT_VARIABLE rc OUTPUT_QUIET)
+if(rc)
+  message(FATAL_ERROR "grasprt make-sample failed: ${rc}")
+endif()
+execute_process(COMMAND ${WORK}/build/consumer ${WORK}/sample.grw RESULT_VARIABLE rc
+  OUTPUT_VARIABLE out ERROR_VARIABLE err)
+message(STATUS "${out}${err}")
+if(rc OR NOT out MATCHES "weights .*: 5 tensors, 'grasprt sample weights'")
+  message(FATAL_ERROR "consumer run on sample.grw failed: ${rc}")
+endif()
