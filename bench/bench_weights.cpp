@@ -11,9 +11,21 @@
 //                        every tensor CRC): GB/s over the tensor bytes.
 //   VerifyWarm/<MB>/<threads>  CRC of every tensor of an already-mapped file
 //                        (page tables present): the checksum rate itself.
+//   FreshVerify/<way>    one core, page-cache-hot 100 MB file: map (or read) it
+//                        afresh and CRC every tensor, per way of getting the
+//                        bytes: populate = mmap(MAP_POPULATE) (what
+//                        Verify::kOnLoad does), fault = plain mmap (page faults
+//                        with the kernel's fault-around), willneed = mmap +
+//                        madvise(MADV_WILLNEED), hugepage = mmap +
+//                        madvise(MADV_HUGEPAGE), pread = pread into one reused
+//                        1 MiB buffer (no mapping at all).
 //   Crc32c/<impl>/<KiB>  one core, one buffer: in-cache speed of each path and
 //                        DRAM-bound speed for a 256 MiB buffer.
+// Every GB/s counter has a pct_stream twin: % of the measured stream
+// bandwidth of the cores used (bench/common/machine.hpp).
 #include <benchmark/benchmark.h>
+#include <fcntl.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -22,6 +34,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/common/machine.hpp"
 #include "engine/rng.hpp"
 #include "engine/threads.hpp"
 #include "weights/crc32c.hpp"
@@ -71,6 +84,19 @@ double rss_mb() {
   return static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / (1 << 20);
 }
 
+// GB/s, GB/s/core and pct_stream (of the stream bandwidth of `cores` cores)
+// from the elapsed real time, known once the loop is done.
+void set_gbs_counters(benchmark::State& state, uint64_t bytes_per_iter, int cores) {
+  const double gb =
+      static_cast<double>(bytes_per_iter) * 1e-9 * static_cast<double>(state.iterations());
+  state.counters["GB/s"] = benchmark::Counter(gb, benchmark::Counter::kIsRate);
+  state.counters["GB/s/core"] = benchmark::Counter(gb / cores, benchmark::Counter::kIsRate);
+  // pct_stream = 100 * rate / stream: a rate counter scaled by the ceiling
+  // (percent_of_stream(1, cores) is 100 / stream).
+  state.counters["pct_stream"] =
+      benchmark::Counter(gb * bench::percent_of_stream(1.0, cores), benchmark::Counter::kIsRate);
+}
+
 void BM_Open(benchmark::State& state) {
   const std::string path = file_for(state.range(0));
   double rss_delta = 0;
@@ -94,9 +120,7 @@ void BM_OpenVerifyOnLoad(benchmark::State& state) {
     if (!f) state.SkipWithError(f.status().to_string().c_str());
     bytes = tensor_bytes(*f);
   }
-  state.counters["GB/s"] = benchmark::Counter(
-      static_cast<double>(bytes) * 1e-9 * static_cast<double>(state.iterations()),
-      benchmark::Counter::kIsRate);
+  set_gbs_counters(state, bytes, static_cast<int>(state.range(1)));
 }
 BENCHMARK(BM_OpenVerifyOnLoad)
     ->Args({100, 1})
@@ -125,17 +149,82 @@ void BM_VerifyWarm(benchmark::State& state) {
     for (size_t i = 0; i < ts.size(); ++i)
       if (crc[i] != ts[i].crc32c) state.SkipWithError("crc mismatch");
   }
-  state.counters["GB/s"] = benchmark::Counter(
-      static_cast<double>(bytes) * 1e-9 * static_cast<double>(state.iterations()),
-      benchmark::Counter::kIsRate);
-  state.counters["GB/s/core"] = benchmark::Counter(
-      static_cast<double>(bytes) * 1e-9 * static_cast<double>(state.iterations()) / threads,
-      benchmark::Counter::kIsRate);
+  set_gbs_counters(state, bytes, threads);
 }
 BENCHMARK(BM_VerifyWarm)
     ->Args({100, 1})
     ->Args({100, 2})
     ->Args({500, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(0.5)
+    ->UseRealTime();
+
+enum class Way { kPopulate, kFault, kWillNeed, kHugePage, kPread };
+
+// CRCs every tensor of `info` reading the file at `path` the given way;
+// returns the number of mismatches.
+int fresh_verify(const std::string& path, uint64_t file_size, const std::vector<TensorInfo>& info,
+                 Way way, std::vector<std::byte>* buf) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) std::abort();
+  int bad = 0;
+  if (way == Way::kPread) {
+    for (const TensorInfo& t : info) {
+      uint32_t crc = 0;
+      for (uint64_t done = 0; done < t.byte_length;) {
+        const size_t n = static_cast<size_t>(std::min<uint64_t>(buf->size(), t.byte_length - done));
+        if (::pread(fd, buf->data(), n, static_cast<off_t>(t.offset + done)) !=
+            static_cast<ssize_t>(n)) {
+          std::abort();
+        }
+        crc = crc32c_extend(crc, buf->data(), n);
+        done += n;
+      }
+      bad += crc != t.crc32c;
+    }
+  } else {
+    const int flags = MAP_SHARED | (way == Way::kPopulate ? MAP_POPULATE : 0);
+    void* p = ::mmap(nullptr, file_size, PROT_READ, flags, fd, 0);
+    if (p == MAP_FAILED) std::abort();
+    if (way == Way::kWillNeed) ::madvise(p, file_size, MADV_WILLNEED);
+    if (way == Way::kHugePage) ::madvise(p, file_size, MADV_HUGEPAGE);
+    const auto* base = static_cast<const std::byte*>(p);
+    for (const TensorInfo& t : info) bad += crc32c(base + t.offset, t.byte_length) != t.crc32c;
+    ::munmap(p, file_size);
+  }
+  ::close(fd);
+  return bad;
+}
+
+void BM_FreshVerify(benchmark::State& state, Way way) {
+  const std::string path = file_for(100);
+  const WeightsFile f = WeightsFile::open(path, {Verify::kOff}).value();
+  std::vector<std::byte> buf(size_t{1} << 20);
+  set_num_threads(1);
+  for (auto _ : state) {
+    if (fresh_verify(path, f.file_size(), f.tensors(), way, &buf) != 0) {
+      state.SkipWithError("crc mismatch");
+    }
+  }
+  set_gbs_counters(state, tensor_bytes(f), 1);
+}
+BENCHMARK_CAPTURE(BM_FreshVerify, populate, Way::kPopulate)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(0.5)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_FreshVerify, fault, Way::kFault)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(0.5)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_FreshVerify, willneed, Way::kWillNeed)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(0.5)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_FreshVerify, hugepage, Way::kHugePage)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(0.5)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_FreshVerify, pread, Way::kPread)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(0.5)
     ->UseRealTime();
@@ -161,7 +250,7 @@ BENCHMARK_TEMPLATE(BM_Crc32c, crc32c_extend_portable)
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (!pin_to_cores(2)) std::fprintf(stderr, "bench_weights: could not pin to 2 cores\n");
+  bench::pin_benchmark_process();
   g_dir = (std::filesystem::temp_directory_path() /
            ("grasprt_bench_weights." + std::to_string(::getpid())))
               .string();
@@ -169,6 +258,9 @@ int main(int argc, char** argv) {
   write_bench_file(100);
   write_bench_file(500);
   std::printf("crc32c implementation: %s\n", crc32c_implementation());
+  const bench::MachinePeak& peak = bench::machine_peak();
+  std::printf("stream (triad): %.1f GB/s on 1 core, %.1f GB/s on 2 cores\n",
+              peak.stream_gbs_1core, peak.stream_gbs_2core);
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();

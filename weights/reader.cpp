@@ -1,9 +1,14 @@
 #include "weights/reader.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <cstring>
 #include <map>
+#include <vector>
 
 #include "engine/threads.hpp"
 #include "weights/byte_cursor.hpp"
@@ -337,6 +342,15 @@ Status parse_tensors(const std::byte* d, uint64_t size, const Preamble& p,
 Result<WeightsFile> WeightsFile::from_memory(std::shared_ptr<const void> owner, const void* data,
                                              size_t size, const OpenOptions& options,
                                              std::string source_name) {
+  GRASPRT_ASSIGN_OR_RETURN(WeightsFile f,
+                           parse(std::move(owner), data, size, options, std::move(source_name)));
+  if (options.verify == Verify::kOnLoad) GRASPRT_RETURN_IF_ERROR(f.verify_all());
+  return f;
+}
+
+Result<WeightsFile> WeightsFile::parse(std::shared_ptr<const void> owner, const void* data,
+                                       size_t size, const OpenOptions& options,
+                                       std::string source_name) {
   auto st = std::make_shared<State>();
   st->owner = std::move(owner);
   st->data = static_cast<const std::byte*>(data);
@@ -358,16 +372,57 @@ Result<WeightsFile> WeightsFile::from_memory(std::shared_ptr<const void> owner, 
 
   WeightsFile f;
   f.state_ = std::move(st);
-  if (options.verify == Verify::kOnLoad) GRASPRT_RETURN_IF_ERROR(f.verify_all());
   return f;
 }
 
+// Verify::kOnLoad of a file reads it with pread into small reused buffers
+// rather than through the fresh mapping: on the 2-core test VM, building the
+// page tables of a fresh 100 MB mapping (MAP_POPULATE or faults, with or
+// without MADV_WILLNEED / MADV_HUGEPAGE) cost ~45 ms of CPU against ~9 ms for
+// the CRCs themselves, while pread from the page cache into an L2-resident
+// buffer costs ~2 ms more than the CRCs (bench_weights FreshVerify/*). The
+// mapping stays lazy; views fault their pages in when a model touches them.
+void WeightsFile::check_crcs_by_reading(int fd) const {
+  constexpr size_t kChunk = size_t{1} << 20;
+  const auto n = static_cast<int64_t>(state_->tensors.size());
+  parallel_for(n, [&](int64_t begin, int64_t end) {
+    std::vector<std::byte> buf(kChunk);
+    for (int64_t i = begin; i < end; ++i) {
+      const TensorInfo& t = state_->tensors[static_cast<size_t>(i)];
+      uint32_t crc = 0;
+      bool read_all = true;
+      for (uint64_t done = 0; done < t.byte_length && read_all;) {
+        const auto want = static_cast<size_t>(std::min<uint64_t>(kChunk, t.byte_length - done));
+        const ssize_t got = ::pread(fd, buf.data(), want, static_cast<off_t>(t.offset + done));
+        read_all = got == static_cast<ssize_t>(want);
+        if (read_all) crc = crc32c_extend(crc, buf.data(), want);
+        done += want;
+      }
+      // A failed read leaves the tensor unchecked: verify_all() then reads it
+      // through the mapping, which reports the same error any later use would.
+      if (read_all) {
+        state_->crc_state[static_cast<size_t>(i)].store(
+            static_cast<uint8_t>(crc == t.crc32c ? CrcState::kOk : CrcState::kMismatch),
+            std::memory_order_release);
+      }
+    }
+  });
+}
+
 Result<WeightsFile> WeightsFile::open(const std::string& path, const OpenOptions& options) {
-  GRASPRT_ASSIGN_OR_RETURN(std::shared_ptr<const MappedFile> m,
-                           MappedFile::open(path, options.verify == Verify::kOnLoad));
+  GRASPRT_ASSIGN_OR_RETURN(std::shared_ptr<const MappedFile> m, MappedFile::open(path, false));
   const std::byte* data = m->data();
   const auto size = static_cast<size_t>(m->size());
-  return from_memory(std::move(m), data, size, options, path);
+  GRASPRT_ASSIGN_OR_RETURN(WeightsFile f, parse(std::move(m), data, size, options, path));
+  if (options.verify == Verify::kOnLoad) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd >= 0) {
+      f.check_crcs_by_reading(fd);
+      ::close(fd);
+    }
+    GRASPRT_RETURN_IF_ERROR(f.verify_all());
+  }
+  return f;
 }
 
 const std::string& WeightsFile::source() const {

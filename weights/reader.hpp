@@ -87,6 +87,11 @@ class WeightsFile {
 
  private:
   struct State;
+  // The header checks of from_memory(), without the on-load verification.
+  static Result<WeightsFile> parse(std::shared_ptr<const void> owner, const void* data, size_t size,
+                                   const OpenOptions& options, std::string source_name);
+  // Fills the CRC cache of every tensor by reading `fd` (Verify::kOnLoad).
+  void check_crcs_by_reading(int fd) const;
   Status verify_on_access(size_t index) const;
   Result<size_t> index_of(std::string_view name) const;
 
