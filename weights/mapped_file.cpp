@@ -10,7 +10,8 @@
 
 namespace grasprt::weights {
 
-Result<std::shared_ptr<const MappedFile>> MappedFile::open(const std::string& path, bool populate) {
+Result<std::shared_ptr<const MappedFile>> MappedFile::open(const std::string& path, bool populate,
+                                                           int* keep_fd) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) {
     const ErrorCode code = errno == ENOENT ? ErrorCode::kNotFound : ErrorCode::kIo;
@@ -33,7 +34,11 @@ Result<std::shared_ptr<const MappedFile>> MappedFile::open(const std::string& pa
     }
     m->data_ = static_cast<const std::byte*>(p);
   }
-  ::close(fd);  // the mapping keeps the file referenced
+  if (keep_fd != nullptr) {
+    *keep_fd = fd;
+  } else {
+    ::close(fd);  // the mapping keeps the file referenced
+  }
   return std::shared_ptr<const MappedFile>(std::move(m));
 }
 

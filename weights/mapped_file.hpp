@@ -14,9 +14,11 @@ namespace grasprt::weights {
 class MappedFile {
  public:
   // kIo if the file cannot be opened, is not a regular file, or mmap fails.
-  // `populate` pre-faults every page (MAP_POPULATE): faster when the caller
-  // reads everything right away (verify on load), wasteful otherwise.
-  static Result<std::shared_ptr<const MappedFile>> open(const std::string& path, bool populate);
+  // `populate` pre-faults every page (MAP_POPULATE). With `keep_fd`, the
+  // descriptor the mapping was made from is handed to the caller (who closes
+  // it) so later reads see the same file even if the path is replaced.
+  static Result<std::shared_ptr<const MappedFile>> open(const std::string& path, bool populate,
+                                                        int* keep_fd = nullptr);
   ~MappedFile();
   MappedFile(const MappedFile&) = delete;
   MappedFile& operator=(const MappedFile&) = delete;

@@ -1,6 +1,5 @@
 #include "weights/reader.hpp"
 
-#include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -410,18 +409,16 @@ void WeightsFile::check_crcs_by_reading(int fd) const {
 }
 
 Result<WeightsFile> WeightsFile::open(const std::string& path, const OpenOptions& options) {
-  GRASPRT_ASSIGN_OR_RETURN(std::shared_ptr<const MappedFile> m, MappedFile::open(path, false));
+  const bool on_load = options.verify == Verify::kOnLoad;
+  int fd = -1;  // the mapped file's descriptor, kept for on-load reads
+  GRASPRT_ASSIGN_OR_RETURN(std::shared_ptr<const MappedFile> m,
+                           MappedFile::open(path, false, on_load ? &fd : nullptr));
   const std::byte* data = m->data();
   const auto size = static_cast<size_t>(m->size());
-  GRASPRT_ASSIGN_OR_RETURN(WeightsFile f, parse(std::move(m), data, size, options, path));
-  if (options.verify == Verify::kOnLoad) {
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd >= 0) {
-      f.check_crcs_by_reading(fd);
-      ::close(fd);
-    }
-    GRASPRT_RETURN_IF_ERROR(f.verify_all());
-  }
+  Result<WeightsFile> f = parse(std::move(m), data, size, options, path);
+  if (f && on_load) f->check_crcs_by_reading(fd);
+  if (fd >= 0) ::close(fd);
+  if (f && on_load) GRASPRT_RETURN_IF_ERROR(f->verify_all());
   return f;
 }
 
