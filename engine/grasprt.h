@@ -87,11 +87,13 @@ typedef struct grasprt_tensor_view {
   uint64_t byte_length; /* exact bytes at data */
 } grasprt_tensor_view;
 
-/* Opens and checks `path`; *out is NULL on failure. Errors: GRASPRT_NOT_FOUND
+/* Opens and checks `path` with `verify` a grasprt_verify value (an int, so
+ * that a value from a newer header is an error, not undefined behaviour);
+ * *out is NULL on failure. An unknown mode is GRASPRT_INVALID_ARGUMENT. Errors: GRASPRT_NOT_FOUND
  * / GRASPRT_IO (OS), GRASPRT_CORRUPT_FILE, GRASPRT_UNSUPPORTED (newer major
  * version), GRASPRT_OUT_OF_RANGE, GRASPRT_CHECKSUM_MISMATCH. */
-grasprt_status grasprt_weights_open(const char* path, grasprt_verify verify,
-                                    grasprt_weights** out, grasprt_error* err);
+grasprt_status grasprt_weights_open(const char* path, int verify, grasprt_weights** out,
+                                    grasprt_error* err);
 /* Unmaps; every view from this handle becomes invalid. NULL is a no-op. */
 void grasprt_weights_close(grasprt_weights* weights);
 /* Number of tensors (0 for NULL). */

@@ -20,7 +20,7 @@ Status null_argument(const char* what) {
   return make_error(ErrorCode::kInvalidArgument, std::string(what) + " is NULL");
 }
 
-Result<weights::Verify> to_verify(grasprt_verify v) {
+Result<weights::Verify> to_verify(int v) {
   switch (v) {
     case GRASPRT_VERIFY_OFF:
       return weights::Verify::kOff;
@@ -29,8 +29,7 @@ Result<weights::Verify> to_verify(grasprt_verify v) {
     case GRASPRT_VERIFY_ON_LOAD:
       return weights::Verify::kOnLoad;
   }
-  return make_error(ErrorCode::kInvalidArgument,
-                    "unknown verify mode " + std::to_string(static_cast<int>(v)));
+  return make_error(ErrorCode::kInvalidArgument, "unknown verify mode " + std::to_string(v));
 }
 
 // Fills `out` for tensor `info`; lazily verifies it through bytes().
@@ -56,7 +55,7 @@ Status metadata_error(const WeightsFile& f, Status s) {
 
 extern "C" {
 
-grasprt_status grasprt_weights_open(const char* path, grasprt_verify verify, grasprt_weights** out,
+grasprt_status grasprt_weights_open(const char* path, int verify, grasprt_weights** out,
                                     grasprt_error* err) {
   using namespace grasprt;
   if (out != nullptr) *out = nullptr;

@@ -117,8 +117,7 @@ TEST_F(WeightsCApi, ErrorsNameFileTensorAndKey) {
   EXPECT_EQ(err.code, GRASPRT_NOT_FOUND);
   EXPECT_EQ(w, nullptr);
   EXPECT_NE(std::strstr(err.message, missing.c_str()), nullptr) << err.message;
-  EXPECT_EQ(grasprt_weights_open(path_.c_str(), static_cast<grasprt_verify>(7), &w, &err),
-            GRASPRT_INVALID_ARGUMENT);
+  EXPECT_EQ(grasprt_weights_open(path_.c_str(), 7, &w, &err), GRASPRT_INVALID_ARGUMENT);
   EXPECT_NE(std::strstr(err.message, "unknown verify mode 7"), nullptr) << err.message;
   EXPECT_EQ(grasprt_weights_open(nullptr, GRASPRT_VERIFY_LAZY, &w, &err), GRASPRT_INVALID_ARGUMENT);
   EXPECT_STREQ(err.message, "path is NULL");
