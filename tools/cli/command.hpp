@@ -21,5 +21,7 @@ int cmd_convert(int argc, char** argv);
 int cmd_inspect(int argc, char** argv);
 int cmd_verify(int argc, char** argv);
 int cmd_make_sample(int argc, char** argv);
+int cmd_sketch(int argc, char** argv);
+int cmd_instruction(int argc, char** argv);
 
 }  // namespace grasprt::cli
