@@ -17,6 +17,7 @@ constexpr Command kCommands[] = {
     {"make-sample", "write a small sample .grw weights file", cmd_make_sample},
     {"sketch", "object image -> object sketch and its corner cells", cmd_sketch},
     {"instruction", "tokenize a grasp instruction; print its slots and key tokens", cmd_instruction},
+    {"compare", "run one diffusion model / DDIM run on .npy inputs -> .npy outputs", cmd_compare},
 };
 
 void usage() {

@@ -1,0 +1,42 @@
+// GraspControl's attention-guided latent update (shared/spec/graspcontrol.md
+// section 3) on the U-Net: the text-conditional pass with the tape on,
+// stopped after the last 16x16 attention layer; cross- (attn2) and self-
+// (attn1) attention probabilities of those layers averaged over heads and
+// layers; the attention loss (attention_loss.hpp); its gradient w.r.t. the
+// noisy latent z through the taped pass.
+//
+// z: (1, C_latent, h, w) f32; cond: (1, in_channels - C_latent, h, w) or an
+// undefined Tensor when in_channels == C_latent; context (1, n, D).
+// Errors: kInvalidArgument when the U-Net has no attention layer with a
+// grid x grid query grid at this latent size; the loss's own errors.
+#pragma once
+
+#include <vector>
+
+#include "models/diffusion/attention_loss.hpp"
+#include "models/diffusion/unet2d_condition.hpp"
+
+namespace grasprt::diffusion {
+
+struct GuidanceSpec {
+  std::vector<int> key_tokens;    // indices into the n-token context, in [1, n-2]
+  std::vector<int> corner_cells;  // cells of the grid x grid query grid, row-major
+  AttentionLossOptions loss;
+  std::vector<int> steps = {0, 10, 20};  // DDIM step indices that get an update
+  double alpha_scale = 20.0;             // alpha_i = scale * sqrt(linspace(1, .5, N)[i])
+};
+
+struct GuidanceGrad {
+  AttentionLossValue loss;
+  Tensor grad;  // dL/dz, shape of z
+  int cross_layers = 0, self_layers = 0;
+};
+
+// The sample the U-Net sees: [z, cond] on channels (z alone without cond).
+Result<Tensor> unet_sample(const Tensor& z, const Tensor& cond);
+
+Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet, Tape& tape,
+                                             const Tensor& z, const Tensor& cond, double t,
+                                             const Tensor& context, const GuidanceSpec& spec);
+
+}  // namespace grasprt::diffusion

@@ -1,0 +1,43 @@
+// Binding a model to a .grw weights file: parameters are looked up by their
+// diffusers / transformers state_dict names under a prefix ("unet.",
+// "vae.", "text_encoder."), with shape checks that name the tensor, and a
+// model config rebuilt from the file's typed metadata ("<prefix>.config.*",
+// what `grasprt convert --config PREFIX=config.json` embeds).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "engine/status.hpp"
+#include "engine/tensor.hpp"
+#include "weights/reader.hpp"
+
+namespace grasprt::diffusion {
+
+class ParamSource {
+ public:
+  // `prefix` "" or e.g. "unet" (names become "unet.<name>").
+  ParamSource(const weights::WeightsFile* file, std::string prefix)
+      : file_(file), prefix_(std::move(prefix)) {}
+  ParamSource sub(const std::string& child) const;  // prefix + "." + child
+  // The f32 tensor `name` with exactly `shape`. A borrowed view of the mapped
+  // file when it is stored as f32, otherwise a converted owning copy.
+  // kNotFound / kShapeMismatch name the full tensor name.
+  Result<Tensor> get(const std::string& name, const Shape& shape) const;
+  const std::string& prefix() const { return prefix_; }
+  const weights::WeightsFile* file() const { return file_; }
+
+ private:
+  std::string full(const std::string& name) const;
+  const weights::WeightsFile* file_;
+  std::string prefix_;
+};
+
+// The JSON object of the config embedded under "<prefix>.config." (or
+// "config." for an empty prefix): dotted keys become nested objects, typed
+// values JSON values; strings that hold embedded JSON text (null, arrays of
+// objects) are parsed back. kNotFound when no such key exists.
+Result<std::string> config_json_from_metadata(const weights::WeightsFile& file,
+                                              const std::string& prefix);
+
+}  // namespace grasprt::diffusion

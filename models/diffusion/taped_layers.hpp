@@ -1,0 +1,28 @@
+// Taped wrappers (see kernels/autodiff.hpp for the pattern) for the layers
+// the diffusion models add on top of the ops there: packed conv / linear
+// layers, channel concatenation, nearest 2x upsampling and the NCHW <->
+// token-major layout changes of Transformer2DModel. Each computes the
+// forward into `out` and, when an input is tracked, records a node whose VJP
+// calls the kernel's *_vjp. The Conv / Linear objects are weights: they must
+// outlive backward() (their address rides in the node's params).
+#pragma once
+
+#include "engine/tape.hpp"
+#include "kernels/conv.hpp"
+#include "kernels/linear.hpp"
+
+namespace grasprt::diffusion::layers {
+
+// A fresh contiguous f32 tensor (activations of one pass).
+Result<Tensor> buffer(const Shape& shape);
+
+Result<Var> conv(Tape& tape, const kernels::Conv& layer, const Var& x);
+Result<Var> linear(Tape& tape, const kernels::Linear& layer, const Var& x);
+// Concatenation on axis 1 of two (N, C_i, H, W) tensors.
+Result<Var> concat2(Tape& tape, const Var& a, const Var& b);
+Result<Var> upsample2x(Tape& tape, const Var& x);
+// (N, C, H, W) -> (N, H*W, C) and back.
+Result<Var> nchw_to_tokens(Tape& tape, const Var& x);
+Result<Var> tokens_to_nchw(Tape& tape, const Var& x, int64_t h, int64_t w);
+
+}  // namespace grasprt::diffusion::layers

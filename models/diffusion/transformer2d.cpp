@@ -1,0 +1,150 @@
+#include "models/diffusion/transformer2d.hpp"
+
+#include <algorithm>
+
+#include "kernels/attention.hpp"
+#include "kernels/autodiff.hpp"
+#include "models/diffusion/resnet_block2d.hpp"
+#include "models/diffusion/taped_layers.hpp"
+
+namespace grasprt::diffusion {
+namespace ad = kernels::ad;
+
+Result<AttentionLayer> AttentionLayer::create(const ParamSource& p, std::string name, int dim,
+                                              int context_dim, int heads) {
+  if (heads < 1 || dim % heads != 0) {
+    return make_error(ErrorCode::kInvalidArgument, name + ": " + std::to_string(dim) +
+                                                       " channels do not split into " +
+                                                       std::to_string(heads) + " heads");
+  }
+  AttentionLayer a;
+  a.name_ = std::move(name);
+  a.heads_ = heads;
+  GRASPRT_ASSIGN_OR_RETURN(a.q_, load_linear(p, "to_q", dim, dim, false));
+  GRASPRT_ASSIGN_OR_RETURN(a.k_, load_linear(p, "to_k", context_dim, dim, false));
+  GRASPRT_ASSIGN_OR_RETURN(a.v_, load_linear(p, "to_v", context_dim, dim, false));
+  GRASPRT_ASSIGN_OR_RETURN(a.out_, load_linear(p, "to_out.0", dim, dim));
+  return a;
+}
+
+Result<Var> AttentionLayer::forward(UNetPass& pass, const Var& x, const Var* context) const {
+  Tape& tape = *pass.tape;
+  const Var& src = context ? *context : x;
+  GRASPRT_ASSIGN_OR_RETURN(Var q, layers::linear(tape, q_, x));
+  GRASPRT_ASSIGN_OR_RETURN(Var k, layers::linear(tape, k_, src));
+  GRASPRT_ASSIGN_OR_RETURN(Var v, layers::linear(tape, v_, src));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(q.value.shape()));
+  AttentionCapture* cap = pass.capture;
+  int slot = -1;
+  if (cap) {
+    auto it = std::find(cap->names.begin(), cap->names.end(), name_);
+    if (it != cap->names.end()) slot = static_cast<int>(it - cap->names.begin());
+  }
+  Tensor probs;
+  if (slot >= 0) {
+    GRASPRT_ASSIGN_OR_RETURN(probs,
+                             layers::buffer(Shape{q.value.dim(0), q.value.dim(1), k.value.dim(1)}));
+  }
+  kernels::AttentionParams ap;
+  ap.heads = heads_;
+  GRASPRT_ASSIGN_OR_RETURN(ad::AttentionVars r, ad::attention(tape, q, k, v, ap, o, probs));
+  if (slot >= 0) {
+    cap->maps[static_cast<size_t>(slot)] = r.probs;
+    cap->heads[static_cast<size_t>(slot)] = heads_;
+    if (++cap->found == static_cast<int>(cap->names.size()) && cap->stop_after_last)
+      pass.stopped = true;
+  }
+  return layers::linear(tape, out_, r.out);
+}
+
+Result<Transformer2D> Transformer2D::create(const ParamSource& p, const std::string& name,
+                                            int channels, int heads, int context_dim, int groups,
+                                            int layers_n, bool linear_projection) {
+  Transformer2D t;
+  t.groups_ = groups;
+  t.linear_proj_ = linear_projection;
+  const int c = channels;
+  GRASPRT_ASSIGN_OR_RETURN(t.norm_w_, p.get("norm.weight", Shape{c}));
+  GRASPRT_ASSIGN_OR_RETURN(t.norm_b_, p.get("norm.bias", Shape{c}));
+  if (linear_projection) {
+    GRASPRT_ASSIGN_OR_RETURN(t.proj_in_lin_, load_linear(p, "proj_in", c, c));
+    GRASPRT_ASSIGN_OR_RETURN(t.proj_out_lin_, load_linear(p, "proj_out", c, c));
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(t.proj_in_conv_, load_conv(p, "proj_in", c, c, 1, 1, 0));
+    GRASPRT_ASSIGN_OR_RETURN(t.proj_out_conv_, load_conv(p, "proj_out", c, c, 1, 1, 0));
+  }
+  for (int i = 0; i < layers_n; ++i) {
+    const std::string bn = "transformer_blocks." + std::to_string(i);
+    const ParamSource bp = p.sub(bn);
+    Block b;
+    GRASPRT_ASSIGN_OR_RETURN(b.ln1_w, bp.get("norm1.weight", Shape{c}));
+    GRASPRT_ASSIGN_OR_RETURN(b.ln1_b, bp.get("norm1.bias", Shape{c}));
+    GRASPRT_ASSIGN_OR_RETURN(b.ln2_w, bp.get("norm2.weight", Shape{c}));
+    GRASPRT_ASSIGN_OR_RETURN(b.ln2_b, bp.get("norm2.bias", Shape{c}));
+    GRASPRT_ASSIGN_OR_RETURN(b.ln3_w, bp.get("norm3.weight", Shape{c}));
+    GRASPRT_ASSIGN_OR_RETURN(b.ln3_b, bp.get("norm3.bias", Shape{c}));
+    GRASPRT_ASSIGN_OR_RETURN(b.attn1,
+                             AttentionLayer::create(bp.sub("attn1"), name + "." + bn + ".attn1", c, c, heads));
+    GRASPRT_ASSIGN_OR_RETURN(b.attn2, AttentionLayer::create(bp.sub("attn2"),
+                                                             name + "." + bn + ".attn2", c,
+                                                             context_dim, heads));
+    GRASPRT_ASSIGN_OR_RETURN(b.ff_in, load_linear(bp, "ff.net.0.proj", c, 8 * c));
+    GRASPRT_ASSIGN_OR_RETURN(b.ff_out, load_linear(bp, "ff.net.2", 4 * c, c));
+    t.blocks_.push_back(std::move(b));
+  }
+  return t;
+}
+
+namespace {
+Result<Var> residual(Tape& tape, const Var& a, const Var& b) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(a.value.shape()));
+  return ad::binary(tape, kernels::BinaryOp::kAdd, a, b, o);
+}
+Result<Var> ln(Tape& tape, const Var& x, const Tensor& w, const Tensor& b) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(x.value.shape()));
+  return ad::layer_norm(tape, x, w, b, 1e-5, o);
+}
+}  // namespace
+
+Result<Var> Transformer2D::forward(UNetPass& pass, const Var& x) const {
+  Tape& tape = *pass.tape;
+  const int64_t h = x.value.dim(2), w = x.value.dim(3);
+  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(x.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(
+      Var t, ad::group_norm(tape, x, norm_w_, norm_b_, kernels::GroupNormParams{groups_, 1e-6, false}, nb));
+  if (linear_proj_) {
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, proj_in_lin_, t));
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::conv(tape, proj_in_conv_, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, t));
+  }
+  for (const Block& b : blocks_) {
+    GRASPRT_ASSIGN_OR_RETURN(Var n1, ln(tape, t, b.ln1_w, b.ln1_b));
+    GRASPRT_ASSIGN_OR_RETURN(Var a1, b.attn1.forward(pass, n1, nullptr));
+    if (pass.stopped) return a1;
+    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, a1, t));
+    GRASPRT_ASSIGN_OR_RETURN(Var n2, ln(tape, t, b.ln2_w, b.ln2_b));
+    GRASPRT_ASSIGN_OR_RETURN(Var a2, b.attn2.forward(pass, n2, &pass.context));
+    if (pass.stopped) return a2;
+    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, a2, t));
+    GRASPRT_ASSIGN_OR_RETURN(Var n3, ln(tape, t, b.ln3_w, b.ln3_b));
+    GRASPRT_ASSIGN_OR_RETURN(Var f, layers::linear(tape, b.ff_in, n3));
+    Shape gs = f.value.shape();
+    gs[gs.rank() - 1] /= 2;
+    GRASPRT_ASSIGN_OR_RETURN(Tensor gb, layers::buffer(gs));
+    GRASPRT_ASSIGN_OR_RETURN(f, ad::geglu(tape, f, gb));
+    GRASPRT_ASSIGN_OR_RETURN(f, layers::linear(tape, b.ff_out, f));
+    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, f, t));
+  }
+  if (linear_proj_) {
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, proj_out_lin_, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::tokens_to_nchw(tape, t, h, w));
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::tokens_to_nchw(tape, t, h, w));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::conv(tape, proj_out_conv_, t));
+  }
+  return residual(tape, t, x);
+}
+
+}  // namespace grasprt::diffusion

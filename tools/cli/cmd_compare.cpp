@@ -1,0 +1,223 @@
+// `grasprt compare`: runs one diffusion model (or a whole DDIM run) of a
+// .grw file on .npy inputs and writes .npy outputs, so any result can be
+// compared with PyTorch tensor for tensor.
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "engine/file_util.hpp"
+#include "engine/npy.hpp"
+#include "models/diffusion/autoencoder_kl.hpp"
+#include "models/diffusion/clip_text_model.hpp"
+#include "models/diffusion/ddim_config.hpp"
+#include "models/diffusion/ddim_sampler.hpp"
+#include "models/diffusion/unet2d_condition.hpp"
+#include "tools/cli/args.hpp"
+#include "tools/cli/command.hpp"
+
+namespace grasprt::cli {
+namespace {
+
+constexpr const char* kHelp =
+    "usage: grasprt compare WHAT --weights MODEL.grw --out-dir DIR [inputs] [options]\n"
+    "WHAT and its inputs (.npy files):\n"
+    "  text-encoder   --ids IDS (int (B, n))                          -> hidden.npy\n"
+    "  unet           --latent Z --context C --timestep T [--cond X]   -> eps.npy\n"
+    "  vae-encode     --image I (in [-1, 1])                           -> mean.npy\n"
+    "  vae-decode     --latent Z (scaled latent)                       -> image.npy\n"
+    "  ddim           --latent Z0 --context C [--cond X] [--steps 50] [--eta E --seed S]\n"
+    "                                                  -> final.npy, trajectory.npy (steps, ...)\n"
+    "  guidance-grad  --latent Z --context C --timestep T [--cond X] GUIDANCE\n"
+    "                                                  -> grad.npy, loss.json (L, L_T, L_I)\n"
+    "  guided-ddim    as ddim, plus GUIDANCE [--guided-steps 0,10,20]\n"
+    "                                                  -> final.npy, trajectory.npy, guidance.json,\n"
+    "                                                     grad_stepNN.npy\n"
+    "GUIDANCE: --key-tokens 1,3,4,9 --corner-cells 0,37,128,255 [--lambda 0.5] [--worst-token]\n"
+    "Options: --prefix P (the model's name prefix in the file: text_encoder / unet / vae)\n"
+    "         --scheduler-config FILE.json (else the file's 'scheduler.config.*' metadata)\n";
+
+Result<std::vector<int>> int_list(const Args& a, const std::string& name, std::vector<int> def) {
+  auto v = a.get(name);
+  if (!v) return def;
+  std::vector<int> out;
+  std::stringstream ss(*v);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      size_t used = 0;
+      out.push_back(std::stoi(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      return make_error(ErrorCode::kInvalidArgument, "--" + name + ": '" + item + "' is not an integer");
+    }
+  }
+  return out;
+}
+
+Result<Tensor> input_f32(const Args& a, const std::string& name, bool required = true) {
+  auto p = a.get(name);
+  if (!p) {
+    if (!required) return Tensor();
+    return make_error(ErrorCode::kInvalidArgument, "--" + name + " FILE.npy is required");
+  }
+  GRASPRT_ASSIGN_OR_RETURN(Tensor t, read_npy(*p));
+  return t.to(DType::kF32);
+}
+
+Status write_json(const std::string& path, const nlohmann::json& j) {
+  const std::string text = j.dump(1) + "\n";
+  return write_file_atomically(path, text.data(), text.size());
+}
+
+nlohmann::json loss_json(const diffusion::AttentionLossValue& v) {
+  return {{"L", v.loss}, {"L_T", v.text_loss}, {"L_I", v.image_loss},
+          {"token_max", v.token_max}, {"corner_max", v.corner_max}};
+}
+
+Result<diffusion::GuidanceSpec> guidance_spec(const Args& a) {
+  diffusion::GuidanceSpec g;
+  GRASPRT_ASSIGN_OR_RETURN(g.key_tokens, int_list(a, "key-tokens", {}));
+  GRASPRT_ASSIGN_OR_RETURN(g.corner_cells, int_list(a, "corner-cells", {}));
+  GRASPRT_ASSIGN_OR_RETURN(g.steps, int_list(a, "guided-steps", {0, 10, 20}));
+  GRASPRT_ASSIGN_OR_RETURN(g.loss.lambda, a.get_double("lambda", g.loss.lambda));
+  g.loss.worst_token = a.has("worst-token");
+  if (g.key_tokens.empty() && g.corner_cells.empty())
+    return make_error(ErrorCode::kInvalidArgument, "give --key-tokens and/or --corner-cells");
+  return g;
+}
+
+Result<diffusion::DdimScheduler> scheduler(const Args& a, const weights::WeightsFile& f) {
+  std::string json;
+  if (auto p = a.get("scheduler-config")) {
+    std::ifstream in(*p);
+    if (!in) return make_error(ErrorCode::kNotFound, "cannot open " + *p);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    json = ss.str();
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(json, diffusion::config_json_from_metadata(f, "scheduler"));
+  }
+  GRASPRT_ASSIGN_OR_RETURN(diffusion::DdimConfig cfg, diffusion::parse_ddim_config(json));
+  GRASPRT_ASSIGN_OR_RETURN(const int64_t steps, a.get_int("steps", 50));
+  return diffusion::DdimScheduler::create(cfg, static_cast<int>(steps));
+}
+
+Result<Tensor> stack(const std::vector<Tensor>& ts) {
+  Shape s = ts.at(0).shape();
+  std::vector<int64_t> dims{static_cast<int64_t>(ts.size())};
+  for (int i = 0; i < s.rank(); ++i) dims.push_back(s[i]);
+  GRASPRT_ASSIGN_OR_RETURN(Shape out, Shape::from(dims.data(), static_cast<int>(dims.size())));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor y, Tensor::empty(out, DType::kF32));
+  for (size_t i = 0; i < ts.size(); ++i)
+    std::copy_n(ts[i].data<float>(), ts[i].numel(), y.data<float>() + i * ts[i].numel());
+  return y;
+}
+
+Status run(const Args& a) {
+  if (a.positional().size() != 1) return make_error(ErrorCode::kInvalidArgument, "give one WHAT");
+  const std::string what = a.positional()[0];
+  const auto wpath = a.get("weights");
+  const auto dir = a.get("out-dir");
+  if (!wpath || !dir) return make_error(ErrorCode::kInvalidArgument, "--weights and --out-dir are required");
+  GRASPRT_ASSIGN_OR_RETURN(weights::WeightsFile f, weights::WeightsFile::open(*wpath));
+  const std::string out = *dir + "/";
+  if (what == "text-encoder") {
+    GRASPRT_ASSIGN_OR_RETURN(auto m, diffusion::ClipTextModel::load(f, a.get_or("prefix", "text_encoder")));
+    const auto ids_path = a.get("ids");
+    if (!ids_path) return make_error(ErrorCode::kInvalidArgument, "--ids FILE.npy is required");
+    GRASPRT_ASSIGN_OR_RETURN(Tensor ids, read_npy(*ids_path));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->forward(ids));
+    return write_npy(out + "hidden.npy", y);
+  }
+  if (what == "vae-encode" || what == "vae-decode") {
+    GRASPRT_ASSIGN_OR_RETURN(auto m, diffusion::AutoencoderKL::load(f, a.get_or("prefix", "vae")));
+    if (what == "vae-encode") {
+      GRASPRT_ASSIGN_OR_RETURN(Tensor img, input_f32(a, "image"));
+      GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->encode_mean(img));
+      return write_npy(out + "mean.npy", y);
+    }
+    GRASPRT_ASSIGN_OR_RETURN(Tensor z, input_f32(a, "latent"));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->decode(z));
+    return write_npy(out + "image.npy", y);
+  }
+  GRASPRT_ASSIGN_OR_RETURN(auto unet, diffusion::UNet2DConditionModel::load(f, a.get_or("prefix", "unet")));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor z, input_f32(a, "latent"));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor ctx, input_f32(a, "context"));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor cond, input_f32(a, "cond", false));
+  if (what == "unet" || what == "guidance-grad") {
+    GRASPRT_ASSIGN_OR_RETURN(const double t, a.get_double("timestep", -1));
+    if (t < 0) return make_error(ErrorCode::kInvalidArgument, "--timestep T is required");
+    if (what == "unet") {
+      GRASPRT_ASSIGN_OR_RETURN(Tensor sample, diffusion::unet_sample(z, cond));
+      GRASPRT_ASSIGN_OR_RETURN(Tensor eps, unet->forward(sample, t, ctx));
+      return write_npy(out + "eps.npy", eps);
+    }
+    GRASPRT_ASSIGN_OR_RETURN(diffusion::GuidanceSpec g, guidance_spec(a));
+    Tape tape;
+    GRASPRT_ASSIGN_OR_RETURN(diffusion::GuidanceGrad gg,
+                             diffusion::attention_guidance_grad(*unet, tape, z, cond, t, ctx, g));
+    GRASPRT_RETURN_IF_ERROR(write_npy(out + "grad.npy", gg.grad));
+    nlohmann::json j = loss_json(gg.loss);
+    j["layers_cross"] = gg.cross_layers;
+    j["layers_self"] = gg.self_layers;
+    std::printf("L %.10g  L_T %.10g  L_I %.10g\n", gg.loss.loss, gg.loss.text_loss, gg.loss.image_loss);
+    return write_json(out + "loss.json", j);
+  }
+  if (what == "ddim" || what == "guided-ddim") {
+    GRASPRT_ASSIGN_OR_RETURN(diffusion::DdimScheduler sched, scheduler(a, f));
+    diffusion::DdimRunOptions opt;
+    GRASPRT_ASSIGN_OR_RETURN(opt.eta, a.get_double("eta", 0.0));
+    GRASPRT_ASSIGN_OR_RETURN(const int64_t seed, a.get_int("seed", 0));
+    opt.noise_seed = static_cast<uint64_t>(seed);
+    diffusion::GuidanceSpec g;
+    if (what == "guided-ddim") {
+      GRASPRT_ASSIGN_OR_RETURN(g, guidance_spec(a));
+      opt.guidance = &g;
+    }
+    std::vector<Tensor> traj;
+    std::vector<diffusion::GuidedStepRecord> rec;
+    GRASPRT_ASSIGN_OR_RETURN(Tensor zf, diffusion::ddim_run(*unet, sched, z, cond, ctx, opt, &traj, &rec));
+    GRASPRT_RETURN_IF_ERROR(write_npy(out + "final.npy", zf));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor tr, stack(traj));
+    GRASPRT_RETURN_IF_ERROR(write_npy(out + "trajectory.npy", tr));
+    if (opt.guidance) {
+      nlohmann::json steps = nlohmann::json::array();
+      for (const auto& r : rec) {
+        nlohmann::json j = loss_json(r.loss);
+        j["step"] = r.step;
+        j["t"] = r.timestep;
+        j["alpha"] = r.alpha;
+        steps.push_back(j);
+        char name[32];
+        std::snprintf(name, sizeof name, "grad_step%02d.npy", r.step);
+        GRASPRT_RETURN_IF_ERROR(write_npy(out + name, r.grad));
+        std::printf("step %d (t %d): L %.10g  L_T %.10g  L_I %.10g\n", r.step, r.timestep, r.loss.loss,
+                    r.loss.text_loss, r.loss.image_loss);
+      }
+      GRASPRT_RETURN_IF_ERROR(write_json(out + "guidance.json", {{"steps", steps}}));
+    }
+    return Status::ok();
+  }
+  return make_error(ErrorCode::kInvalidArgument, "unknown WHAT '" + what + "'");
+}
+
+}  // namespace
+
+int cmd_compare(int argc, char** argv) {
+  auto args = Args::parse(argc, argv,
+                          {"weights", "out-dir", "prefix", "ids", "latent", "context", "cond", "image",
+                           "timestep", "steps", "eta", "seed", "key-tokens", "corner-cells", "lambda",
+                           "guided-steps", "scheduler-config"},
+                          {"worst-token", "help"});
+  if (!args) return report_error("compare", args.status());
+  if (args->has("help") || args->positional().empty()) {
+    std::fputs(kHelp, stdout);
+    return args->has("help") ? 0 : 2;
+  }
+  const Status s = run(args.value());
+  if (!s.is_ok()) return report_error("compare", s);
+  return 0;
+}
+
+}  // namespace grasprt::cli
