@@ -9,8 +9,8 @@ namespace ad = kernels::ad;
 
 Result<Tensor> unet_sample(const Tensor& z, const Tensor& cond) {
   if (!cond.defined() || cond.numel() == 0) return z;
-  GRASPRT_ASSIGN_OR_RETURN(Tensor y, layers::buffer(Shape{z.dim(0), z.dim(1) + cond.dim(1),
-                                                          z.dim(2), z.dim(3)}));
+  GRASPRT_ASSIGN_OR_RETURN(
+      Tensor y, layers::buffer(Shape{z.dim(0), z.dim(1) + cond.dim(1), z.dim(2), z.dim(3)}));
   const Tensor xs[2] = {z, cond};
   GRASPRT_RETURN_IF_ERROR(kernels::concat_channels(xs, y));
   return y;
@@ -40,7 +40,8 @@ Result<Var> mean_maps(Tape& tape, const AttentionCapture& cap, size_t first, siz
 // backpropagates exactly dL/dmaps from one scalar.
 Result<Var> dot_const(Tape& tape, const Var& x, const Tensor& w) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor mb, layers::buffer(x.value.shape()));
-  GRASPRT_ASSIGN_OR_RETURN(Var m, ad::binary(tape, kernels::BinaryOp::kMul, x, Var::constant(w), mb));
+  GRASPRT_ASSIGN_OR_RETURN(Var m,
+                           ad::binary(tape, kernels::BinaryOp::kMul, x, Var::constant(w), mb));
   GRASPRT_ASSIGN_OR_RETURN(Var flat, ad::reshape(tape, m, Shape{m.value.numel()}));
   GRASPRT_ASSIGN_OR_RETURN(Tensor rb, layers::buffer(Shape{1}));
   return ad::reduce(tape, kernels::ReduceOp::kSum, flat, 0, rb);
@@ -52,7 +53,8 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet, T
                                              const Tensor& z, const Tensor& cond, double t,
                                              const Tensor& context, const GuidanceSpec& spec) {
   const int grid = spec.loss.grid;
-  const GridAttentionLayers gl = unet_grid_attention_layers(unet.config(), static_cast<int>(z.dim(2)), grid);
+  const GridAttentionLayers gl =
+      unet_grid_attention_layers(unet.config(), static_cast<int>(z.dim(2)), grid);
   if (gl.cross_attention.empty()) {
     return make_error(ErrorCode::kInvalidArgument,
                       "attention guidance: the U-Net has no attention layer with a " +
@@ -60,8 +62,8 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet, T
                           " query grid at latent size " + std::to_string(z.dim(2)));
   }
   if (z.dim(0) != 1) {
-    return make_error(ErrorCode::kShapeMismatch, "attention guidance: batch 1 expected, got " +
-                                                     z.shape().to_string());
+    return make_error(ErrorCode::kShapeMismatch,
+                      "attention guidance: batch 1 expected, got " + z.shape().to_string());
   }
   AttentionCapture cap;
   cap.names = gl.cross_attention;

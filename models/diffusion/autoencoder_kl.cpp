@@ -32,15 +32,17 @@ Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::load(const weights::Weight
   auto cfg = parse_vae_config(json);
   if (!cfg) {
     Status s = cfg.status();
-    return s.with_context(file.source() + ": VAE config '" + prefix + ".config'");
+    return s.with_context(file.source() + ": VAE config '" + prefix + ".config': ");
   }
   return create(ParamSource(&file, prefix), cfg.value());
 }
 
 Result<AutoencoderKL::Mid> AutoencoderKL::load_mid(const ParamSource& p, const VaeConfig& c) {
   const int ch = c.block_out_channels.back(), g = c.norm_num_groups;
-  GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D r0, ResnetBlock2D::create(p.sub("resnets.0"), ch, ch, 0, g, kEps));
-  GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D r1, ResnetBlock2D::create(p.sub("resnets.1"), ch, ch, 0, g, kEps));
+  GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D r0,
+                           ResnetBlock2D::create(p.sub("resnets.0"), ch, ch, 0, g, kEps));
+  GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D r1,
+                           ResnetBlock2D::create(p.sub("resnets.1"), ch, ch, 0, g, kEps));
   Mid m{std::move(r0), std::move(r1), std::nullopt};
   if (c.mid_block_add_attention) {
     const ParamSource a = p.sub("attentions.0");
@@ -73,12 +75,14 @@ Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& 
     const ParamSource bp = e.sub("down_blocks." + std::to_string(i));
     Stage s;
     for (int r = 0; r < c.layers_per_block; ++r) {
-      GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb, ResnetBlock2D::create(bp.sub("resnets." + std::to_string(r)),
-                                                                       r == 0 ? cin : out, out, 0, g, kEps));
+      GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb,
+                               ResnetBlock2D::create(bp.sub("resnets." + std::to_string(r)),
+                                                     r == 0 ? cin : out, out, 0, g, kEps));
       s.resnets.push_back(std::move(rb));
     }
     if (i != levels - 1) {
-      GRASPRT_ASSIGN_OR_RETURN(kernels::Conv cv, load_conv(bp, "downsamplers.0.conv", out, out, 3, 2, 0));
+      GRASPRT_ASSIGN_OR_RETURN(kernels::Conv cv,
+                               load_conv(bp, "downsamplers.0.conv", out, out, 3, 2, 0));
       s.resample = std::move(cv);
     }
     m->down_.push_back(std::move(s));
@@ -98,12 +102,14 @@ Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& 
     const ParamSource bp = d.sub("up_blocks." + std::to_string(i));
     Stage s;
     for (int r = 0; r < c.layers_per_block + 1; ++r) {
-      GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb, ResnetBlock2D::create(bp.sub("resnets." + std::to_string(r)),
-                                                                       r == 0 ? cin : out, out, 0, g, kEps));
+      GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb,
+                               ResnetBlock2D::create(bp.sub("resnets." + std::to_string(r)),
+                                                     r == 0 ? cin : out, out, 0, g, kEps));
       s.resnets.push_back(std::move(rb));
     }
     if (i != levels - 1) {
-      GRASPRT_ASSIGN_OR_RETURN(kernels::Conv cv, load_conv(bp, "upsamplers.0.conv", out, out, 3, 1, 1));
+      GRASPRT_ASSIGN_OR_RETURN(kernels::Conv cv,
+                               load_conv(bp, "upsamplers.0.conv", out, out, 3, 1, 1));
       s.resample = std::move(cv);
     }
     m->up_.push_back(std::move(s));
@@ -143,7 +149,8 @@ Result<Var> AutoencoderKL::run_mid(UNetPass& pass, const Mid& mid, const Var& x)
 Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
   const int f = config_.downscale();
   if (image.rank() != 4 || image.dim(1) != config_.in_channels || image.dim(2) % f != 0 ||
-      image.dim(3) % f != 0 || image.dim(2) < f || image.dim(3) < f || image.dtype() != DType::kF32) {
+      image.dim(3) % f != 0 || image.dim(2) < f || image.dim(3) < f ||
+      image.dtype() != DType::kF32) {
     return make_error(ErrorCode::kShapeMismatch,
                       "VAE encoder: image must be f32 (B, " + std::to_string(config_.in_channels) +
                           ", H, W) with H, W multiples of " + std::to_string(f) + "; got " +
@@ -166,9 +173,9 @@ Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
   }
   GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, enc_mid_, h));
   GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(h.value.shape()));
-  GRASPRT_RETURN_IF_ERROR(kernels::group_norm(
-      h.value, enc_norm_w_, enc_norm_b_,
-      kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
+  GRASPRT_RETURN_IF_ERROR(
+      kernels::group_norm(h.value, enc_norm_w_, enc_norm_b_,
+                          kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, enc_out_, Var::constant(nb)));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, quant_, h));
   GRASPRT_ASSIGN_OR_RETURN(Tensor mean, h.value.narrow(1, 0, config_.latent_channels));
@@ -178,10 +185,9 @@ Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
 Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
   if (latent_scaled.rank() != 4 || latent_scaled.dim(1) != config_.latent_channels ||
       latent_scaled.dtype() != DType::kF32) {
-    return make_error(ErrorCode::kShapeMismatch,
-                      "VAE decoder: latent must be f32 (B, " +
-                          std::to_string(config_.latent_channels) + ", h, w); got " +
-                          latent_scaled.describe());
+    return make_error(ErrorCode::kShapeMismatch, "VAE decoder: latent must be f32 (B, " +
+                                                     std::to_string(config_.latent_channels) +
+                                                     ", h, w); got " + latent_scaled.describe());
   }
   Tape tape;
   tape.set_recording(false);
@@ -204,9 +210,9 @@ Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
     }
   }
   GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(h.value.shape()));
-  GRASPRT_RETURN_IF_ERROR(kernels::group_norm(
-      h.value, dec_norm_w_, dec_norm_b_,
-      kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
+  GRASPRT_RETURN_IF_ERROR(
+      kernels::group_norm(h.value, dec_norm_w_, dec_norm_b_,
+                          kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, dec_out_, Var::constant(nb)));
   return h.value;
 }

@@ -16,7 +16,7 @@ Result<std::unique_ptr<ClipTextModel>> ClipTextModel::load(const weights::Weight
   auto cfg = parse_clip_text_config(json);
   if (!cfg) {
     Status s = cfg.status();
-    return s.with_context(file.source() + ": text encoder config '" + prefix + ".config'");
+    return s.with_context(file.source() + ": text encoder config '" + prefix + ".config': ");
   }
   return create(ParamSource(&file, prefix), cfg.value());
 }
@@ -28,9 +28,10 @@ Result<std::unique_ptr<ClipTextModel>> ClipTextModel::create(const ParamSource& 
   m->config_ = c;
   const ParamSource p = root.sub("text_model");
   const int d = c.hidden_size;
-  GRASPRT_ASSIGN_OR_RETURN(m->tok_, p.get("embeddings.token_embedding.weight", Shape{c.vocab_size, d}));
-  GRASPRT_ASSIGN_OR_RETURN(m->pos_, p.get("embeddings.position_embedding.weight",
-                                          Shape{c.max_position_embeddings, d}));
+  GRASPRT_ASSIGN_OR_RETURN(m->tok_,
+                           p.get("embeddings.token_embedding.weight", Shape{c.vocab_size, d}));
+  GRASPRT_ASSIGN_OR_RETURN(
+      m->pos_, p.get("embeddings.position_embedding.weight", Shape{c.max_position_embeddings, d}));
   for (int l = 0; l < c.num_hidden_layers; ++l) {
     const ParamSource lp = p.sub("encoder.layers." + std::to_string(l));
     Layer L;

@@ -30,8 +30,7 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
     GRASPRT_ASSIGN_OR_RETURN(Tensor eps, unet.forward(sample, t, context));
     if (opt.eta > 0) DdimScheduler::fill_step_noise(opt.noise_seed, i, noise);
     std::span<float> zs(z.data<float>(), n);
-    GRASPRT_RETURN_IF_ERROR(
-        sched.step({eps.data<float>(), n}, t, zs, zs, opt.eta, noise));
+    GRASPRT_RETURN_IF_ERROR(sched.step({eps.data<float>(), n}, t, zs, zs, opt.eta, noise));
     if (trajectory) {
       GRASPRT_ASSIGN_OR_RETURN(Tensor snap, z.clone());
       trajectory->push_back(std::move(snap));

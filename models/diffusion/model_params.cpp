@@ -16,12 +16,12 @@ ParamSource ParamSource::sub(const std::string& child) const {
 
 Result<Tensor> ParamSource::get(const std::string& name, const Shape& shape) const {
   const std::string n = full(name);
-  if (file_ == nullptr) return make_error(ErrorCode::kInvalidArgument, "no weights file for '" + n + "'");
+  if (file_ == nullptr)
+    return make_error(ErrorCode::kInvalidArgument, "no weights file for '" + n + "'");
   auto t = file_->get(n);
   if (!t) {
-    return make_error(t.status().code(),
-                      "weights tensor '" + n + "' (expected shape " + shape.to_string() +
-                          "): " + t.status().message());
+    return make_error(t.status().code(), "weights tensor '" + n + "' (expected shape " +
+                                             shape.to_string() + "): " + t.status().message());
   }
   if (!(t->shape() == shape)) {
     return make_error(ErrorCode::kShapeMismatch, "weights tensor '" + n + "' has shape " +

@@ -54,9 +54,11 @@ Result<Var> ResnetBlock2D::forward(UNetPass& pass, const Var& x) const {
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, conv1_, h));
   if (has_temb_) {
     GRASPRT_ASSIGN_OR_RETURN(Var t, layers::linear(tape, temb_proj_, pass.temb_silu));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor t4, t.value.reshape(Shape{t.value.dim(0), t.value.dim(1), 1, 1}));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor t4,
+                             t.value.reshape(Shape{t.value.dim(0), t.value.dim(1), 1, 1}));
     GRASPRT_ASSIGN_OR_RETURN(Tensor b2, layers::buffer(h.value.shape()));
-    GRASPRT_ASSIGN_OR_RETURN(h, ad::binary(tape, kernels::BinaryOp::kAdd, h, Var::constant(t4), b2));
+    GRASPRT_ASSIGN_OR_RETURN(h,
+                             ad::binary(tape, kernels::BinaryOp::kAdd, h, Var::constant(t4), b2));
   }
   GRASPRT_ASSIGN_OR_RETURN(Tensor b3, layers::buffer(h.value.shape()));
   GRASPRT_ASSIGN_OR_RETURN(h, ad::group_norm(tape, h, norm2_w_, norm2_b_, gn, b3));

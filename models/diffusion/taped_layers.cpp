@@ -13,7 +13,9 @@ namespace {
 
 // The node's params are doubles; a layer's address travels as their bits
 // (copied, never computed with) so the VJP finds the packed weights.
-double ptr_param(const void* p) { return std::bit_cast<double>(reinterpret_cast<uintptr_t>(p)); }
+double ptr_param(const void* p) {
+  return std::bit_cast<double>(reinterpret_cast<uintptr_t>(p));
+}
 template <typename T>
 const T* param_ptr(const BackwardContext& c, int i) {
   return reinterpret_cast<const T*>(std::bit_cast<uintptr_t>(c.param(i)));
@@ -70,8 +72,7 @@ Result<Var> transpose(Tape& tape, const Var& x, int64_t n, int64_t rows, int64_t
       x.value.numel() != n * rows * cols) {
     return make_error(ErrorCode::kShapeMismatch,
                       "layout change: expected a contiguous f32 tensor of " +
-                          std::to_string(n * rows * cols) + " elements, got " +
-                          x.value.describe());
+                          std::to_string(n * rows * cols) + " elements, got " + x.value.describe());
   }
   GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(out_shape));
   transpose_planes(x.value.data<float>(), out.data<float>(), n, rows, cols);
@@ -86,7 +87,9 @@ Result<Var> transpose(Tape& tape, const Var& x, int64_t n, int64_t rows, int64_t
 
 }  // namespace
 
-Result<Tensor> buffer(const Shape& shape) { return Tensor::empty(shape, DType::kF32); }
+Result<Tensor> buffer(const Shape& shape) {
+  return Tensor::empty(shape, DType::kF32);
+}
 
 Result<Var> conv(Tape& tape, const kernels::Conv& layer, const Var& x) {
   GRASPRT_ASSIGN_OR_RETURN(Shape os, layer.output_shape(x.value.shape()));
@@ -111,8 +114,8 @@ Result<Var> linear(Tape& tape, const kernels::Linear& layer, const Var& x) {
 Result<Var> concat2(Tape& tape, const Var& a, const Var& b) {
   Shape os = a.value.shape();
   if (os.rank() < 2 || b.value.rank() != os.rank()) {
-    return make_error(ErrorCode::kShapeMismatch, "concat: " + a.value.describe() + " and " +
-                                                     b.value.describe());
+    return make_error(ErrorCode::kShapeMismatch,
+                      "concat: " + a.value.describe() + " and " + b.value.describe());
   }
   os[1] = a.value.dim(1) + b.value.dim(1);
   GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(os));
@@ -128,7 +131,8 @@ Result<Var> concat2(Tape& tape, const Var& a, const Var& b) {
 
 Result<Var> upsample2x(Tape& tape, const Var& x) {
   Shape os = x.value.shape();
-  if (os.rank() != 4) return make_error(ErrorCode::kShapeMismatch, "upsample: " + x.value.describe());
+  if (os.rank() != 4)
+    return make_error(ErrorCode::kShapeMismatch, "upsample: " + x.value.describe());
   os[2] *= 2;
   os[3] *= 2;
   GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(os));

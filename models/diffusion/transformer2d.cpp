@@ -83,11 +83,11 @@ Result<Transformer2D> Transformer2D::create(const ParamSource& p, const std::str
     GRASPRT_ASSIGN_OR_RETURN(b.ln2_b, bp.get("norm2.bias", Shape{c}));
     GRASPRT_ASSIGN_OR_RETURN(b.ln3_w, bp.get("norm3.weight", Shape{c}));
     GRASPRT_ASSIGN_OR_RETURN(b.ln3_b, bp.get("norm3.bias", Shape{c}));
-    GRASPRT_ASSIGN_OR_RETURN(b.attn1,
-                             AttentionLayer::create(bp.sub("attn1"), name + "." + bn + ".attn1", c, c, heads));
-    GRASPRT_ASSIGN_OR_RETURN(b.attn2, AttentionLayer::create(bp.sub("attn2"),
-                                                             name + "." + bn + ".attn2", c,
-                                                             context_dim, heads));
+    GRASPRT_ASSIGN_OR_RETURN(
+        b.attn1, AttentionLayer::create(bp.sub("attn1"), name + "." + bn + ".attn1", c, c, heads));
+    GRASPRT_ASSIGN_OR_RETURN(
+        b.attn2,
+        AttentionLayer::create(bp.sub("attn2"), name + "." + bn + ".attn2", c, context_dim, heads));
     GRASPRT_ASSIGN_OR_RETURN(b.ff_in, load_linear(bp, "ff.net.0.proj", c, 8 * c));
     GRASPRT_ASSIGN_OR_RETURN(b.ff_out, load_linear(bp, "ff.net.2", 4 * c, c));
     t.blocks_.push_back(std::move(b));
@@ -110,8 +110,9 @@ Result<Var> Transformer2D::forward(UNetPass& pass, const Var& x) const {
   Tape& tape = *pass.tape;
   const int64_t h = x.value.dim(2), w = x.value.dim(3);
   GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(x.value.shape()));
-  GRASPRT_ASSIGN_OR_RETURN(
-      Var t, ad::group_norm(tape, x, norm_w_, norm_b_, kernels::GroupNormParams{groups_, 1e-6, false}, nb));
+  GRASPRT_ASSIGN_OR_RETURN(Var t,
+                           ad::group_norm(tape, x, norm_w_, norm_b_,
+                                          kernels::GroupNormParams{groups_, 1e-6, false}, nb));
   if (linear_proj_) {
     GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, t));
     GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, proj_in_lin_, t));

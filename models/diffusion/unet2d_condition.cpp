@@ -13,7 +13,7 @@ Result<std::unique_ptr<UNet2DConditionModel>> UNet2DConditionModel::load(
   auto cfg = parse_unet_config(json);
   if (!cfg) {
     Status s = cfg.status();
-    return s.with_context(file.source() + ": U-Net config '" + prefix + ".config'");
+    return s.with_context(file.source() + ": U-Net config '" + prefix + ".config': ");
   }
   return create(ParamSource(&file, prefix), cfg.value());
 }
@@ -24,9 +24,10 @@ Result<std::unique_ptr<UNet2DConditionModel>> UNet2DConditionModel::create(const
   auto m = std::make_unique<UNet2DConditionModel>();
   m->config_ = c;
   const int c0 = c.block_out_channels[0];
-  GRASPRT_ASSIGN_OR_RETURN(m->conv_in_, load_conv(p, "conv_in", c.in_channels, c0,
-                                                  c.conv_in_kernel, 1, (c.conv_in_kernel - 1) / 2));
-  GRASPRT_ASSIGN_OR_RETURN(m->time_1_, load_linear(p, "time_embedding.linear_1", c0, c.time_embed_dim()));
+  GRASPRT_ASSIGN_OR_RETURN(m->conv_in_, load_conv(p, "conv_in", c.in_channels, c0, c.conv_in_kernel,
+                                                  1, (c.conv_in_kernel - 1) / 2));
+  GRASPRT_ASSIGN_OR_RETURN(m->time_1_,
+                           load_linear(p, "time_embedding.linear_1", c0, c.time_embed_dim()));
   GRASPRT_ASSIGN_OR_RETURN(m->time_2_, load_linear(p, "time_embedding.linear_2", c.time_embed_dim(),
                                                    c.time_embed_dim()));
   int ch = c0;
@@ -43,8 +44,9 @@ Result<std::unique_ptr<UNet2DConditionModel>> UNet2DConditionModel::create(const
   }
   GRASPRT_ASSIGN_OR_RETURN(m->norm_out_w_, p.get("conv_norm_out.weight", Shape{c0}));
   GRASPRT_ASSIGN_OR_RETURN(m->norm_out_b_, p.get("conv_norm_out.bias", Shape{c0}));
-  GRASPRT_ASSIGN_OR_RETURN(m->conv_out_, load_conv(p, "conv_out", c0, c.out_channels,
-                                                   c.conv_out_kernel, 1, (c.conv_out_kernel - 1) / 2));
+  GRASPRT_ASSIGN_OR_RETURN(m->conv_out_,
+                           load_conv(p, "conv_out", c0, c.out_channels, c.conv_out_kernel, 1,
+                                     (c.conv_out_kernel - 1) / 2));
   return m;
 }
 
@@ -113,7 +115,8 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
     GRASPRT_ASSIGN_OR_RETURN(Tensor cb2, layers::buffer(x.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(Tensor ones, layers::buffer(Shape{1}));
     ones.data<float>()[0] = -1.0f;
-    GRASPRT_ASSIGN_OR_RETURN(x, ad::binary(tape, kernels::BinaryOp::kAdd, x, Var::constant(ones), cb2));
+    GRASPRT_ASSIGN_OR_RETURN(
+        x, ad::binary(tape, kernels::BinaryOp::kAdd, x, Var::constant(ones), cb2));
   }
   GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, conv_in_, x));
   std::vector<Var> skips{h};
@@ -128,10 +131,10 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
     if (pass.stopped) return h;
   }
   GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(h.value.shape()));
-  GRASPRT_ASSIGN_OR_RETURN(h, ad::group_norm(tape, h, norm_out_w_, norm_out_b_,
-                                             kernels::GroupNormParams{config_.norm_num_groups,
-                                                                      config_.norm_eps, true},
-                                             nb));
+  GRASPRT_ASSIGN_OR_RETURN(
+      h, ad::group_norm(tape, h, norm_out_w_, norm_out_b_,
+                        kernels::GroupNormParams{config_.norm_num_groups, config_.norm_eps, true},
+                        nb));
   return layers::conv(tape, conv_out_, h);
 }
 

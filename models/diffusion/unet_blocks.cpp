@@ -14,18 +14,18 @@ Result<UNetLevelBlock> UNetLevelBlock::create_down(const ParamSource& root, cons
   const bool attn = c.down_block_types[static_cast<size_t>(level)] == DownBlockType::kCrossAttnDown;
   for (int i = 0; i < c.layers_per_block[static_cast<size_t>(level)]; ++i) {
     const std::string r = "resnets." + std::to_string(i);
-    GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb,
-                             ResnetBlock2D::create(p.sub(r), i == 0 ? in_ch : out, out,
-                                                   c.time_embed_dim(), c.norm_num_groups, c.norm_eps));
+    GRASPRT_ASSIGN_OR_RETURN(
+        ResnetBlock2D rb, ResnetBlock2D::create(p.sub(r), i == 0 ? in_ch : out, out,
+                                                c.time_embed_dim(), c.norm_num_groups, c.norm_eps));
     b.resnets_.push_back(std::move(rb));
     if (attn) {
       const std::string a = "attentions." + std::to_string(i);
       GRASPRT_ASSIGN_OR_RETURN(
           Transformer2D t,
-          Transformer2D::create(p.sub(a), name + "." + a, out, c.num_heads[static_cast<size_t>(level)],
-                                c.cross_attention_dim, c.norm_num_groups,
-                                c.transformer_layers_per_block[static_cast<size_t>(level)],
-                                c.use_linear_projection));
+          Transformer2D::create(
+              p.sub(a), name + "." + a, out, c.num_heads[static_cast<size_t>(level)],
+              c.cross_attention_dim, c.norm_num_groups,
+              c.transformer_layers_per_block[static_cast<size_t>(level)], c.use_linear_projection));
       b.attentions_.push_back(std::move(t));
     }
   }
@@ -45,9 +45,9 @@ Result<UNetLevelBlock> UNetLevelBlock::create_mid(const ParamSource& root, const
   const size_t last = c.block_out_channels.size() - 1;
   for (int i = 0; i < 2; ++i) {
     GRASPRT_ASSIGN_OR_RETURN(
-        ResnetBlock2D rb, ResnetBlock2D::create(p.sub("resnets." + std::to_string(i)), ch, ch,
-                                                c.time_embed_dim(), c.norm_num_groups, c.norm_eps,
-                                                c.mid_block_scale_factor));
+        ResnetBlock2D rb,
+        ResnetBlock2D::create(p.sub("resnets." + std::to_string(i)), ch, ch, c.time_embed_dim(),
+                              c.norm_num_groups, c.norm_eps, c.mid_block_scale_factor));
     b.resnets_.push_back(std::move(rb));
   }
   GRASPRT_ASSIGN_OR_RETURN(
@@ -75,22 +75,23 @@ Result<UNetLevelBlock> UNetLevelBlock::create_up(const ParamSource& root, const 
     const int res_skip = i == layers - 1 ? skip_in : out;
     const int res_in = i == 0 ? prev_ch : out;
     const std::string r = "resnets." + std::to_string(i);
-    GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb,
-                             ResnetBlock2D::create(p.sub(r), res_in + res_skip, out,
-                                                   c.time_embed_dim(), c.norm_num_groups, c.norm_eps));
+    GRASPRT_ASSIGN_OR_RETURN(
+        ResnetBlock2D rb, ResnetBlock2D::create(p.sub(r), res_in + res_skip, out,
+                                                c.time_embed_dim(), c.norm_num_groups, c.norm_eps));
     b.resnets_.push_back(std::move(rb));
     if (attn) {
       const std::string a = "attentions." + std::to_string(i);
       GRASPRT_ASSIGN_OR_RETURN(
-          Transformer2D t, Transformer2D::create(p.sub(a), name + "." + a, out, c.num_heads[lvl],
-                                                 c.cross_attention_dim, c.norm_num_groups,
-                                                 c.transformer_layers_per_block[lvl],
-                                                 c.use_linear_projection));
+          Transformer2D t,
+          Transformer2D::create(p.sub(a), name + "." + a, out, c.num_heads[lvl],
+                                c.cross_attention_dim, c.norm_num_groups,
+                                c.transformer_layers_per_block[lvl], c.use_linear_projection));
       b.attentions_.push_back(std::move(t));
     }
   }
   if (index + 1 < n) {
-    GRASPRT_ASSIGN_OR_RETURN(kernels::Conv conv, load_conv(p, "upsamplers.0.conv", out, out, 3, 1, 1));
+    GRASPRT_ASSIGN_OR_RETURN(kernels::Conv conv,
+                             load_conv(p, "upsamplers.0.conv", out, out, 3, 1, 1));
     b.resample_conv_ = std::move(conv);
   }
   return b;

@@ -20,8 +20,8 @@ namespace grasprt::diffusion {
 class UNetLevelBlock {
  public:
   // Down block `level` of the config (in_ch -> out_ch).
-  static Result<UNetLevelBlock> create_down(const ParamSource& root, const UNetConfig& c,
-                                            int level, int in_ch);
+  static Result<UNetLevelBlock> create_down(const ParamSource& root, const UNetConfig& c, int level,
+                                            int in_ch);
   // Up block `index` (0 = coarsest); prev_ch: channels coming from below.
   static Result<UNetLevelBlock> create_up(const ParamSource& root, const UNetConfig& c, int index,
                                           int prev_ch);

@@ -7,7 +7,7 @@ Usage: /usr/bin/python3 tests/models/model_oracle.py KIND CONFIG.json SEED OUTDI
   clip: reads OUTDIR/ids.npy (int64 (B, n))            -> OUTDIR/out.npy
   vae:  reads OUTDIR/image.npy, OUTDIR/latent.npy      -> OUTDIR/mean.npy, OUTDIR/decoded.npy
   unet: reads OUTDIR/sample.npy, context.npy, t.npy    -> OUTDIR/eps.npy
-Weights: OUTDIR/weights.safetensors. Outputs are computed in float64.
+Weights: OUTDIR/weights.safetensors (only those when no input file is there). Outputs are computed in float64.
 """
 import json
 import os
@@ -34,6 +34,8 @@ def main():
             p.add_(0.05 * torch.randn_like(p))
     sd = {k: v.detach().float().contiguous() for k, v in m.state_dict().items() if not k.endswith("position_ids")}
     safetensors_io.save(os.path.join(out, "weights.safetensors"), sd)
+    if not any(os.path.exists(os.path.join(out, n)) for n in ("ids.npy", "image.npy", "sample.npy")):
+        return  # weights only
     m = m.double()
     ld = lambda n: torch.from_numpy(np.load(os.path.join(out, n)))  # noqa: E731
     with torch.no_grad():

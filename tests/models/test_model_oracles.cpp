@@ -27,7 +27,8 @@ OracleRun run_oracle(const std::string& dir, const std::string& kind, const std:
   const std::string cfg = dir + "/config.json";
   std::ofstream(cfg) << config;
   std::string out;
-  const int rc = run_python("tests/models/model_oracle.py", {kind, cfg, std::to_string(seed), dir}, &out);
+  const int rc =
+      run_python("tests/models/model_oracle.py", {kind, cfg, std::to_string(seed), dir}, &out);
   EXPECT_EQ(rc, 0) << out;
   weights::ConvertOptions o;
   o.inputs.push_back({prefix, dir + "/weights.safetensors"});
@@ -50,7 +51,8 @@ TEST(ModelOracles, ClipTextEncoder) {
   const OracleRun r = run_oracle(dir, "clip",
                                  R"({"vocab_size": 97, "hidden_size": 32, "intermediate_size": 64,
                                      "num_hidden_layers": 2, "num_attention_heads": 4,
-                                     "max_position_embeddings": 16, "hidden_act": "quick_gelu"})",
+                                     "max_position_embeddings": 16, "hidden_act": "quick_gelu",
+                                     "bos_token_id": 95, "eos_token_id": 96, "pad_token_id": 96})",
                                  "text_encoder", 11);
   auto m = diffusion::ClipTextModel::load(r.file, "text_encoder");
   ASSERT_TRUE(m.is_ok()) << m.status().to_string();
@@ -74,13 +76,14 @@ TEST(ModelOracles, AutoencoderKL) {
   const Tensor latent = random_tensor(Shape{1, 4, 8, 8}, 4, 0.2f);
   ASSERT_TRUE(write_npy(dir + "/image.npy", image).is_ok());
   ASSERT_TRUE(write_npy(dir + "/latent.npy", latent).is_ok());
-  const OracleRun r = run_oracle(dir, "vae",
-                                 R"({"in_channels": 3, "out_channels": 3, "block_out_channels": [16, 32],
+  const OracleRun r =
+      run_oracle(dir, "vae",
+                 R"({"in_channels": 3, "out_channels": 3, "block_out_channels": [16, 32],
                                      "down_block_types": ["DownEncoderBlock2D", "DownEncoderBlock2D"],
                                      "up_block_types": ["UpDecoderBlock2D", "UpDecoderBlock2D"],
                                      "layers_per_block": 1, "latent_channels": 4, "norm_num_groups": 8,
                                      "sample_size": 16, "scaling_factor": 0.18215})",
-                                 "vae", 12);
+                 "vae", 12);
   auto m = diffusion::AutoencoderKL::load(r.file, "vae");
   ASSERT_TRUE(m.is_ok()) << m.status().to_string();
   auto mean = (*m)->encode_mean(image);
@@ -132,12 +135,14 @@ TEST(ModelOracles, UNetLinearProjectionTwoLevels) {
 TEST(ModelOracles, MissingTensorIsNamed) {
   ASSERT_TRUE(have_torch());
   const std::string dir = temp_dir();
-  const OracleRun r = run_oracle(dir, "unet", R"({"sample_size": 8, "in_channels": 4, "out_channels": 4,
+  const OracleRun r =
+      run_oracle(dir, "unet", R"({"sample_size": 8, "in_channels": 4, "out_channels": 4,
                                      "block_out_channels": [16, 32], "layers_per_block": 1,
                                      "down_block_types": ["CrossAttnDownBlock2D", "DownBlock2D"],
                                      "up_block_types": ["UpBlock2D", "CrossAttnUpBlock2D"],
                                      "cross_attention_dim": 12, "attention_head_dim": 2,
-                                     "norm_num_groups": 4})", "unet", 14);
+                                     "norm_num_groups": 4})",
+                 "unet", 14);
   // Load it under the wrong block layout: the first tensor that disagrees is named.
   auto cfg = diffusion::parse_unet_config(R"({"sample_size": 8, "in_channels": 4, "out_channels": 4,
       "block_out_channels": [16, 32], "layers_per_block": 2,
@@ -145,10 +150,12 @@ TEST(ModelOracles, MissingTensorIsNamed) {
       "up_block_types": ["UpBlock2D", "CrossAttnUpBlock2D"], "cross_attention_dim": 12,
       "attention_head_dim": 2, "norm_num_groups": 4})");
   ASSERT_TRUE(cfg.is_ok()) << cfg.status().to_string();
-  auto m = diffusion::UNet2DConditionModel::create(diffusion::ParamSource(&r.file, "unet"), cfg.value());
+  auto m =
+      diffusion::UNet2DConditionModel::create(diffusion::ParamSource(&r.file, "unet"), cfg.value());
   ASSERT_FALSE(m.is_ok());
   EXPECT_EQ(m.status().code(), ErrorCode::kNotFound);
-  EXPECT_NE(m.status().message().find("unet.down_blocks.0.resnets.1.norm1.weight"), std::string::npos)
+  EXPECT_NE(m.status().message().find("unet.down_blocks.0.resnets.1.norm1.weight"),
+            std::string::npos)
       << m.status().message();
   auto cfg2 = cfg.value();
   cfg2.layers_per_block = {1, 1};
@@ -156,7 +163,8 @@ TEST(ModelOracles, MissingTensorIsNamed) {
   auto m2 = diffusion::UNet2DConditionModel::create(diffusion::ParamSource(&r.file, "unet"), cfg2);
   ASSERT_FALSE(m2.is_ok());
   EXPECT_EQ(m2.status().code(), ErrorCode::kShapeMismatch);
-  EXPECT_NE(m2.status().message().find("attn2.to_k.weight"), std::string::npos) << m2.status().message();
+  EXPECT_NE(m2.status().message().find("attn2.to_k.weight"), std::string::npos)
+      << m2.status().message();
 }
 
 }  // namespace

@@ -76,7 +76,8 @@ TEST(UNetReference, DdimRunMatchesDiffusers) {
   const Tensor cond = load_npy_f32(kDiffusersRef + "fwd_cond.npy");
   const Tensor ctx = load_npy_f32(kDiffusersRef + "fwd_context.npy");
   const Tensor want = read_npy(kDiffusersRef + "ddim_final_f64.npy").value();
-  const Tensor want_ts = read_npy(kDiffusersRef + "ddim_timesteps.npy").value().to(DType::kI64).value();
+  const Tensor want_ts =
+      read_npy(kDiffusersRef + "ddim_timesteps.npy").value().to(DType::kI64).value();
   ASSERT_EQ(static_cast<int64_t>(sched.timesteps().size()), want_ts.numel());
   for (size_t i = 0; i < sched.timesteps().size(); ++i)
     ASSERT_EQ(sched.timesteps()[i], want_ts.data<int64_t>()[i]);
@@ -91,7 +92,6 @@ TEST(UNetReference, DdimRunMatchesDiffusers) {
   std::printf("DDIM 50-step run vs diffusers: rel L2 %.3g\n", err);
   EXPECT_LE(err, 1e-5);
 }
-
 
 diffusion::GuidanceSpec reference_guidance() {
   const nlohmann::json meta = load_json(kDiffusersRef + "meta.json");
@@ -126,12 +126,15 @@ TEST(UNetReference, GuidedRunMatchesDiffusers) {
     EXPECT_EQ(rec[i].timestep, m["t"].get<int>());
     EXPECT_NEAR(rec[i].alpha, m["alpha"].get<double>(), 1e-12);
     const double eL = std::abs(rec[i].loss.loss - m["L"].get<double>()) / m["L"].get<double>();
-    const double eT = std::abs(rec[i].loss.text_loss - m["L_T"].get<double>()) / m["L_T"].get<double>();
-    const double eI = std::abs(rec[i].loss.image_loss - m["L_I"].get<double>()) / m["L_I"].get<double>();
+    const double eT =
+        std::abs(rec[i].loss.text_loss - m["L_T"].get<double>()) / m["L_T"].get<double>();
+    const double eI =
+        std::abs(rec[i].loss.image_loss - m["L_I"].get<double>()) / m["L_I"].get<double>();
     const Tensor want = read_npy(kDiffusersRef + names[i]).value();
     const double eg = rel_l2(rec[i].grad, want);
-    std::printf("guided step %d: L %.10f (rel err %.2g), L_T rel %.2g, L_I rel %.2g, grad rel L2 %.3g\n",
-                rec[i].step, rec[i].loss.loss, eL, eT, eI, eg);
+    std::printf(
+        "guided step %d: L %.10f (rel err %.2g), L_T rel %.2g, L_I rel %.2g, grad rel L2 %.3g\n",
+        rec[i].step, rec[i].loss.loss, eL, eT, eI, eg);
     EXPECT_LE(eL, 1e-5);
     EXPECT_LE(eT, 1e-5);
     EXPECT_LE(eI, 1e-5);
@@ -139,9 +142,10 @@ TEST(UNetReference, GuidedRunMatchesDiffusers) {
   }
   const Tensor want = read_npy(kDiffusersRef + "guided_final_f64.npy").value();
   const double err = rel_l2(z.value(), want);
-  const double vs_unguided = rel_l2(z.value(), read_npy(kDiffusersRef + "ddim_final_f64.npy").value());
-  std::printf("guided 50-step run vs diffusers: rel L2 %.3g (vs the unguided reference %.3g)\n", err,
-              vs_unguided);
+  const double vs_unguided =
+      rel_l2(z.value(), read_npy(kDiffusersRef + "ddim_final_f64.npy").value());
+  std::printf("guided 50-step run vs diffusers: rel L2 %.3g (vs the unguided reference %.3g)\n",
+              err, vs_unguided);
   EXPECT_LE(err, 1e-5);
   // The guidance moves the result by far more than the tolerance.
   EXPECT_GE(vs_unguided, 20 * 1e-5);

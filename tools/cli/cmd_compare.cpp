@@ -31,7 +31,8 @@ constexpr const char* kHelp =
     "  guidance-grad  --latent Z --context C --timestep T [--cond X] GUIDANCE\n"
     "                                                  -> grad.npy, loss.json (L, L_T, L_I)\n"
     "  guided-ddim    as ddim, plus GUIDANCE [--guided-steps 0,10,20]\n"
-    "                                                  -> final.npy, trajectory.npy, guidance.json,\n"
+    "                                                  -> final.npy, trajectory.npy, "
+    "guidance.json,\n"
     "                                                     grad_stepNN.npy\n"
     "GUIDANCE: --key-tokens 1,3,4,9 --corner-cells 0,37,128,255 [--lambda 0.5] [--worst-token]\n"
     "Options: --prefix P (the model's name prefix in the file: text_encoder / unet / vae)\n"
@@ -49,7 +50,8 @@ Result<std::vector<int>> int_list(const Args& a, const std::string& name, std::v
       out.push_back(std::stoi(item, &used));
       if (used != item.size()) throw std::invalid_argument(item);
     } catch (const std::exception&) {
-      return make_error(ErrorCode::kInvalidArgument, "--" + name + ": '" + item + "' is not an integer");
+      return make_error(ErrorCode::kInvalidArgument,
+                        "--" + name + ": '" + item + "' is not an integer");
     }
   }
   return out;
@@ -71,8 +73,11 @@ Status write_json(const std::string& path, const nlohmann::json& j) {
 }
 
 nlohmann::json loss_json(const diffusion::AttentionLossValue& v) {
-  return {{"L", v.loss}, {"L_T", v.text_loss}, {"L_I", v.image_loss},
-          {"token_max", v.token_max}, {"corner_max", v.corner_max}};
+  return {{"L", v.loss},
+          {"L_T", v.text_loss},
+          {"L_I", v.image_loss},
+          {"token_max", v.token_max},
+          {"corner_max", v.corner_max}};
 }
 
 Result<diffusion::GuidanceSpec> guidance_spec(const Args& a) {
@@ -119,11 +124,13 @@ Status run(const Args& a) {
   const std::string what = a.positional()[0];
   const auto wpath = a.get("weights");
   const auto dir = a.get("out-dir");
-  if (!wpath || !dir) return make_error(ErrorCode::kInvalidArgument, "--weights and --out-dir are required");
+  if (!wpath || !dir)
+    return make_error(ErrorCode::kInvalidArgument, "--weights and --out-dir are required");
   GRASPRT_ASSIGN_OR_RETURN(weights::WeightsFile f, weights::WeightsFile::open(*wpath));
   const std::string out = *dir + "/";
   if (what == "text-encoder") {
-    GRASPRT_ASSIGN_OR_RETURN(auto m, diffusion::ClipTextModel::load(f, a.get_or("prefix", "text_encoder")));
+    GRASPRT_ASSIGN_OR_RETURN(auto m,
+                             diffusion::ClipTextModel::load(f, a.get_or("prefix", "text_encoder")));
     const auto ids_path = a.get("ids");
     if (!ids_path) return make_error(ErrorCode::kInvalidArgument, "--ids FILE.npy is required");
     GRASPRT_ASSIGN_OR_RETURN(Tensor ids, read_npy(*ids_path));
@@ -141,7 +148,8 @@ Status run(const Args& a) {
     GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->decode(z));
     return write_npy(out + "image.npy", y);
   }
-  GRASPRT_ASSIGN_OR_RETURN(auto unet, diffusion::UNet2DConditionModel::load(f, a.get_or("prefix", "unet")));
+  GRASPRT_ASSIGN_OR_RETURN(auto unet,
+                           diffusion::UNet2DConditionModel::load(f, a.get_or("prefix", "unet")));
   GRASPRT_ASSIGN_OR_RETURN(Tensor z, input_f32(a, "latent"));
   GRASPRT_ASSIGN_OR_RETURN(Tensor ctx, input_f32(a, "context"));
   GRASPRT_ASSIGN_OR_RETURN(Tensor cond, input_f32(a, "cond", false));
@@ -161,7 +169,8 @@ Status run(const Args& a) {
     nlohmann::json j = loss_json(gg.loss);
     j["layers_cross"] = gg.cross_layers;
     j["layers_self"] = gg.self_layers;
-    std::printf("L %.10g  L_T %.10g  L_I %.10g\n", gg.loss.loss, gg.loss.text_loss, gg.loss.image_loss);
+    std::printf("L %.10g  L_T %.10g  L_I %.10g\n", gg.loss.loss, gg.loss.text_loss,
+                gg.loss.image_loss);
     return write_json(out + "loss.json", j);
   }
   if (what == "ddim" || what == "guided-ddim") {
@@ -177,7 +186,8 @@ Status run(const Args& a) {
     }
     std::vector<Tensor> traj;
     std::vector<diffusion::GuidedStepRecord> rec;
-    GRASPRT_ASSIGN_OR_RETURN(Tensor zf, diffusion::ddim_run(*unet, sched, z, cond, ctx, opt, &traj, &rec));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor zf,
+                             diffusion::ddim_run(*unet, sched, z, cond, ctx, opt, &traj, &rec));
     GRASPRT_RETURN_IF_ERROR(write_npy(out + "final.npy", zf));
     GRASPRT_ASSIGN_OR_RETURN(Tensor tr, stack(traj));
     GRASPRT_RETURN_IF_ERROR(write_npy(out + "trajectory.npy", tr));
@@ -192,8 +202,8 @@ Status run(const Args& a) {
         char name[32];
         std::snprintf(name, sizeof name, "grad_step%02d.npy", r.step);
         GRASPRT_RETURN_IF_ERROR(write_npy(out + name, r.grad));
-        std::printf("step %d (t %d): L %.10g  L_T %.10g  L_I %.10g\n", r.step, r.timestep, r.loss.loss,
-                    r.loss.text_loss, r.loss.image_loss);
+        std::printf("step %d (t %d): L %.10g  L_T %.10g  L_I %.10g\n", r.step, r.timestep,
+                    r.loss.loss, r.loss.text_loss, r.loss.image_loss);
       }
       GRASPRT_RETURN_IF_ERROR(write_json(out + "guidance.json", {{"steps", steps}}));
     }
@@ -206,9 +216,9 @@ Status run(const Args& a) {
 
 int cmd_compare(int argc, char** argv) {
   auto args = Args::parse(argc, argv,
-                          {"weights", "out-dir", "prefix", "ids", "latent", "context", "cond", "image",
-                           "timestep", "steps", "eta", "seed", "key-tokens", "corner-cells", "lambda",
-                           "guided-steps", "scheduler-config"},
+                          {"weights", "out-dir", "prefix", "ids", "latent", "context", "cond",
+                           "image", "timestep", "steps", "eta", "seed", "key-tokens",
+                           "corner-cells", "lambda", "guided-steps", "scheduler-config"},
                           {"worst-token", "help"});
   if (!args) return report_error("compare", args.status());
   if (args->has("help") || args->positional().empty()) {
