@@ -1,0 +1,143 @@
+// Diffusion-stage benchmarks at the shared diffusers reference U-Net
+// (16x16 latent, block_out 32/48/64): U-Net forward, guided step (taped
+// forward to the last 16x16 attention layer + loss + backward to z), a
+// 50-step DDIM run unguided and with 3 guided steps. The PyTorch anchor
+// (bench/anchors/torch_diffusion.py, same weights, 2 threads) runs once at
+// start-up in the same process tree; its medians are reported as counters
+// torch_s and the ratio torch_over_grasprt (> 1: grasprt faster).
+// Not yet covered: VAE decode, text encoding and the SD-1.5-sized config.
+#include <benchmark/benchmark.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "engine/npy.hpp"
+#include "engine/threads.hpp"
+#include "kernels/concat.hpp"
+#include "models/diffusion/ddim_sampler.hpp"
+#include "models/diffusion/unet2d_condition.hpp"
+#include "weights/converter.hpp"
+#include "weights/reader.hpp"
+
+namespace {
+namespace gd = grasprt::diffusion;
+using grasprt::Tensor;
+
+const std::string kRef = "/work/shared/reference/diffusers/";
+
+// The anchor script next to this file (__FILE__ is absolute under CMake).
+std::string anchor_script() {
+  std::string here = __FILE__;
+  return here.substr(0, here.rfind('/')) + "/anchors/torch_diffusion.py";
+}
+
+struct Fixture {
+  grasprt::weights::WeightsFile file;
+  std::unique_ptr<gd::UNet2DConditionModel> unet;
+  Tensor z, cond, ctx, sample;
+  nlohmann::json torch;
+};
+
+Fixture& fixture() {
+  static Fixture f = [] {
+    Fixture x;
+    const std::string grw = "/tmp/grasprt_bench_diffusion_unet.grw";
+    grasprt::weights::ConvertOptions o;
+    o.inputs.push_back({"unet", kRef + "unet.safetensors"});
+    o.configs.push_back({"unet", kRef + "unet_config.json"});
+    o.output = grw;
+    if (!grasprt::weights::convert_safetensors(o).is_ok()) std::abort();
+    x.file = grasprt::weights::WeightsFile::open(grw).value();
+    x.unet = gd::UNet2DConditionModel::load(x.file, "unet").value();
+    x.z = grasprt::read_npy(kRef + "fwd_latent.npy").value().to(grasprt::DType::kF32).value();
+    x.cond = grasprt::read_npy(kRef + "fwd_cond.npy").value().to(grasprt::DType::kF32).value();
+    x.ctx = grasprt::read_npy(kRef + "fwd_context.npy").value().to(grasprt::DType::kF32).value();
+    x.sample = gd::unet_sample(x.z, x.cond).value();
+    // PyTorch anchor at its best: its own process, OpenBLAS tuning unset, big malloc pad.
+    const std::string cmd =
+        "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE MALLOC_TOP_PAD_=536870912 /usr/bin/python3 " +
+        anchor_script() + " 5";
+    if (FILE* p = popen(cmd.c_str(), "r")) {
+      char buf[4096];
+      std::string out;
+      while (fgets(buf, sizeof buf, p)) out += buf;
+      pclose(p);
+      x.torch = nlohmann::json::parse(out, nullptr, false);
+    }
+    return x;
+  }();
+  return f;
+}
+
+gd::GuidanceSpec spec() {
+  gd::GuidanceSpec g;
+  g.key_tokens = {1, 3, 4, 9};
+  g.corner_cells = {0, 37, 128, 255};
+  g.loss.lambda = 0.6;
+  return g;
+}
+
+void report_torch(benchmark::State& st, const char* key) {
+  const Fixture& f = fixture();
+  if (!f.torch.is_object() || !f.torch.contains(key)) return;
+  const double t = f.torch[key].get<double>();
+  st.counters["torch_s"] = t;
+  st.counters["torch_over_grasprt"] =
+      benchmark::Counter(t * static_cast<double>(st.iterations()), benchmark::Counter::kIsRate);
+}
+
+void BM_UNetForward(benchmark::State& st) {
+  Fixture& f = fixture();
+  for (auto _ : st) benchmark::DoNotOptimize(f.unet->forward(f.sample, 333, f.ctx));
+  report_torch(st, "unet_forward_s");
+}
+BENCHMARK(BM_UNetForward)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
+
+void BM_GuidedStep(benchmark::State& st) {
+  Fixture& f = fixture();
+  grasprt::Tape tape;
+  const gd::GuidanceSpec g = spec();
+  for (auto _ : st)
+    benchmark::DoNotOptimize(
+        gd::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, g));
+  report_torch(st, "guided_step_s");
+}
+BENCHMARK(BM_GuidedStep)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
+
+void BM_DdimRun(benchmark::State& st) {
+  Fixture& f = fixture();
+  auto cfg = gd::DdimConfig{};
+  cfg.beta_start = 0.00085;
+  cfg.beta_end = 0.012;
+  cfg.beta_schedule = gd::BetaSchedule::kScaledLinear;
+  cfg.steps_offset = 1;
+  cfg.set_alpha_to_one = false;
+  cfg.clip_sample = false;
+  const auto sched = gd::DdimScheduler::create(cfg, 50).value();
+  const gd::GuidanceSpec g = spec();
+  gd::DdimRunOptions opt;
+  if (st.range(0)) opt.guidance = &g;
+  for (auto _ : st) benchmark::DoNotOptimize(gd::ddim_run(*f.unet, sched, f.z, f.cond, f.ctx, opt));
+}
+BENCHMARK(BM_DdimRun)
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("guided")
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->UseRealTime();
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  grasprt::pin_to_cores(2);
+  grasprt::set_num_threads(2);
+  benchmark::Initialize(&argc, argv);
+  fixture();
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
