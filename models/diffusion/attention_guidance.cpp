@@ -92,6 +92,8 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet, T
   GuidanceGrad g;
   g.cross_layers = static_cast<int>(nc);
   g.self_layers = static_cast<int>(ns);
+  g.cross_map = A.value;
+  g.self_map = SA.value;
   GRASPRT_ASSIGN_OR_RETURN(
       g.loss, attention_loss({A.value.data<float>(), static_cast<size_t>(A.value.numel())}, n,
                              {SA.value.data<float>(), static_cast<size_t>(SA.value.numel())},

@@ -28,7 +28,8 @@ struct GuidanceSpec {
 
 struct GuidanceGrad {
   AttentionLossValue loss;
-  Tensor grad;  // dL/dz, shape of z
+  Tensor grad;                 // dL/dz, shape of z
+  Tensor cross_map, self_map;  // A (1, P, n) and SA (1, P, P): the maps the loss read
   int cross_layers = 0, self_layers = 0;
 };
 

@@ -24,7 +24,7 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
       const float* gp = gg.grad.data<float>();
       const auto a = static_cast<float>(alpha);
       for (size_t k = 0; k < n; ++k) zp[k] -= a * gp[k];
-      if (records) records->push_back({i, t, alpha, gg.loss, gg.grad});
+      if (records) records->push_back({i, t, alpha, gg.loss, gg.grad, gg.cross_map, gg.self_map});
     }
     GRASPRT_ASSIGN_OR_RETURN(Tensor sample, unet_sample(z, cond));
     GRASPRT_ASSIGN_OR_RETURN(Tensor eps, unet.forward(sample, t, context));

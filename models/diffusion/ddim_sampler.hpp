@@ -20,6 +20,7 @@ struct GuidedStepRecord {
   double alpha = 0;
   AttentionLossValue loss;
   Tensor grad;
+  Tensor cross_map, self_map;  // see GuidanceGrad
 };
 
 struct DdimRunOptions {

@@ -67,3 +67,32 @@ TEST(CompareCli, BadInputsAreNamed) {
 
 }  // namespace
 }  // namespace grasprt::testing
+
+namespace grasprt::testing {
+namespace {
+
+TEST(GraspSketchCli, WritesSketchAndMapsAndRejectsEmptyPrompt) {
+  const std::string dir = temp_dir();
+  std::string out;
+  ASSERT_EQ(run_command(std::string(GRASPRT_CLI) + " grasp-sketch --sample --steps 21 --out-dir " +
+                            dir + " 2>&1",
+                        &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("seeded random weights"), std::string::npos) << out;
+  for (const char* f : {"grasp_sketch.png", "object_sketch.png", "summary.json"})
+    EXPECT_TRUE(std::ifstream(dir + "/" + f).good()) << f;
+  const nlohmann::json s = load_json(dir + "/summary.json");
+  ASSERT_EQ(s["steps"].size(), 3u);
+  ASSERT_FALSE(s["key_tokens"].empty());
+  const int tok = s["key_tokens"][0].get<int>();
+  EXPECT_TRUE(std::ifstream(dir + "/attention_token_" + std::to_string(tok) + ".png").good());
+  EXPECT_NE(run_command(std::string(GRASPRT_CLI) +
+                            " grasp-sketch --sample --instruction ' ' --out-dir " + dir + " 2>&1",
+                        &out),
+            0);
+  EXPECT_NE(out.find("empty"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace grasprt::testing

@@ -24,5 +24,6 @@ int cmd_make_sample(int argc, char** argv);
 int cmd_sketch(int argc, char** argv);
 int cmd_instruction(int argc, char** argv);
 int cmd_compare(int argc, char** argv);
+int cmd_grasp_sketch(int argc, char** argv);
 
 }  // namespace grasprt::cli

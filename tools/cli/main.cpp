@@ -18,6 +18,7 @@ constexpr Command kCommands[] = {
     {"sketch", "object image -> object sketch and its corner cells", cmd_sketch},
     {"instruction", "tokenize a grasp instruction; print its slots and key tokens", cmd_instruction},
     {"compare", "run one diffusion model / DDIM run on .npy inputs -> .npy outputs", cmd_compare},
+    {"grasp-sketch", "object image + instruction -> grasp sketch and attention maps (diffusion stage)", cmd_grasp_sketch},
 };
 
 void usage() {
