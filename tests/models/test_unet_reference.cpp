@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "kernels/concat.hpp"
@@ -149,6 +150,31 @@ TEST(UNetReference, GuidedRunMatchesDiffusers) {
   EXPECT_LE(err, 1e-5);
   // The guidance moves the result by far more than the tolerance.
   EXPECT_GE(vs_unguided, 20 * 1e-5);
+}
+
+TEST(UNetReference, GuidanceGradIsDeterministicAndNeedsA16x16Layer) {
+  RefUnet& r = ref_unet();
+  ASSERT_TRUE(r.unet);
+  const Tensor z = load_npy_f32(kDiffusersRef + "ddim_init_latent.npy");
+  const Tensor cond = load_npy_f32(kDiffusersRef + "fwd_cond.npy");
+  const Tensor ctx = load_npy_f32(kDiffusersRef + "fwd_context.npy");
+  const diffusion::GuidanceSpec spec = reference_guidance();
+  Tape tape;
+  auto a = diffusion::attention_guidance_grad(*r.unet, tape, z, cond, 981, ctx, spec);
+  auto b = diffusion::attention_guidance_grad(*r.unet, tape, z, cond, 981, ctx, spec);
+  ASSERT_TRUE(a.is_ok() && b.is_ok()) << a.status().to_string();
+  // Same inputs, same tape reused: bit-identical gradients and losses.
+  EXPECT_EQ(std::memcmp(a->grad.raw(), b->grad.raw(), a->grad.nbytes()), 0);
+  EXPECT_EQ(a->loss.loss, b->loss.loss);
+  EXPECT_EQ(a->cross_layers, 5);
+  EXPECT_EQ(a->self_layers, 5);
+  // An 8x8 latent has no 16x16 attention level.
+  const Tensor z8 = random_tensor(Shape{1, 4, 8, 8}, 1);
+  const Tensor c8 = random_tensor(Shape{1, 4, 8, 8}, 2);
+  auto bad = diffusion::attention_guidance_grad(*r.unet, tape, z8, c8, 981, ctx, spec);
+  ASSERT_FALSE(bad.is_ok());
+  EXPECT_EQ(bad.status().code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("16x16"), std::string::npos) << bad.status().message();
 }
 
 }  // namespace
