@@ -7,6 +7,7 @@
 // pipeline working, not a meaningful grasp.
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
@@ -102,6 +103,9 @@ cv::Mat to_png(const float* d, int h, int w, bool signed_range, int out_side) {
 Status run(const Args& a) {
   const auto dir = a.get("out-dir");
   if (!dir) return make_error(ErrorCode::kInvalidArgument, "--out-dir DIR is required");
+  std::error_code ec;
+  std::filesystem::create_directories(*dir, ec);
+  if (ec) return make_error(ErrorCode::kIo, "cannot create '" + *dir + "': " + ec.message());
   const std::string out = *dir + "/";
   GRASPRT_ASSIGN_OR_RETURN(const int64_t seed, a.get_int("seed", 0));
   GRASPRT_ASSIGN_OR_RETURN(const int64_t steps, a.get_int("steps", 50));
