@@ -26,5 +26,7 @@ int cmd_instruction(int argc, char** argv);
 int cmd_register(int argc, char** argv);
 int cmd_grasp_pose(int argc, char** argv);
 int cmd_make_gripper(int argc, char** argv);
+int cmd_compare(int argc, char** argv);
+int cmd_grasp_sketch(int argc, char** argv);
 
 }  // namespace grasprt::cli

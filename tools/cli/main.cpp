@@ -16,10 +16,16 @@ constexpr Command kCommands[] = {
     {"verify", "check every checksum of a .grw file (exit 0 = intact)", cmd_verify},
     {"make-sample", "write a small sample .grw weights file", cmd_make_sample},
     {"sketch", "object image -> object sketch and its corner cells", cmd_sketch},
-    {"instruction", "tokenize a grasp instruction; print its slots and key tokens", cmd_instruction},
-    {"register", "register two meshes / point clouds (FPFH + RANSAC + ICP), JSON out", cmd_register},
+    {"instruction", "tokenize a grasp instruction; print its slots and key tokens",
+     cmd_instruction},
+    {"register", "register two meshes / point clouds (FPFH + RANSAC + ICP), JSON out",
+     cmd_register},
     {"grasp-pose", "grasp (R, T, width) from a generated gripper shape, JSON out", cmd_grasp_pose},
     {"make-gripper", "write the parametric two-finger gripper mesh (PLY/OBJ)", cmd_make_gripper},
+    {"compare", "run one diffusion model / DDIM run on .npy inputs -> .npy outputs", cmd_compare},
+    {"grasp-sketch",
+     "object image + instruction -> grasp sketch and attention maps (diffusion stage)",
+     cmd_grasp_sketch},
 };
 
 void usage() {
