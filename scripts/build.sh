@@ -21,4 +21,8 @@ case "$flavour" in
       -DGRASPRT_BUILD_TOOLS=OFF "$@" ;;
   *) echo "unknown flavour '$flavour' (release|asan|fuzz)" >&2; exit 2 ;;
 esac
-cmake --build "build/$flavour" -j "$jobs"
+targets=()
+# The fuzz targets compile the reader's sources themselves with fuzzer
+# instrumentation; building the whole library there would only cost CI time.
+[[ $flavour == fuzz ]] && targets=(--target fuzz_weights_reader fuzz_safetensors_header fuzz_seeds)
+cmake --build "build/$flavour" -j "$jobs" "${targets[@]}"
