@@ -259,8 +259,8 @@ int main(int argc, char** argv) {
   write_bench_file(500);
   std::printf("crc32c implementation: %s\n", crc32c_implementation());
   const bench::MachinePeak& peak = bench::machine_peak();
-  std::printf("stream (triad): %.1f GB/s on 1 core, %.1f GB/s on 2 cores\n",
-              peak.stream_gbs_1core, peak.stream_gbs_2core);
+  std::printf("stream (triad): %.1f GB/s on 1 core, %.1f GB/s on 2 cores\n", peak.stream_gbs_1core,
+              peak.stream_gbs_2core);
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();

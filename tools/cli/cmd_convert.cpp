@@ -1,5 +1,6 @@
 // `grasprt convert [PREFIX=]IN.safetensors ... -o OUT.grw [--config [PREFIX=]cfg.json[,...]]
-//                  [--dtype f32|f16|bf16] [--map NAME[:KEY=N...][,NAME...]]` (docs/weights-format.md §10).
+//                  [--dtype f32|f16|bf16] [--map NAME[:KEY=N...][,NAME...]]`
+//                  (docs/weights-format.md §10).
 #include <chrono>
 #include <cstdio>
 #include <string>
