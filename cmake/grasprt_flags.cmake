@@ -17,10 +17,23 @@ endif()
 add_compile_options(-ffp-contract=off)
 
 if(GRASPRT_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
-    -fno-omit-frame-pointer -g)
-  add_link_options(-fsanitize=address,undefined)
+  # UBSan's vptr check instruments every polymorphic access and costs about a
+  # quarter of the sanitizer build's compile time; the engine has almost no
+  # class hierarchies, so it is the one UBSan check left out.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr
+    -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined -fno-sanitize=vptr)
 endif()
+
+# Test and CLI drivers in a sanitizer build: -O0. They are half of that
+# build's compile time (gtest, JSON) and little of its run time, which is
+# spent in the library (kept at the flavour's -O1). Nothing is lost in
+# checking: the sanitizers instrument -O0 code as fully.
+function(grasprt_apply_driver_flags target)
+  if(GRASPRT_SANITIZE)
+    target_compile_options(${target} PRIVATE -O0)
+  endif()
+endfunction()
 
 # Baseline ISA. Fast kernels for wider ISAs are compiled per function with
 # target attributes and chosen once at start-up (kernels/cpu_dispatch), so the

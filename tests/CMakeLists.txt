@@ -8,6 +8,7 @@ endif()
 file(GLOB GRASPRT_TEST_COMMON CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/common/*.cpp)
 add_library(grasprt_test_common STATIC ${GRASPRT_TEST_COMMON})
 target_link_libraries(grasprt_test_common PUBLIC grasprt GTest::gtest PRIVATE grasprt_warnings)
+grasprt_apply_driver_flags(grasprt_test_common)
 target_compile_definitions(grasprt_test_common PUBLIC
   GRASPRT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   GRASPRT_BINARY_DIR="${PROJECT_BINARY_DIR}"
@@ -27,6 +28,7 @@ foreach(area_dir ${GRASPRT_TEST_AREAS})
   add_executable(test_${area} ${area_sources})
   target_link_libraries(test_${area} PRIVATE grasprt_test_common GTest::gtest_main grasprt_warnings)
   grasprt_apply_isa_flags(test_${area})
+  grasprt_apply_driver_flags(test_${area})
   if(GRASPRT_BUILD_TOOLS)
     add_dependencies(test_${area} grasprt_cli)
   endif()
