@@ -3,24 +3,18 @@
 #include <cstring>
 
 #include "weights/byte_cursor.hpp"
+#include "weights/byte_sink.hpp"
 #include "weights/utf8.hpp"
 
 namespace grasprt::weights {
 namespace {
 
-template <typename T>
-void put(std::string* out, T v) {
-  char b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  out->append(b, sizeof(T));
-}
-
 void put_scalar(std::string* out, const auto& x) {
   using T = std::decay_t<decltype(x)>;
   if constexpr (std::is_same_v<T, bool>) {
-    put<uint8_t>(out, x ? 1 : 0);
+    put_bytes<uint8_t>(out, x ? 1 : 0);
   } else {
-    put<T>(out, x);
+    put_bytes<T>(out, x);
   }
 }
 
@@ -35,11 +29,11 @@ std::string encode_value(const MetaValue& value) {
         } else if constexpr (std::is_arithmetic_v<T>) {
           put_scalar(&v, x);
         } else {
-          put<uint8_t>(&v, static_cast<uint8_t>(value.element_type()));
-          put<uint64_t>(&v, x.size());
+          put_bytes<uint8_t>(&v, static_cast<uint8_t>(value.element_type()));
+          put_bytes<uint64_t>(&v, x.size());
           for (const auto& e : x) {
             if constexpr (std::is_same_v<std::decay_t<decltype(e)>, std::string>) {
-              put<uint32_t>(&v, static_cast<uint32_t>(e.size()));
+              put_bytes<uint32_t>(&v, static_cast<uint32_t>(e.size()));
               v += e;
             } else {
               put_scalar(&v, static_cast<typename T::value_type>(e));
@@ -211,10 +205,10 @@ Result<MetaValue> decode_array(const std::byte* data, uint64_t size, uint64_t of
 
 void encode_metadata_entry(std::string* out, const std::string& key, const MetaValue& value) {
   const std::string v = encode_value(value);
-  put<uint16_t>(out, static_cast<uint16_t>(key.size()));
+  put_bytes<uint16_t>(out, static_cast<uint16_t>(key.size()));
   *out += key;
-  put<uint8_t>(out, static_cast<uint8_t>(value.type()));
-  put<uint64_t>(out, v.size());
+  put_bytes<uint8_t>(out, static_cast<uint8_t>(value.type()));
+  put_bytes<uint64_t>(out, v.size());
   *out += v;
 }
 

@@ -3,23 +3,13 @@
 #include <cstring>
 
 #include "weights/atomic_file_stream.hpp"
+#include "weights/byte_sink.hpp"
 #include "weights/crc32c.hpp"
 #include "weights/metadata_codec.hpp"
 #include "weights/utf8.hpp"
 
 namespace grasprt::weights {
 namespace {
-
-template <typename T>
-void put(std::string* out, T v) {
-  char b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  out->append(b, sizeof(T));
-}
-template <typename T>
-void patch(std::string* out, size_t at, T v) {
-  std::memcpy(out->data() + at, &v, sizeof(T));
-}
 
 Status invalid(std::string msg) {
   return make_error(ErrorCode::kInvalidArgument, std::move(msg));
@@ -128,29 +118,30 @@ Result<Writer::Layout> Writer::layout() const {
     const uint64_t off = align_up(end);
     l.offsets.push_back(off);
     end = off + t.byte_length;
-    put<uint16_t>(&h, static_cast<uint16_t>(t.name.size()));
+    put_bytes<uint16_t>(&h, static_cast<uint16_t>(t.name.size()));
     h += t.name;
-    put<uint16_t>(&h, static_cast<uint16_t>(t.dtype));
-    put<uint8_t>(&h, static_cast<uint8_t>(t.shape.rank()));
-    put<uint8_t>(&h, 0);
-    for (int k = 0; k < t.shape.rank(); ++k) put<uint64_t>(&h, static_cast<uint64_t>(t.shape[k]));
-    put<uint64_t>(&h, off);
-    put<uint64_t>(&h, t.byte_length);
-    put<uint32_t>(&h, crc32c(t.data, static_cast<size_t>(t.byte_length)));
+    put_bytes<uint16_t>(&h, static_cast<uint16_t>(t.dtype));
+    put_bytes<uint8_t>(&h, static_cast<uint8_t>(t.shape.rank()));
+    put_bytes<uint8_t>(&h, 0);
+    for (int k = 0; k < t.shape.rank(); ++k)
+      put_bytes<uint64_t>(&h, static_cast<uint64_t>(t.shape[k]));
+    put_bytes<uint64_t>(&h, off);
+    put_bytes<uint64_t>(&h, t.byte_length);
+    put_bytes<uint32_t>(&h, crc32c(t.data, static_cast<size_t>(t.byte_length)));
   }
   l.file_bytes = end;
   std::memcpy(h.data(), kMagic, sizeof kMagic);
-  patch<uint16_t>(&h, preamble::kMajor, kMajorVersion);
-  patch<uint16_t>(&h, preamble::kMinor, kMinorVersion);
-  patch<uint8_t>(&h, preamble::kEndianness, kLittleEndian);
-  patch<uint64_t>(&h, preamble::kHeaderBytes, header_bytes);
-  patch<uint64_t>(&h, preamble::kFileBytes, l.file_bytes);
-  patch<uint32_t>(&h, preamble::kMetadataCount, static_cast<uint32_t>(metadata_.size()));
-  patch<uint32_t>(&h, preamble::kTensorCount, static_cast<uint32_t>(tensors_.size()));
-  patch<uint64_t>(&h, preamble::kMetadataOffset, kPreambleBytes);
-  patch<uint64_t>(&h, preamble::kTableOffset, table_offset);
+  patch_bytes<uint16_t>(&h, preamble::kMajor, kMajorVersion);
+  patch_bytes<uint16_t>(&h, preamble::kMinor, kMinorVersion);
+  patch_bytes<uint8_t>(&h, preamble::kEndianness, kLittleEndian);
+  patch_bytes<uint64_t>(&h, preamble::kHeaderBytes, header_bytes);
+  patch_bytes<uint64_t>(&h, preamble::kFileBytes, l.file_bytes);
+  patch_bytes<uint32_t>(&h, preamble::kMetadataCount, static_cast<uint32_t>(metadata_.size()));
+  patch_bytes<uint32_t>(&h, preamble::kTensorCount, static_cast<uint32_t>(tensors_.size()));
+  patch_bytes<uint64_t>(&h, preamble::kMetadataOffset, kPreambleBytes);
+  patch_bytes<uint64_t>(&h, preamble::kTableOffset, table_offset);
   // CRC with its own field taken as zero (it is zero right now).
-  patch<uint32_t>(&h, preamble::kHeaderCrc, crc32c(h.data(), h.size()));
+  patch_bytes<uint32_t>(&h, preamble::kHeaderCrc, crc32c(h.data(), h.size()));
   return l;
 }
 
