@@ -63,17 +63,20 @@ def load_results(paths, cpu_time):
 
 
 def load_anchors():
-    anchors = {}
+    """{op: make} from every anchors/torch_*.py, plus the modules (whose
+    optional CHOSEN dict names the torch call picked per shape)."""
+    anchors, modules = {}, []
     here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "anchors")
     for path in sorted(glob.glob(os.path.join(here, "torch_*.py"))):
         spec = importlib.util.spec_from_file_location("anchor_" + os.path.basename(path)[:-3], path)
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
+        modules.append(mod)
         for op, fn in getattr(mod, "ANCHORS", {}).items():
             if op in anchors:
                 raise RuntimeError(f"anchor '{op}' defined twice ({path})")
             anchors[op] = fn
-    return anchors
+    return anchors, modules
 
 
 def time_median(run, clock, min_time=0.05, reps=3, warmup=0.02):
@@ -133,7 +136,7 @@ def main():
         torch.set_num_threads(args.threads)
         torch.manual_seed(0)
         config = torch_config(torch)
-        anchors = load_anchors()
+        anchors, modules = load_anchors()
         with torch.no_grad():
             for r in rows:
                 make = anchors.get(r["op"])
@@ -145,7 +148,15 @@ def main():
           f"({cores[0]} core(s), {machine['isa']}); {args.threads} thread(s), "
           f"{'main-thread CPU' if args.cpu_time else 'wall'} time")
     if config:
-        print("pytorch anchor: " + ", ".join(f"{k}={v}" for k, v in config.items()))
+        chosen = {}
+        for mod in modules:
+            for (op, params), call in getattr(mod, "CHOSEN", {}).items():
+                chosen.setdefault(call, []).append(op + "/" + "/".join(f"{k}={v}" for k, v in params))
+        if chosen:
+            config["fastest_call"] = {call: names for call, names in chosen.items()}
+        print("pytorch anchor: " + ", ".join(f"{k}={v}" for k, v in config.items() if k != "fastest_call"))
+        for call, names in chosen.items():
+            print(f"  anchor call '{call}' (fastest of the equivalent torch calls) for: {', '.join(names)}")
     hdr = f"{'benchmark':<58} {'grasprt ms':>10} {'rate':>14} {'% peak':>7} {'torch ms':>9} {'ratio':>6}"
     print(hdr)
     print("-" * len(hdr))

@@ -55,8 +55,44 @@ void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t k
 }
 
 GemmBlocking gemm_blocking(const GemmUkernel& uk) {
-  return {round_up(240, uk.mr), round_up(1024, uk.nr), kGemmKc};
+  return {round_up(240, uk.mr), round_up(512, uk.nr), kGemmKc};
 }
+
+namespace {
+
+// Splits `total` into equal blocks of at most `max_block` (multiples of
+// `unit`), so the last block is not a sliver (M = 512 with MC = 240 gave
+// 240 + 240 + 32).
+int64_t balanced_block(int64_t total, int64_t max_block, int64_t unit) {
+  const int64_t blocks = (total + max_block - 1) / max_block;
+  return std::min(max_block, round_up((total + blocks - 1) / blocks, unit));
+}
+
+// Whether threads split N (else M). Splitting N makes every thread pack all
+// of A (unless prepacked) and splitting M all of B, so the choice weighs the
+// busiest thread's tile FLOPs plus ~32 FLOP-equivalents per packed float
+// (a packed float costs about one cycle; the microkernel does 64 FLOP per
+// cycle). Conv (A = weights, prepacked) then splits pixels; linear (B =
+// weights) splits rows, so no thread packs the activations twice.
+bool split_over_n(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, bool a_prepacked,
+                  bool b_prepacked, int threads) {
+  const int64_t tiles_m = (m + uk.mr - 1) / uk.mr;
+  const int64_t tiles_n = (n + uk.nr - 1) / uk.nr;
+  const double a_floats = a_prepacked ? 0.0 : static_cast<double>(m) * static_cast<double>(k);
+  const double b_floats = b_prepacked ? 0.0 : static_cast<double>(k) * static_cast<double>(n);
+  const double t = threads;
+  auto cost = [&](bool over_n) {
+    const int64_t split = over_n ? tiles_n : tiles_m, other = over_n ? tiles_m : tiles_n;
+    const double busiest = static_cast<double>((split + threads - 1) / threads) *
+                           static_cast<double>(other) * uk.mr * uk.nr * 2.0 *
+                           static_cast<double>(k);
+    const double packed = over_n ? a_floats + b_floats / t : a_floats / t + b_floats;
+    return busiest + 32.0 * packed;
+  };
+  return cost(true) <= cost(false);
+}
+
+}  // namespace
 
 size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k,
                                  bool a_packed, bool b_packed, int threads) {
@@ -84,8 +120,10 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
             (c.row_bias ? c.row_bias[i] : 0.0f) + (c.col_bias ? c.col_bias[j] : 0.0f);
     return;
   }
-  for (int64_t jc = n0; jc < n1; jc += bl.nc) {
-    const int64_t nc = std::min(bl.nc, n1 - jc);
+  const int64_t nc_max = balanced_block(n1 - n0, bl.nc, NR);
+  const int64_t mc_max = balanced_block(m1 - m0, bl.mc, MR);
+  for (int64_t jc = n0; jc < n1; jc += nc_max) {
+    const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < k; pc += bl.kc) {
       const int64_t kc = std::min(bl.kc, k - pc);
       const float* bblk;
@@ -95,8 +133,8 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
         b.pack(b.ctx, jc, nc, pc, kc, NR, b_buf);
         bblk = b_buf;
       }
-      for (int64_t ic = m0; ic < m1; ic += bl.mc) {
-        const int64_t mc = std::min(bl.mc, m1 - ic);
+      for (int64_t ic = m0; ic < m1; ic += mc_max) {
+        const int64_t mc = std::min(mc_max, m1 - ic);
         const float* ablk;
         if (a.prepacked) {
           ablk = prepacked_block(a, ic, pc, kc, MR);
@@ -104,21 +142,22 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
           a.pack(a.ctx, ic, mc, pc, kc, MR, a_buf);
           ablk = a_buf;
         }
-        for (int64_t jr = 0; jr < nc; jr += NR) {
+        auto tile = [&](int64_t ir, int64_t jr) {
+          const int mr = static_cast<int>(std::min<int64_t>(MR, mc - ir));
           const int nr = static_cast<int>(std::min<int64_t>(NR, nc - jr));
-          const float* bp = bblk + (jr / NR) * kc * NR;
-          for (int64_t ir = 0; ir < mc; ir += MR) {
-            const int mr = static_cast<int>(std::min<int64_t>(MR, mc - ir));
-            TileInit init;
-            init.accumulate = pc > 0 || c.accumulate;
-            if (!init.accumulate) {
-              init.row_bias = c.row_bias ? c.row_bias + ic + ir : nullptr;
-              init.col_bias = c.col_bias ? c.col_bias + jc + jr : nullptr;
-            }
-            uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, c.data + (ic + ir) * c.ldc + jc + jr, c.ldc,
-                  mr, nr, init);
+          TileInit init;
+          init.accumulate = pc > 0 || c.accumulate;
+          if (!init.accumulate) {
+            init.row_bias = c.row_bias ? c.row_bias + ic + ir : nullptr;
+            init.col_bias = c.col_bias ? c.col_bias + jc + jr : nullptr;
           }
-        }
+          uk.fn(kc, ablk + (ir / MR) * kc * MR, bblk + (jr / NR) * kc * NR,
+                c.data + (ic + ir) * c.ldc + jc + jr, c.ldc, mr, nr, init);
+        };
+        // A micropanel (kc x MR, 12 KiB) stays in L1 while the B block
+        // (kc x nc, 512 KiB) streams from L2; C is swept along rows.
+        for (int64_t ir = 0; ir < mc; ir += MR)
+          for (int64_t jr = 0; jr < nc; jr += NR) tile(ir, jr);
       }
     }
   }
@@ -137,7 +176,8 @@ void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const Op
   int threads = num_threads();
   // Below ~0.5 MFLOP the fork/join costs more than it saves.
   if (m * n * k < (int64_t{1} << 18)) threads = 1;
-  const bool split_n = tiles_n >= tiles_m || tiles_n >= 4 * threads;
+  const bool split_n = threads <= 1 || split_over_n(uk, m, n, k, a.prepacked != nullptr,
+                                                    b.prepacked != nullptr, threads);
   const int64_t tiles = split_n ? tiles_n : tiles_m;
   if (tiles < threads) threads = static_cast<int>(std::max<int64_t>(tiles, 1));
   auto work = [&](int64_t t0, int64_t t1) {

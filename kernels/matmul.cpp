@@ -91,6 +91,28 @@ Status run(const Operand<T>& a, const Operand<T>& b, T* out, int64_t batch, Kern
       GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
       p = own.data();
     }
+    const int threads = num_threads();
+    if (threads > 1 && (batch % threads == 0 || batch >= 4 * threads) &&
+        batch * m * n * k >= (int64_t{1} << 18)) {
+      // Whole matrices per thread: one fork/join for the batch instead of
+      // one per matrix, and no operand packed by both threads. Each element
+      // is still reduced in the same order, so results do not change.
+      const size_t per = need / static_cast<size_t>(threads);
+      parallel_for(threads, [&](int64_t t0, int64_t t1) {
+        for (int64_t t = t0; t < t1; ++t) {
+          float* a_buf = reinterpret_cast<float*>(p + static_cast<size_t>(t) * per);
+          const size_t a_bytes = gemm_driver_scratch_bytes(*uk, m, n, k, false, true, 1);
+          float* b_buf = reinterpret_cast<float*>(p + static_cast<size_t>(t) * per + a_bytes);
+          const Range r = static_chunk(batch, static_cast<int>(t), threads);
+          for (int64_t i = r.begin; i < r.end; ++i) {
+            StridedX ha, hb;
+            gemm_drive_range(*uk, 0, m, 0, n, k, strided_a(a.at(i), &ha), strided_b(b.at(i), &hb),
+                             GemmOutput{out + i * m * n, n}, a_buf, b_buf);
+          }
+        }
+      });
+      return Status::ok();
+    }
     for (int64_t i = 0; i < batch; ++i) {
       StridedX ha, hb;
       gemm_drive(*uk, m, n, k, strided_a(a.at(i), &ha), strided_b(b.at(i), &hb),

@@ -5,6 +5,7 @@
 #include <immintrin.h>
 
 #include "kernels/gemm_ukernel.hpp"
+#include "kernels/x86/gemm_tile_12x32_avx512.hpp"
 
 namespace grasprt::kernels {
 
@@ -13,6 +14,7 @@ namespace grasprt::kernels {
 GRASPRT_AVX512 void f32_gemm_12x32_avx512(int64_t kc, const float* a, const float* b, float* c,
                                           int64_t ldc, int mr, int nr, const TileInit& init) {
   constexpr int MR = 12;
+  x86::prefetch_c_tile(c, ldc, mr);
   __m512 acc[MR][2];
 #pragma GCC unroll 12
   for (int i = 0; i < MR; ++i) {
@@ -32,38 +34,7 @@ GRASPRT_AVX512 void f32_gemm_12x32_avx512(int64_t kc, const float* a, const floa
     b += 32;
   }
 
-  const __mmask16 m0 =
-      nr >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << nr) - 1);
-  const __mmask16 m1 = nr >= 32  ? static_cast<__mmask16>(0xFFFF)
-                       : nr > 16 ? static_cast<__mmask16>((1u << (nr - 16)) - 1)
-                                 : static_cast<__mmask16>(0);
-  __m512 cb0 = _mm512_setzero_ps(), cb1 = _mm512_setzero_ps();
-  if (!init.accumulate && init.col_bias) {
-    cb0 = _mm512_maskz_loadu_ps(m0, init.col_bias);
-    cb1 = _mm512_maskz_loadu_ps(m1, init.col_bias + 16);
-  }
-#pragma GCC unroll 12
-  for (int i = 0; i < MR; ++i) {
-    if (i >= mr) break;
-    float* ci = c + i * ldc;
-    __m512 v0 = acc[i][0], v1 = acc[i][1];
-    if (init.accumulate) {
-      v0 = _mm512_add_ps(v0, _mm512_maskz_loadu_ps(m0, ci));
-      v1 = _mm512_add_ps(v1, _mm512_maskz_loadu_ps(m1, ci + 16));
-    } else {
-      if (init.row_bias) {
-        const __m512 rb = _mm512_set1_ps(init.row_bias[i]);
-        v0 = _mm512_add_ps(v0, rb);
-        v1 = _mm512_add_ps(v1, rb);
-      }
-      if (init.col_bias) {
-        v0 = _mm512_add_ps(v0, cb0);
-        v1 = _mm512_add_ps(v1, cb1);
-      }
-    }
-    _mm512_mask_storeu_ps(ci, m0, v0);
-    _mm512_mask_storeu_ps(ci + 16, m1, v1);
-  }
+  x86::store_c_tile(acc, c, ldc, mr, nr, init);
 }
 
 }  // namespace grasprt::kernels
