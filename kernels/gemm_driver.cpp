@@ -55,7 +55,7 @@ void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t k
 }
 
 GemmBlocking gemm_blocking(const GemmUkernel& uk) {
-  return {round_up(240, uk.mr), round_up(512, uk.nr), kGemmKc};
+  return {round_up(240, uk.mr), round_up(1024, uk.nr), kGemmKc};
 }
 
 namespace {
@@ -68,28 +68,22 @@ int64_t balanced_block(int64_t total, int64_t max_block, int64_t unit) {
   return std::min(max_block, round_up((total + blocks - 1) / blocks, unit));
 }
 
-// Whether threads split N (else M). Splitting N makes every thread pack all
-// of A (unless prepacked) and splitting M all of B, so the choice weighs the
-// busiest thread's tile FLOPs plus ~32 FLOP-equivalents per packed float
-// (a packed float costs about one cycle; the microkernel does 64 FLOP per
-// cycle). Conv (A = weights, prepacked) then splits pixels; linear (B =
-// weights) splits rows, so no thread packs the activations twice.
-bool split_over_n(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, bool a_prepacked,
-                  bool b_prepacked, int threads) {
+// Whether threads split N (else M). When exactly one operand is packed on
+// the fly, split its dimension (if that leaves each thread >= 2 tiles), so
+// no thread packs it twice: linear (B = weights, prepacked) splits rows and
+// no longer packs the activations in both threads; conv (A = weights)
+// splits pixels. Otherwise (and for deep-K convs on tiny images, where
+// splitting pixels would make both threads stream all the weights) split
+// the longer side.
+bool split_over_n(const GemmUkernel& uk, int64_t m, int64_t n, bool a_prepacked, bool b_prepacked,
+                  int threads) {
   const int64_t tiles_m = (m + uk.mr - 1) / uk.mr;
   const int64_t tiles_n = (n + uk.nr - 1) / uk.nr;
-  const double a_floats = a_prepacked ? 0.0 : static_cast<double>(m) * static_cast<double>(k);
-  const double b_floats = b_prepacked ? 0.0 : static_cast<double>(k) * static_cast<double>(n);
-  const double t = threads;
-  auto cost = [&](bool over_n) {
-    const int64_t split = over_n ? tiles_n : tiles_m, other = over_n ? tiles_m : tiles_n;
-    const double busiest = static_cast<double>((split + threads - 1) / threads) *
-                           static_cast<double>(other) * uk.mr * uk.nr * 2.0 *
-                           static_cast<double>(k);
-    const double packed = over_n ? a_floats + b_floats / t : a_floats / t + b_floats;
-    return busiest + 32.0 * packed;
-  };
-  return cost(true) <= cost(false);
+  if (a_prepacked != b_prepacked) {
+    if (!a_prepacked && tiles_m >= 2 * threads) return false;
+    if (!b_prepacked && tiles_n >= 2 * threads) return true;
+  }
+  return tiles_n >= tiles_m || tiles_n >= 4 * threads;
 }
 
 }  // namespace
@@ -154,10 +148,9 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
           uk.fn(kc, ablk + (ir / MR) * kc * MR, bblk + (jr / NR) * kc * NR,
                 c.data + (ic + ir) * c.ldc + jc + jr, c.ldc, mr, nr, init);
         };
-        // A micropanel (kc x MR, 12 KiB) stays in L1 while the B block
-        // (kc x nc, 512 KiB) streams from L2; C is swept along rows.
-        for (int64_t ir = 0; ir < mc; ir += MR)
-          for (int64_t jr = 0; jr < nc; jr += NR) tile(ir, jr);
+        // The B micropanel (kc x NR, 32 KiB) stays in L1 across the A block.
+        for (int64_t jr = 0; jr < nc; jr += NR)
+          for (int64_t ir = 0; ir < mc; ir += MR) tile(ir, jr);
       }
     }
   }
@@ -176,8 +169,8 @@ void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const Op
   int threads = num_threads();
   // Below ~0.5 MFLOP the fork/join costs more than it saves.
   if (m * n * k < (int64_t{1} << 18)) threads = 1;
-  const bool split_n = threads <= 1 || split_over_n(uk, m, n, k, a.prepacked != nullptr,
-                                                    b.prepacked != nullptr, threads);
+  const bool split_n =
+      split_over_n(uk, m, n, a.prepacked != nullptr, b.prepacked != nullptr, threads);
   const int64_t tiles = split_n ? tiles_n : tiles_m;
   if (tiles < threads) threads = static_cast<int>(std::max<int64_t>(tiles, 1));
   auto work = [&](int64_t t0, int64_t t1) {

@@ -14,7 +14,6 @@ GRASPRT_AVX512BF16 void bf16_gemm_12x32_avx512bf16(int64_t kp, const uint16_t* a
                                                    float* c, int64_t ldc, int mr, int nr,
                                                    const TileInit& init) {
   constexpr int MR = 12;
-  x86::prefetch_c_tile(c, ldc, mr);
   __m512 acc[MR][2];
 #pragma GCC unroll 12
   for (int i = 0; i < MR; ++i) {

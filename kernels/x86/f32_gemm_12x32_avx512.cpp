@@ -14,7 +14,6 @@ namespace grasprt::kernels {
 GRASPRT_AVX512 void f32_gemm_12x32_avx512(int64_t kc, const float* a, const float* b, float* c,
                                           int64_t ldc, int mr, int nr, const TileInit& init) {
   constexpr int MR = 12;
-  x86::prefetch_c_tile(c, ldc, mr);
   __m512 acc[MR][2];
 #pragma GCC unroll 12
   for (int i = 0; i < MR; ++i) {

@@ -16,17 +16,6 @@ namespace grasprt::kernels::x86 {
 
 constexpr int kTileMr = 12;
 
-// Touches the C rows the tile will read or write so their lines arrive
-// while the K loop runs instead of stalling the final load/store.
-GRASPRT_TILE_AVX512 void prefetch_c_tile(const float* c, int64_t ldc, int mr) {
-#pragma GCC unroll 12
-  for (int i = 0; i < kTileMr; ++i) {
-    if (i >= mr) break;
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc + 31), _MM_HINT_T0);
-  }
-}
-
 // Writes acc (rows i < mr, columns j < nr) to c with row stride ldc:
 // C = acc (+ row/col bias) or C += acc, as `init` says.
 GRASPRT_TILE_AVX512 void store_c_tile(__m512 (&acc)[kTileMr][2], float* c, int64_t ldc, int mr,
