@@ -92,6 +92,12 @@ void elementwise(int64_t c, int64_t h, int64_t w) {
     auto a = rnd(s, 1), b = rnd({1, c, 1, 1}, 2), y = rnd(s, 3);
     return std::function<void()>([=] { (void)k::binary(k::BinaryOp::kAdd, *a, *b, *y); });
   });
+  reg("add_bcast_vjp", p, 0, 2 * n, [=] {  // da = dout, db = sum over H, W
+    auto a = rnd(s, 1), b = rnd({1, c, 1, 1}, 2), dy = rnd(s, 3), da = rnd(s, 4),
+         db = rnd({1, c, 1, 1}, 5);
+    return std::function<void()>(
+        [=] { (void)k::binary_vjp(k::BinaryOp::kAdd, *a, *b, *dy, da.get(), db.get()); });
+  });
 }
 
 void geglu(int64_t l, int64_t hdim) {
@@ -178,6 +184,8 @@ const bool registered = [] {
   layer_norm(64, 1280);
   elementwise(320, 32, 32);
   elementwise(1280, 8, 8);
+  elementwise(128, 256, 256);  // VAE decoder at 512 px: 32 MiB, from DRAM
+  group_norm(128, 0, 256, 256);
   geglu(1024, 1280);
   geglu(256, 2560);
   softmax(8 * 256, 77);

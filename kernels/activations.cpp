@@ -105,12 +105,12 @@ Status activation(Activation act, const Tensor& x, Tensor& y, KernelPath path) {
       break;
     case KernelPath::kAvx2:
       parallel_for(
-          n, [&](int64_t b, int64_t e) { x86::f32_activation_avx2(act, xp + b, yp + b, e - b); },
+          n, [&](int64_t b, int64_t e) { x86::avx2::f32_activation(act, xp + b, yp + b, e - b); },
           kGrain);
       break;
     default:
       parallel_for(
-          n, [&](int64_t b, int64_t e) { x86::f32_activation_avx512(act, xp + b, yp + b, e - b); },
+          n, [&](int64_t b, int64_t e) { x86::avx512::f32_activation(act, xp + b, yp + b, e - b); },
           kGrain);
       break;
   }
@@ -146,7 +146,7 @@ Status activation_vjp(Activation act, const Tensor& x, const Tensor& dy, Tensor&
       parallel_for(
           n,
           [&](int64_t b, int64_t e) {
-            x86::f32_activation_vjp_avx2(act, xp + b, gp + b, dp + b, e - b);
+            x86::avx2::f32_activation_vjp(act, xp + b, gp + b, dp + b, e - b);
           },
           kGrain);
       break;
@@ -154,7 +154,7 @@ Status activation_vjp(Activation act, const Tensor& x, const Tensor& dy, Tensor&
       parallel_for(
           n,
           [&](int64_t b, int64_t e) {
-            x86::f32_activation_vjp_avx512(act, xp + b, gp + b, dp + b, e - b);
+            x86::avx512::f32_activation_vjp(act, xp + b, gp + b, dp + b, e - b);
           },
           kGrain);
       break;
@@ -224,14 +224,14 @@ Status geglu(const Tensor& x, Tensor& y, KernelPath path) {
     case KernelPath::kAvx2:
       parallel_for(
           rows,
-          [&](int64_t b, int64_t e) { x86::f32_geglu_avx2(xp + b * 2 * h, yp + b * h, e - b, h); },
+          [&](int64_t b, int64_t e) { x86::avx2::f32_geglu(xp + b * 2 * h, yp + b * h, e - b, h); },
           grain);
       break;
     default:
       parallel_for(
           rows,
           [&](int64_t b, int64_t e) {
-            x86::f32_geglu_avx512(xp + b * 2 * h, yp + b * h, e - b, h);
+            x86::avx512::f32_geglu(xp + b * 2 * h, yp + b * h, e - b, h);
           },
           grain);
       break;
@@ -265,7 +265,7 @@ Status geglu_vjp(const Tensor& x, const Tensor& dy, Tensor& dx, KernelPath path)
       parallel_for(
           rows,
           [&](int64_t b, int64_t e) {
-            x86::f32_geglu_vjp_avx2(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h);
+            x86::avx2::f32_geglu_vjp(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h);
           },
           grain);
       break;
@@ -273,7 +273,7 @@ Status geglu_vjp(const Tensor& x, const Tensor& dy, Tensor& dx, KernelPath path)
       parallel_for(
           rows,
           [&](int64_t b, int64_t e) {
-            x86::f32_geglu_vjp_avx512(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h);
+            x86::avx512::f32_geglu_vjp(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h);
           },
           grain);
       break;

@@ -1,5 +1,6 @@
 #include "kernels/concat.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <string>
 
@@ -49,45 +50,64 @@ int64_t inner_of(const Tensor& t) {
   return s;
 }
 
+// Threads split the flat element range of the concatenated tensor (not the
+// batch, which is 1 in the models): each copies the pieces of the
+// (batch, part) segments that fall into its range, so a single large part
+// still uses every thread. Chunks are at least kGrain elements.
+constexpr int64_t kGrain = 1 << 16;
+
+// Calls copy(part index, offset in part, offset in whole, count) for the
+// segments overlapping whole-tensor elements [e0, e1).
+template <typename Parts, typename Copy>
+void for_segments(const Parts& parts, int64_t yc, int64_t inner, int64_t e0, int64_t e1,
+                  Copy&& copy) {
+  if (e0 >= e1) return;  // also keeps batch = 0 (no channels) out of the division
+  const int64_t batch = yc * inner;
+  int64_t b = e0 / batch;
+  while (e0 < e1) {
+    int64_t seg0 = b * batch;  // start of the current segment in the whole tensor
+    for (size_t i = 0; i < parts.size() && e0 < e1; ++i) {
+      const int64_t cnt = parts[i].dim(1) * inner;
+      const int64_t s0 = std::max(e0, seg0), s1 = std::min(e1, seg0 + cnt);
+      if (s0 < s1) {
+        copy(i, b * cnt + (s0 - seg0), s0, s1 - s0);
+        e0 = s1;
+      }
+      seg0 += cnt;
+    }
+    ++b;
+  }
+}
+
 // Forward: y's block (n, part i) <- part i's block n. Backward: the reverse.
 template <typename T>
 void gather(std::span<const Tensor> parts, T* y, int64_t n, int64_t yc, int64_t inner,
             bool parallel) {
-  auto body = [&](int64_t b0, int64_t b1) {
-    for (int64_t b = b0; b < b1; ++b) {
-      int64_t c0 = 0;
-      for (const Tensor& part : parts) {
-        const int64_t cnt = part.dim(1) * inner;
-        std::memcpy(y + (b * yc + c0) * inner, part.data<T>() + b * cnt,
-                    sizeof(T) * static_cast<size_t>(cnt));
-        c0 += part.dim(1);
-      }
-    }
+  auto body = [&](int64_t e0, int64_t e1) {
+    for_segments(parts, yc, inner, e0, e1, [&](size_t i, int64_t po, int64_t wo, int64_t cnt) {
+      std::memcpy(y + wo, parts[i].data<T>() + po, sizeof(T) * static_cast<size_t>(cnt));
+    });
   };
+  const int64_t total = n * yc * inner;
   if (parallel)
-    parallel_for(n, body);
+    parallel_for(total, body, kGrain);
   else
-    body(0, n);
+    body(0, total);
 }
 
 template <typename T>
 void scatter(const T* dy, std::span<Tensor> parts, int64_t n, int64_t yc, int64_t inner,
              bool parallel) {
-  auto body = [&](int64_t b0, int64_t b1) {
-    for (int64_t b = b0; b < b1; ++b) {
-      int64_t c0 = 0;
-      for (Tensor& part : parts) {
-        const int64_t cnt = part.dim(1) * inner;
-        std::memcpy(part.data<T>() + b * cnt, dy + (b * yc + c0) * inner,
-                    sizeof(T) * static_cast<size_t>(cnt));
-        c0 += part.dim(1);
-      }
-    }
+  auto body = [&](int64_t e0, int64_t e1) {
+    for_segments(parts, yc, inner, e0, e1, [&](size_t i, int64_t po, int64_t wo, int64_t cnt) {
+      std::memcpy(parts[i].data<T>() + po, dy + wo, sizeof(T) * static_cast<size_t>(cnt));
+    });
   };
+  const int64_t total = n * yc * inner;
   if (parallel)
-    parallel_for(n, body);
+    parallel_for(total, body, kGrain);
   else
-    body(0, n);
+    body(0, total);
 }
 
 }  // namespace

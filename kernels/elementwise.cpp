@@ -1,5 +1,6 @@
 #include "kernels/elementwise.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cstring>
 #include <string>
@@ -153,6 +154,115 @@ void ref_reduce_grad(BinaryOp op, const Shape& os, const Shape& xs, const Shape&
   }
 }
 
+// Sum of g[i] (add) or g[i] * y[i * sy] (mul) over i < n, with 16 fixed
+// partial sums so the loop vectorises without reassociation flags; the
+// combination order is fixed, so the result does not depend on threads.
+template <typename T>
+T row_sum(BinaryOp op, const T* g, const T* y, int64_t sy, int64_t n) {
+  T acc[16] = {};
+  int64_t i = 0;
+  if (op == BinaryOp::kAdd) {
+    for (; i + 16 <= n; i += 16)
+      for (int j = 0; j < 16; ++j) acc[j] += g[i + j];
+  } else if (sy == 1) {
+    for (; i + 16 <= n; i += 16)
+      for (int j = 0; j < 16; ++j) acc[j] += g[i + j] * y[i + j];
+  }
+  T tail = 0;
+  for (; i < n; ++i) tail += op == BinaryOp::kAdd ? g[i] : g[i] * y[i * sy];
+  for (int w = 8; w >= 1; w /= 2)
+    for (int j = 0; j < w; ++j) acc[j] += acc[j + w];
+  return acc[0] + tail;
+}
+
+// Fast broadcast reduction for dx (x = operand 'a' of the plan, y the other
+// operand): the plan's leading dims split into kept ones (x varies) and
+// reduced ones (x broadcast). Threads split dx elements (or, when x varies
+// along the contiguous last dim, dx rows x column chunks); every dx element
+// is summed by one thread over the reduced index space in a fixed order, so
+// results are bit-identical for any thread count.
+template <typename T>
+void fast_reduce_grad(BinaryOp op, const Plan& p, const T* y, const T* dout, T* dx) {
+  const int last = p.rank - 1;
+  std::array<int64_t, kMaxRank> so{};
+  so[static_cast<size_t>(last)] = 1;
+  for (int i = last - 1; i >= 0; --i)
+    so[static_cast<size_t>(i)] = so[static_cast<size_t>(i + 1)] * p.n[static_cast<size_t>(i + 1)];
+  struct Dims {
+    int rank = 0;
+    std::array<int64_t, kMaxRank> n{}, so{}, sa{}, sb{};
+    int64_t total = 1;
+    // offsets of linear index k (row-major over these dims)
+    void offsets(int64_t k, int64_t* o, int64_t* a, int64_t* b) const {
+      *o = *a = *b = 0;
+      for (int i = rank - 1; i >= 0; --i) {
+        const size_t s = static_cast<size_t>(i);
+        const int64_t idx = k % n[s];
+        k /= n[s];
+        *o += idx * so[s];
+        *a += idx * sa[s];
+        *b += idx * sb[s];
+      }
+    }
+  } kept, red;
+  for (int i = 0; i < last; ++i) {
+    const size_t s = static_cast<size_t>(i);
+    Dims& d = p.sa[s] != 0 ? kept : red;
+    const size_t r = static_cast<size_t>(d.rank++);
+    d.n[r] = p.n[s], d.so[r] = so[s], d.sa[r] = p.sa[s], d.sb[r] = p.sb[s];
+    d.total *= p.n[s];
+  }
+  const size_t ls = static_cast<size_t>(last);
+  const int64_t len = p.n[ls], sy = p.sb[ls];
+  if (p.sa[ls] == 0) {  // x broadcast along the last dim: one dx element per kept index
+    parallel_for(
+        kept.total,
+        [&](int64_t k0, int64_t k1) {
+          for (int64_t k = k0; k < k1; ++k) {
+            int64_t ko, ka, kb;
+            kept.offsets(k, &ko, &ka, &kb);
+            T s = 0;
+            for (int64_t r = 0; r < red.total; ++r) {
+              int64_t ro, ra, rb;
+              red.offsets(r, &ro, &ra, &rb);
+              s += row_sum(op, dout + ko + ro, y + kb + rb, sy, len);
+            }
+            dx[ka] = s;
+          }
+        },
+        std::max<int64_t>(1, (1 << 15) / std::max<int64_t>(1, red.total * len)));
+    return;
+  }
+  // x varies along the last dim: dx rows of `len`, split into column chunks
+  // when there are few rows (a per-channel vector broadcast over tokens).
+  const int64_t chunks = kept.total < 8 ? std::max<int64_t>(1, std::min<int64_t>(len / 64, 8)) : 1;
+  const int64_t cw = (len + chunks - 1) / chunks;
+  parallel_for(
+      kept.total * chunks,
+      [&](int64_t w0, int64_t w1) {
+        for (int64_t w = w0; w < w1; ++w) {
+          const int64_t k = w / chunks, c0 = (w % chunks) * cw, c1 = std::min(len, c0 + cw);
+          int64_t ko, ka, kb;
+          kept.offsets(k, &ko, &ka, &kb);
+          T* d = dx + ka;
+          for (int64_t i = c0; i < c1; ++i) d[i] = 0;
+          for (int64_t r = 0; r < red.total; ++r) {
+            int64_t ro, ra, rb;
+            red.offsets(r, &ro, &ra, &rb);
+            const T* g = dout + ko + ro;
+            const T* yr = y + kb + rb;
+            if (op == BinaryOp::kAdd)
+              for (int64_t i = c0; i < c1; ++i) d[i] += g[i];
+            else if (sy == 1)
+              for (int64_t i = c0; i < c1; ++i) d[i] += g[i] * yr[i];
+            else
+              for (int64_t i = c0; i < c1; ++i) d[i] += g[i] * yr[0];
+          }
+        }
+      },
+      std::max<int64_t>(1, (1 << 15) / std::max<int64_t>(1, red.total * cw)));
+}
+
 Status check_operands(const char* op, const Tensor& a, const Tensor& b, const Tensor& out,
                       const char* out_name, Shape* os) {
   GRASPRT_RETURN_IF_ERROR(detail::check_float(op, "a", a));
@@ -204,7 +314,15 @@ void grad_for(BinaryOp op, const Shape& os, const Tensor& x, const Tensor& y, co
         1 << 15);
     return;
   }
-  ref_reduce_grad(op, os, x.shape(), y.shape(), y.data<T>(), g, d);
+  if (p == KernelPath::kReference) {
+    ref_reduce_grad(op, os, x.shape(), y.shape(), y.data<T>(), g, d);
+    return;
+  }
+  if (n == 0) {
+    std::memset(d, 0, sizeof(T) * static_cast<size_t>(x.numel()));
+    return;
+  }
+  fast_reduce_grad(op, make_plan(os, x.shape(), y.shape()), y.data<T>(), g, d);
 }
 
 }  // namespace

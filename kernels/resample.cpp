@@ -223,80 +223,89 @@ Status check_pool(const char* op, const Shape& xs, int factor) {
   return Status::ok();
 }
 
+// What distinguishes the four ops for validation: the forward ops map
+// `in` (the fine tensor x) to `out` = scaled(in); the VJPs map `in` (dy) to
+// `out` (dx, the fine tensor), and dy must be scaled(dx).
+struct ResampleSpec {
+  const char* op;
+  const char* in_name;
+  const char* out_name;
+  int64_t down, up;  // coarse = fine / down * up on every spatial axis
+  bool pool;         // check that the window fits the fine tensor
+  bool forward;      // in is the fine tensor (else out is)
+};
+
+// The one f64 / reference / fast dispatch of this file: checks arguments,
+// then runs `ref` (a generic callable, T = float or double) for f64 tensors
+// or KernelPath::kReference, else `fast` (f32).
+template <typename Ref, typename Fast>
+Status run_resample(const ResampleSpec& s, const Tensor& in, Tensor& out, KernelPath path,
+                    Ref&& ref, Fast&& fast) {
+  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
+  const bool use_ref = p == KernelPath::kReference;
+  const Tensor& fine = s.forward ? in : out;
+  const Tensor& coarse = s.forward ? out : in;
+  const char* fine_name = s.forward ? s.in_name : s.out_name;
+  const char* coarse_name = s.forward ? s.out_name : s.in_name;
+  GRASPRT_RETURN_IF_ERROR(check_io(s.op, fine, coarse, fine_name, coarse_name, use_ref));
+  if (s.pool) GRASPRT_RETURN_IF_ERROR(check_pool(s.op, fine.shape(), static_cast<int>(s.down)));
+  GRASPRT_RETURN_IF_ERROR(
+      check_shape(coarse, scaled(fine.shape(), s.down, s.up), s.op, coarse_name));
+  const Vol vi = vol_of(in.shape()), vo = vol_of(out.shape());
+  const bool d3 = in.rank() == 5;
+  if (in.dtype() == DType::kF64)
+    ref(in.data<double>(), out.data<double>(), vi, vo, d3);
+  else if (use_ref)
+    ref(in.data<float>(), out.data<float>(), vi, vo, d3);
+  else
+    fast(in.data<float>(), out.data<float>(), vi, vo, d3);
+  return Status::ok();
+}
+
 }  // namespace
 
 Status avg_pool_down(const Tensor& x, Tensor& y, int factor, KernelPath path) {
-  constexpr const char* kOp = "avg_pool_down";
-  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
-  const bool ref = p == KernelPath::kReference;
-  GRASPRT_RETURN_IF_ERROR(check_io(kOp, x, y, "x", "y", ref));
-  GRASPRT_RETURN_IF_ERROR(check_pool(kOp, x.shape(), factor));
-  GRASPRT_RETURN_IF_ERROR(check_shape(y, scaled(x.shape(), factor, 1), kOp, "y"));
-  const Vol vx = vol_of(x.shape()), vy = vol_of(y.shape());
-  const bool d3 = x.rank() == 5;
-  if (x.dtype() == DType::kF64) {
-    pool_ref(x.data<double>(), y.data<double>(), vx, vy, factor, d3);
-  } else if (ref) {
-    pool_ref(x.data<float>(), y.data<float>(), vx, vy, factor, d3);
-  } else {
-    pool_fast(x.data<float>(), y.data<float>(), vx, vy, factor, d3);
-  }
-  return Status::ok();
+  return run_resample(
+      {"avg_pool_down", "x", "y", factor, 1, true, true}, x, y, path,
+      [factor](const auto* in, auto* out, const Vol& vi, const Vol& vo, bool d3) {
+        pool_ref(in, out, vi, vo, factor, d3);
+      },
+      [factor](const float* in, float* out, const Vol& vi, const Vol& vo, bool d3) {
+        pool_fast(in, out, vi, vo, factor, d3);
+      });
 }
 
 Status avg_pool_down_vjp(const Tensor& dy, Tensor& dx, int factor, KernelPath path) {
-  constexpr const char* kOp = "avg_pool_down_vjp";
-  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
-  const bool ref = p == KernelPath::kReference;
-  GRASPRT_RETURN_IF_ERROR(check_io(kOp, dx, dy, "dx", "dy", ref));
-  GRASPRT_RETURN_IF_ERROR(check_pool(kOp, dx.shape(), factor));
-  GRASPRT_RETURN_IF_ERROR(check_shape(dy, scaled(dx.shape(), factor, 1), kOp, "dy"));
-  const Vol vx = vol_of(dx.shape()), vy = vol_of(dy.shape());
-  const bool d3 = dx.rank() == 5;
-  if (dx.dtype() == DType::kF64) {
-    pool_vjp_ref(dy.data<double>(), dx.data<double>(), vx, vy, factor, d3);
-  } else if (ref) {
-    pool_vjp_ref(dy.data<float>(), dx.data<float>(), vx, vy, factor, d3);
-  } else {
-    pool_vjp_fast(dy.data<float>(), dx.data<float>(), vx, vy, factor, d3);
-  }
-  return Status::ok();
+  return run_resample(
+      {"avg_pool_down_vjp", "dy", "dx", factor, 1, true, false}, dy, dx, path,
+      [factor](const auto* in, auto* out, const Vol& vi, const Vol& vo, bool d3) {
+        pool_vjp_ref(in, out, vo, vi, factor, d3);
+      },
+      [factor](const float* in, float* out, const Vol& vi, const Vol& vo, bool d3) {
+        pool_vjp_fast(in, out, vo, vi, factor, d3);
+      });
 }
 
 Status upsample_nearest2x(const Tensor& x, Tensor& y, KernelPath path) {
-  constexpr const char* kOp = "upsample_nearest2x";
-  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
-  const bool ref = p == KernelPath::kReference;
-  GRASPRT_RETURN_IF_ERROR(check_io(kOp, x, y, "x", "y", ref));
-  GRASPRT_RETURN_IF_ERROR(check_shape(y, scaled(x.shape(), 1, 2), kOp, "y"));
-  const Vol vx = vol_of(x.shape()), vy = vol_of(y.shape());
-  const bool d3 = x.rank() == 5;
-  if (x.dtype() == DType::kF64) {
-    up_ref(x.data<double>(), y.data<double>(), vx, vy, d3);
-  } else if (ref) {
-    up_ref(x.data<float>(), y.data<float>(), vx, vy, d3);
-  } else {
-    up_fast(x.data<float>(), y.data<float>(), vx, vy, d3);
-  }
-  return Status::ok();
+  return run_resample(
+      {"upsample_nearest2x", "x", "y", 1, 2, false, true}, x, y, path,
+      [](const auto* in, auto* out, const Vol& vi, const Vol& vo, bool d3) {
+        up_ref(in, out, vi, vo, d3);
+      },
+      [](const float* in, float* out, const Vol& vi, const Vol& vo, bool d3) {
+        up_fast(in, out, vi, vo, d3);
+      });
 }
 
 Status upsample_nearest2x_vjp(const Tensor& dy, Tensor& dx, KernelPath path) {
-  constexpr const char* kOp = "upsample_nearest2x_vjp";
-  GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
-  const bool ref = p == KernelPath::kReference;
-  GRASPRT_RETURN_IF_ERROR(check_io(kOp, dx, dy, "dx", "dy", ref));
-  GRASPRT_RETURN_IF_ERROR(check_shape(dy, scaled(dx.shape(), 1, 2), kOp, "dy"));
-  const Vol vx = vol_of(dx.shape()), vy = vol_of(dy.shape());
-  const bool d3 = dx.rank() == 5;
-  if (dx.dtype() == DType::kF64) {
-    up_vjp_ref(dy.data<double>(), dx.data<double>(), vx, vy, d3);
-  } else if (ref) {
-    up_vjp_ref(dy.data<float>(), dx.data<float>(), vx, vy, d3);
-  } else {
-    up_vjp_fast(dy.data<float>(), dx.data<float>(), vx, vy, d3);
-  }
-  return Status::ok();
+  return run_resample(
+      {"upsample_nearest2x_vjp", "dy", "dx", 1, 2, false, false}, dy, dx, path,
+      [](const auto* in, auto* out, const Vol& vi, const Vol& vo, bool d3) {
+        up_vjp_ref(in, out, vo, vi, d3);
+      },
+      [](const float* in, float* out, const Vol& vi, const Vol& vo, bool d3) {
+        up_vjp_fast(in, out, vo, vi, d3);
+      });
 }
 
 }  // namespace grasprt::kernels

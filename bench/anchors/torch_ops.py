@@ -71,6 +71,10 @@ def add_bcast(p):
     return lambda: a + b
 
 
+def add_bcast_vjp(p):
+    return _vjp(lambda a, b: a + b, _nchw(p), [1, p["c"], 1, 1])
+
+
 def _geglu(x):
     h, g = x.chunk(2, dim=-1)
     return h * F.gelu(g)
@@ -135,7 +139,7 @@ ANCHORS = {
     "layer_norm": layer_norm, "layer_norm_vjp": layer_norm_vjp,
     "silu": _unary(F.silu), "silu_vjp": _unary_vjp(F.silu),
     "gelu": _unary(F.gelu), "gelu_vjp": _unary_vjp(F.gelu),
-    "add": add, "add_bcast": add_bcast, "geglu": geglu, "geglu_vjp": geglu_vjp,
+    "add": add, "add_bcast": add_bcast, "add_bcast_vjp": add_bcast_vjp, "geglu": geglu, "geglu_vjp": geglu_vjp,
     "softmax": softmax, "softmax_vjp": softmax_vjp,
     "attention": attention, "attention_vjp": attention_vjp,
     "gaussian_smooth": gaussian_smooth,

@@ -1,5 +1,6 @@
 // ISA entry points of the activation kernels (kernels/activations.hpp); each
-// works on a contiguous range and is called per thread chunk.
+// works on a contiguous range and is called per thread chunk. One body
+// (activations_body.inc) compiled per ISA.
 #pragma once
 
 #include <cstdint>
@@ -7,17 +8,17 @@
 #include "kernels/activations.hpp"
 
 namespace grasprt::kernels::x86 {
-
-void f32_activation_avx512(Activation act, const float* x, float* y, int64_t n);
-void f32_activation_vjp_avx512(Activation act, const float* x, const float* dy, float* dx,
-                               int64_t n);
-void f32_activation_avx2(Activation act, const float* x, float* y, int64_t n);
-void f32_activation_vjp_avx2(Activation act, const float* x, const float* dy, float* dx, int64_t n);
-
-// rows of 2h inputs -> rows of h outputs.
-void f32_geglu_avx512(const float* x, float* y, int64_t rows, int64_t h);
-void f32_geglu_vjp_avx512(const float* x, const float* dy, float* dx, int64_t rows, int64_t h);
-void f32_geglu_avx2(const float* x, float* y, int64_t rows, int64_t h);
-void f32_geglu_vjp_avx2(const float* x, const float* dy, float* dx, int64_t rows, int64_t h);
-
+// f32_geglu*: rows of 2h inputs (value half, then gate half) -> rows of h outputs.
+#define GRASPRT_ACTIVATION_DECLS                                                                  \
+  void f32_activation(Activation act, const float* x, float* y, int64_t n);                       \
+  void f32_activation_vjp(Activation act, const float* x, const float* dy, float* dx, int64_t n); \
+  void f32_geglu(const float* x, float* y, int64_t rows, int64_t h);                              \
+  void f32_geglu_vjp(const float* x, const float* dy, float* dx, int64_t rows, int64_t h);
+namespace avx512 {
+GRASPRT_ACTIVATION_DECLS
+}
+namespace avx2 {
+GRASPRT_ACTIVATION_DECLS
+}
+#undef GRASPRT_ACTIVATION_DECLS
 }  // namespace grasprt::kernels::x86

@@ -8,46 +8,52 @@ constexpr int64_t BK = 4 * W;
 constexpr int64_t kMaxD = 1024;
 constexpr float kNegInf = -__builtin_inff();
 
-// S[r][c] = sum_d qp[r][d] * kt[d][c] for one packed key block (d x BK).
-inline void dot_tile(const float* qp, int64_t d, const float* kt, float* s) {
-  Simd::V a00 = Simd::zero(), a01 = Simd::zero(), a02 = Simd::zero(), a03 = Simd::zero();
-  Simd::V a10 = Simd::zero(), a11 = Simd::zero(), a12 = Simd::zero(), a13 = Simd::zero();
-  Simd::V a20 = Simd::zero(), a21 = Simd::zero(), a22 = Simd::zero(), a23 = Simd::zero();
-  Simd::V a30 = Simd::zero(), a31 = Simd::zero(), a32 = Simd::zero(), a33 = Simd::zero();
+// S[r][c] = sum_d qp[r][d] * kt[d][c] for the first NV vectors (NV * W keys)
+// of one packed key block (d x BK); the rest of s is left as it was.
+template <int NV>
+inline void dot_tile_nv(const float* qp, int64_t d, const float* kt, float* s) {
+  Simd::V acc[4][NV];
+  for (int r = 0; r < 4; ++r)
+    for (int u = 0; u < NV; ++u) acc[r][u] = Simd::zero();
   for (int64_t c = 0; c < d; ++c) {
     const float* kr = kt + c * BK;
-    const Simd::V k0 = Simd::load(kr), k1 = Simd::load(kr + W), k2 = Simd::load(kr + 2 * W),
-                  k3 = Simd::load(kr + 3 * W);
-    Simd::V b = Simd::set1(qp[c]);
-    a00 = Simd::fmadd(b, k0, a00), a01 = Simd::fmadd(b, k1, a01), a02 = Simd::fmadd(b, k2, a02),
-    a03 = Simd::fmadd(b, k3, a03);
-    b = Simd::set1(qp[d + c]);
-    a10 = Simd::fmadd(b, k0, a10), a11 = Simd::fmadd(b, k1, a11), a12 = Simd::fmadd(b, k2, a12),
-    a13 = Simd::fmadd(b, k3, a13);
-    b = Simd::set1(qp[2 * d + c]);
-    a20 = Simd::fmadd(b, k0, a20), a21 = Simd::fmadd(b, k1, a21), a22 = Simd::fmadd(b, k2, a22),
-    a23 = Simd::fmadd(b, k3, a23);
-    b = Simd::set1(qp[3 * d + c]);
-    a30 = Simd::fmadd(b, k0, a30), a31 = Simd::fmadd(b, k1, a31), a32 = Simd::fmadd(b, k2, a32),
-    a33 = Simd::fmadd(b, k3, a33);
+    Simd::V k[NV];
+    for (int u = 0; u < NV; ++u) k[u] = Simd::load(kr + u * W);
+    for (int r = 0; r < 4; ++r) {
+      const Simd::V b = Simd::set1(qp[r * d + c]);
+      for (int u = 0; u < NV; ++u) acc[r][u] = Simd::fmadd(b, k[u], acc[r][u]);
+    }
   }
-  Simd::store(s, a00), Simd::store(s + W, a01), Simd::store(s + 2 * W, a02),
-      Simd::store(s + 3 * W, a03);
-  Simd::store(s + BK, a10), Simd::store(s + BK + W, a11), Simd::store(s + BK + 2 * W, a12),
-      Simd::store(s + BK + 3 * W, a13);
-  Simd::store(s + 2 * BK, a20), Simd::store(s + 2 * BK + W, a21),
-      Simd::store(s + 2 * BK + 2 * W, a22), Simd::store(s + 2 * BK + 3 * W, a23);
-  Simd::store(s + 3 * BK, a30), Simd::store(s + 3 * BK + W, a31),
-      Simd::store(s + 3 * BK + 2 * W, a32), Simd::store(s + 3 * BK + 3 * W, a33);
+  for (int r = 0; r < 4; ++r)
+    for (int u = 0; u < NV; ++u) Simd::store(s + r * BK + u * W, acc[r][u]);
+}
+
+// Vectors of a block that hold live keys: a partial last block (the 77
+// text tokens of cross-attention) computes only those.
+inline int live_vectors(int64_t n) {
+  return static_cast<int>((n + W - 1) / W);
+}
+
+inline void dot_tile(const float* qp, int64_t d, const float* kt, float* s, int nv = 4) {
+  switch (nv) {
+    case 1:
+      return dot_tile_nv<1>(qp, d, kt, s);
+    case 2:
+      return dot_tile_nv<2>(qp, d, kt, s);
+    case 3:
+      return dot_tile_nv<3>(qp, d, kt, s);
+    default:
+      return dot_tile_nv<4>(qp, d, kt, s);
+  }
 }
 
 // -inf for keys past the end and (causal) keys after the query.
-inline void mask_tile(const AttnDims& a, int64_t i0, int64_t j0, float* s) {
+inline void mask_tile(const AttnDims& a, int64_t i0, int64_t j0, float* s, int nv = 4) {
   const bool tail = j0 + BK > a.lk;
   const bool diag = a.causal && j0 + BK - 1 > i0;
   if (!tail && !diag) return;
   for (int r = 0; r < 4; ++r)
-    for (int64_t c = 0; c < BK; ++c) {
+    for (int64_t c = 0; c < nv * W; ++c) {
       const int64_t j = j0 + c;
       if (j >= a.lk || (a.causal && j > i0 + r)) s[r * BK + c] = kNegInf;
     }
@@ -147,12 +153,13 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
   const int64_t kend = key_end(a, i0, rows);
   const float* vb = v + b * a.lk * ldv + h * a.dv;
   for (int64_t j0 = 0; j0 < kend; j0 += BK) {
-    dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s);
-    mask_tile(a, i0, j0, s);
+    const int nv = live_vectors(std::min<int64_t>(BK, kend - j0));
+    dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s, nv);
+    mask_tile(a, i0, j0, s, nv);
     for (int r = 0; r < 4; ++r) {
       float* sr = s + r * BK;
-      Simd::V mx = Simd::max(Simd::max(Simd::load(sr), Simd::load(sr + W)),
-                             Simd::max(Simd::load(sr + 2 * W), Simd::load(sr + 3 * W)));
+      Simd::V mx = Simd::load(sr);
+      for (int u = 1; u < nv; ++u) mx = Simd::max(mx, Simd::load(sr + u * W));
       // A NaN score may or may not win the max; either way exp(NaN - m) makes
       // l and the whole row NaN, as in the reference.
       const float mt = Simd::hmax(mx);
@@ -162,7 +169,7 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
       const float corr = m[r] == kNegInf ? 0.0f : std::exp(m[r] - base);
       Simd::V sum = Simd::zero();
       const Simd::V bv = Simd::set1(base);
-      for (int u = 0; u < 4; ++u) {
+      for (int u = 0; u < nv; ++u) {
         const Simd::V p = Simd::exp(Simd::sub(Simd::load(sr + u * W), bv));
         sum = Simd::add(sum, p);
         Simd::store(sr + u * W, p);
@@ -220,7 +227,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
                    float* dv_part) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float gp[4 * kMaxD];   // dO rows
-  alignas(64) float dqa[4 * kMaxD];  // sum_j dS K (unscaled)
+  alignas(64) float dqt[4 * kMaxD];  // dQ rows of a partial tile
   alignas(64) float s[4 * BK];
   alignas(64) float dp[4 * BK];
   const int64_t ldk = a.h * a.dk, ldv = a.h * a.dv;
@@ -241,75 +248,102 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
     if (dvb) std::fill(dvb + j * ldv_out, dvb + j * ldv_out + a.dv, 0.0f);
   }
   const float inv_h = 1.0f / static_cast<float>(a.h);
-  for (int64_t i0 = i_begin; i0 < i_end; i0 += 4) {
-    const int64_t rows = load_rows(qb, ldk, i_end, a.dk, i0, a.scale, qp);
-    if (gb)
-      load_rows(gb, ldv, i_end, a.dv, i0, 1.0f, gp);
-    else
-      std::fill(gp, gp + 4 * a.dv, 0.0f);
-    std::fill(dqa, dqa + 4 * a.dk, 0.0f);
-    float lr[4], dd[4];
-    for (int r = 0; r < 4; ++r) {
-      lr[r] = r < rows ? lse[(b * a.h + h) * a.lq + i0 + r] : 0.0f;
-      double d0 = 0;
-      if (r < rows && gb)
-        for (int64_t c = 0; c < a.dv; ++c)
-          d0 += static_cast<double>(gp[r * a.dv + c]) * ob[(i0 + r) * ldv + c];
-      if (r < rows && dlse) d0 -= dlse[(b * a.h + h) * a.lq + i0 + r];
-      dd[r] = static_cast<float>(d0);
-    }
-    const int64_t kend = key_end(a, i0, rows);
-    if (dprobs) {  // D_i += (1/H) sum_j P_ij dA_ij
-      for (int64_t j0 = 0; j0 < kend; j0 += BK) {
-        dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s);
-        mask_tile(a, i0, j0, s);
-        const int64_t n = std::min<int64_t>(BK, kend - j0);
-        for (int64_t r = 0; r < rows; ++r) {
-          const float* da = dprobs + (b * a.lq + i0 + r) * a.lk + j0;
-          double acc = 0;
-          for (int64_t c = 0; c < n; ++c)
-            acc += static_cast<double>(std::exp(s[r * BK + c] - lr[r])) * da[c];
-          dd[r] += static_cast<float>(acc) * inv_h;
-        }
+  float* dqb = dq ? dq + b * a.lq * ldk + h * a.dk : nullptr;
+  // Key blocks outermost, query tiles inside: a block's K, V, dK and dV stay
+  // in cache while the queries stream past, instead of the whole K, V, dK
+  // and dV streaming once per 4 queries (which made large heads memory
+  // bound). The sums keep their order: dK/dV over query tiles, dQ over key
+  // blocks, as before. kChunk query rows per pass bound the row statistics.
+  constexpr int64_t kChunk = 2048;
+  alignas(64) float lrs[kChunk], dds[kChunk];
+  for (int64_t c0 = i_begin; c0 < i_end; c0 += kChunk) {
+    const int64_t c1 = std::min(i_end, c0 + kChunk);
+    for (int64_t i0 = c0; i0 < c1; i0 += 4) {
+      const int64_t rows = load_rows(qb, ldk, c1, a.dk, i0, a.scale, qp);
+      for (int r = 0; r < rows; ++r) {
+        lrs[i0 - c0 + r] = lse[(b * a.h + h) * a.lq + i0 + r];
+        double d0 = 0;
+        if (gb)
+          for (int64_t c = 0; c < a.dv; ++c)
+            d0 += static_cast<double>(gb[(i0 + r) * ldv + c]) * ob[(i0 + r) * ldv + c];
+        if (dlse) d0 -= dlse[(b * a.h + h) * a.lq + i0 + r];
+        dds[i0 - c0 + r] = static_cast<float>(d0);
       }
-    }
-    for (int64_t j0 = 0; j0 < kend; j0 += BK) {
-      dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s);
-      mask_tile(a, i0, j0, s);
-      dot_tile(gp, a.dv, vt + (j0 / BK) * a.dv * BK, dp);
-      const int64_t n = std::min<int64_t>(BK, kend - j0);
-      for (int r = 0; r < 4; ++r) {
-        const bool live = r < rows;
-        const Simd::V lv = Simd::set1(lr[r]), dv_ = Simd::set1(dd[r]);
-        for (int u = 0; u < 4; ++u) {
-          const Simd::V p =
-              live ? Simd::exp(Simd::sub(Simd::load(s + r * BK + u * W), lv)) : Simd::zero();
-          Simd::V g = Simd::load(dp + r * BK + u * W);
-          if (dprobs && live) {
-            const int64_t c0 = u * W;
-            const Simd::V da =
-                c0 < n ? Simd::load(dprobs + (b * a.lq + i0 + r) * a.lk + j0 + c0, n - c0)
-                       : Simd::zero();
-            g = Simd::fmadd(da, Simd::set1(inv_h), g);
+      const int64_t kend = key_end(a, i0, rows);
+      if (dprobs) {  // D_i += (1/H) sum_j P_ij dA_ij
+        for (int64_t j0 = 0; j0 < kend; j0 += BK) {
+          dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s);
+          mask_tile(a, i0, j0, s);
+          const int64_t n = std::min<int64_t>(BK, kend - j0);
+          for (int64_t r = 0; r < rows; ++r) {
+            const float* da = dprobs + (b * a.lq + i0 + r) * a.lk + j0;
+            double acc = 0;
+            for (int64_t c = 0; c < n; ++c)
+              acc += static_cast<double>(std::exp(s[r * BK + c] - lrs[i0 - c0 + r])) * da[c];
+            dds[i0 - c0 + r] += static_cast<float>(acc) * inv_h;
           }
-          Simd::store(s + r * BK + u * W, p);                                 // P
-          Simd::store(dp + r * BK + u * W, Simd::mul(p, Simd::sub(g, dv_)));  // dS
         }
       }
-      // dV[j] += sum_r P[r][j] dO[r];  dK[j] += sum_r dS[r][j] qp[r] (qp holds scale * q).
-      // Channel vector outermost: the 4 query rows' vectors stay in registers
-      // across the block's keys.
-      if (dvb) rank4_update(s, n, gp, a.dv, dvb + j0 * ldv_out, ldv_out);
-      if (dkb) rank4_update(dp, n, qp, a.dk, dkb + j0 * ldk_out, ldk_out);
-      if (dq) accumulate_rows(dp, n, kb + j0 * ldk, ldk, a.dk, dqa, a.dk);
     }
-    if (dq) {
-      float* dqb = dq + b * a.lq * ldk + h * a.dk;
+    if (dqb)
+      for (int64_t i = c0; i < c1; ++i) std::fill(dqb + i * ldk, dqb + i * ldk + a.dk, 0.0f);
+    for (int64_t j0 = 0; j0 < a.lk; j0 += BK) {
+      for (int64_t i0 = c0; i0 < c1; i0 += 4) {
+        const int64_t rows = std::min<int64_t>(4, c1 - i0);
+        const int64_t kend = key_end(a, i0, rows);
+        if (j0 >= kend) continue;  // causal: this block is after every query of the tile
+        load_rows(qb, ldk, c1, a.dk, i0, a.scale, qp);
+        if (gb)
+          load_rows(gb, ldv, c1, a.dv, i0, 1.0f, gp);
+        else
+          std::fill(gp, gp + 4 * a.dv, 0.0f);
+        const int64_t n = std::min<int64_t>(BK, kend - j0);
+        const int nv = live_vectors(n);
+        dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s, nv);
+        mask_tile(a, i0, j0, s, nv);
+        dot_tile(gp, a.dv, vt + (j0 / BK) * a.dv * BK, dp, nv);
+        for (int r = 0; r < 4; ++r) {
+          const bool live = r < rows;
+          const Simd::V lv = Simd::set1(live ? lrs[i0 - c0 + r] : 0.0f),
+                        dv_ = Simd::set1(live ? dds[i0 - c0 + r] : 0.0f);
+          for (int u = 0; u < nv; ++u) {
+            const Simd::V p =
+                live ? Simd::exp(Simd::sub(Simd::load(s + r * BK + u * W), lv)) : Simd::zero();
+            Simd::V g = Simd::load(dp + r * BK + u * W);
+            if (dprobs && live) {
+              const int64_t cc = u * W;
+              const Simd::V da =
+                  cc < n ? Simd::load(dprobs + (b * a.lq + i0 + r) * a.lk + j0 + cc, n - cc)
+                         : Simd::zero();
+              g = Simd::fmadd(da, Simd::set1(inv_h), g);
+            }
+            Simd::store(s + r * BK + u * W, p);                                 // P
+            Simd::store(dp + r * BK + u * W, Simd::mul(p, Simd::sub(g, dv_)));  // dS
+          }
+        }
+        // dV[j] += sum_r P[r][j] dO[r];  dK[j] += sum_r dS[r][j] qp[r] (qp holds scale * q).
+        if (dvb) rank4_update(s, n, gp, a.dv, dvb + j0 * ldv_out, ldv_out);
+        if (dkb) rank4_update(dp, n, qp, a.dk, dkb + j0 * ldk_out, ldk_out);
+        if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
+          if (rows == 4) {
+            accumulate_rows(dp, n, kb + j0 * ldk, ldk, a.dk, dqb + i0 * ldk, ldk);
+          } else {  // partial tile: the rows past it belong to others
+            for (int r = 0; r < 4; ++r)
+              for (int64_t e = 0; e < a.dk; ++e)
+                dqt[r * a.dk + e] = r < rows ? dqb[(i0 + r) * ldk + e] : 0.0f;
+            accumulate_rows(dp, n, kb + j0 * ldk, ldk, a.dk, dqt, a.dk);
+            for (int64_t r = 0; r < rows; ++r)
+              std::copy(dqt + r * a.dk, dqt + (r + 1) * a.dk, dqb + (i0 + r) * ldk);
+          }
+        }
+      }
+    }
+    if (dqb) {
       const Simd::V sv = Simd::set1(a.scale);
-      for (int64_t r = 0; r < rows; ++r)
+      for (int64_t i = c0; i < c1; ++i)
         for (int64_t e = 0; e < a.dk; e += W)
-          Simd::store(dqb + (i0 + r) * ldk + e,
-                      Simd::mul(sv, Simd::load(dqa + r * a.dk + e, a.dk - e)), a.dk - e);
+          Simd::store(dqb + i * ldk + e, Simd::mul(sv, Simd::load(dqb + i * ldk + e, a.dk - e)),
+                      a.dk - e);
     }
   }
 }

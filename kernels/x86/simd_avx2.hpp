@@ -25,11 +25,14 @@ struct Simd {
   static GRASPRT_AVX2 V mul(V a, V b) { return _mm256_mul_ps(a, b); }
   static GRASPRT_AVX2 V div(V a, V b) { return _mm256_div_ps(a, b); }
   static GRASPRT_AVX2 V fmadd(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
+  static GRASPRT_AVX2 V fmsub(V a, V b, V c) { return _mm256_fmsub_ps(a, b, c); }
   static GRASPRT_AVX2 V max(V a, V b) { return _mm256_max_ps(a, b); }
   static GRASPRT_AVX2 float hsum(V v) { return hsum256(v); }
   static GRASPRT_AVX2 float hmax(V v) { return hmax256(v); }
   static GRASPRT_AVX2 V exp(V v) { return exp256(v); }
   static GRASPRT_AVX2 V sigmoid(V v) { return sigmoid256(v); }
+  static GRASPRT_AVX2 V erf(V v) { return erf256(v); }
+  static GRASPRT_AVX2 V tanh(V v) { return tanh256(v); }
   static GRASPRT_AVX2 V load_fill(const float* p, int64_t n, float fill) {
     const __m256i m = mask(n);
     return _mm256_blendv_ps(_mm256_set1_ps(fill), _mm256_maskload_ps(p, m), _mm256_castsi256_ps(m));

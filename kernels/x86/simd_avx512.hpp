@@ -29,11 +29,14 @@ struct Simd {
   static GRASPRT_AVX512 V mul(V a, V b) { return _mm512_mul_ps(a, b); }
   static GRASPRT_AVX512 V div(V a, V b) { return _mm512_div_ps(a, b); }
   static GRASPRT_AVX512 V fmadd(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+  static GRASPRT_AVX512 V fmsub(V a, V b, V c) { return _mm512_fmsub_ps(a, b, c); }
   static GRASPRT_AVX512 V max(V a, V b) { return max512(a, b); }
   static GRASPRT_AVX512 float hsum(V v) { return hsum512(v); }
   static GRASPRT_AVX512 float hmax(V v) { return hmax512(v); }
   static GRASPRT_AVX512 V exp(V v) { return exp512(v); }
   static GRASPRT_AVX512 V sigmoid(V v) { return sigmoid512(v); }
+  static GRASPRT_AVX512 V erf(V v) { return erf512(v); }
+  static GRASPRT_AVX512 V tanh(V v) { return tanh512(v); }
   // Lanes past n become `fill` (for max reductions over partial vectors).
   static GRASPRT_AVX512 V load_fill(const float* p, int64_t n, float fill) {
     return _mm512_mask_loadu_ps(_mm512_set1_ps(fill), mask(n), p);

@@ -7,27 +7,28 @@ void softmax_rows(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, f
     const float* xr = x + r * n;
     float* yr = y + r * n;
     Simd::V mx = Simd::set1(-__builtin_inff());
-    bool nan = false;
-    for (int64_t i = 0; i < n; i += W) {
-      const Simd::V v = Simd::mul(Simd::load_fill(xr + i, n - i, -__builtin_inff()), sv);
-      mx = Simd::max(mx, v);
-    }
-    float m = Simd::hmax(mx);
-    for (int64_t i = 0; i < n && !nan; ++i) nan = std::isnan(xr[i]);
-    if (nan) m = __builtin_nanf("");
-    const Simd::V mv = Simd::set1(m);
+    int64_t i = 0;
+    for (; i + W <= n; i += W) mx = Simd::max(mx, Simd::mul(Simd::load(xr + i), sv));
+    if (i < n) mx = Simd::max(mx, Simd::mul(Simd::load_fill(xr + i, n - i, -__builtin_inff()), sv));
+    // A NaN input needs no scan: exp(NaN - m) makes the sum, and so every
+    // output of the row, NaN, whatever the max came out as.
+    const Simd::V mv = Simd::set1(Simd::hmax(mx));
     Simd::V acc = Simd::zero();
-    for (int64_t i = 0; i < n; i += W) {
-      const int64_t left = std::min<int64_t>(W, n - i);
-      const Simd::V e = Simd::exp(Simd::sub(Simd::mul(Simd::load_fill(xr + i, left, -__builtin_inff()), sv), mv));
+    for (i = 0; i + W <= n; i += W) {
+      const Simd::V e = Simd::exp(Simd::fmsub(Simd::load(xr + i), sv, mv));
       acc = Simd::add(acc, e);
-      Simd::store(yr + i, e, left);
+      Simd::store(yr + i, e);
+    }
+    if (i < n) {
+      // lanes past the end load -inf: exp gives 0 there, so the sum is exact
+      const Simd::V e =
+          Simd::exp(Simd::fmsub(Simd::load_fill(xr + i, n - i, -__builtin_inff()), sv, mv));
+      acc = Simd::add(acc, e);
+      Simd::store(yr + i, e, n - i);
     }
     const Simd::V inv = Simd::set1(1.0f / Simd::hsum(acc));
-    for (int64_t i = 0; i < n; i += W) {
-      const int64_t left = std::min<int64_t>(W, n - i);
-      Simd::store(yr + i, Simd::mul(Simd::load(yr + i, left), inv), left);
-    }
+    for (i = 0; i + W <= n; i += W) Simd::store(yr + i, Simd::mul(Simd::load(yr + i), inv));
+    if (i < n) Simd::store(yr + i, Simd::mul(Simd::load(yr + i, n - i), inv), n - i);
   }
 }
 

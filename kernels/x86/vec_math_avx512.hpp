@@ -1,7 +1,7 @@
-// AVX-512 single-precision exp/erf/tanh/sigmoid for the element-wise and
-// softmax kernels. Accuracy: exp within ~2 ulp (Cephes polynomial, range
-// reduction by ln 2 in two parts, scalef for 2^n); erf absolute error
-// < 2e-7 (Numerical Recipes erfc Chebyshev fit); tanh via exp, absolute
+// AVX-512 single-precision exp/erf/tanh/sigmoid for the element-wise,
+// softmax and attention kernels. Accuracy: exp within ~2 ulp (Cephes
+// polynomial, range reduction by ln 2 in two parts, scalef for 2^n); erf
+// absolute error < 4e-7 (rational fit, see erf512); tanh via exp, absolute
 // error < 3e-7. NaN propagates; +-Inf give the IEEE limits.
 #pragma once
 
@@ -30,10 +30,12 @@ GRASPRT_AVX512 __m512 max512(__m512 a, __m512 b) {
   return _mm512_maskz_max_ps(kAll16, a, b);
 }
 
+// exp with the limits folded into the clamp: x is clamped to [-104, 89]
+// (NaN passes through min/max unchanged), and scalef then overflows to +Inf
+// above ~88.72 and underflows to 0 below ~-103.3 by itself, so no compare /
+// blend pair is needed for +-Inf or the saturated tails.
 GRASPRT_AVX512 __m512 exp512(__m512 x) {
-  const __m512 hi = _mm512_set1_ps(88.72283935546875f), lo = _mm512_set1_ps(-103.97208404541016f);
-  // min/max return their second operand when either is NaN: keep x there.
-  __m512 v = max512(lo, min512(hi, x));
+  __m512 v = max512(_mm512_set1_ps(-104.0f), min512(_mm512_set1_ps(89.0f), x));
   const __m512 n =
       _mm512_maskz_roundscale_ps(kAll16, _mm512_mul_ps(v, _mm512_set1_ps(1.44269504088896341f)),
                                  _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
@@ -46,10 +48,7 @@ GRASPRT_AVX512 __m512 exp512(__m512 x) {
   p = _mm512_fmadd_ps(p, v, _mm512_set1_ps(1.6666665459e-1f));
   p = _mm512_fmadd_ps(p, v, _mm512_set1_ps(5.0000001201e-1f));
   p = _mm512_fmadd_ps(p, _mm512_mul_ps(v, v), _mm512_add_ps(v, _mm512_set1_ps(1.0f)));
-  __m512 r = _mm512_maskz_scalef_ps(kAll16, p, n);
-  r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(x, hi, _CMP_GT_OQ), r,
-                           _mm512_set1_ps(__builtin_inff()));
-  return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(x, lo, _CMP_LT_OQ), r, _mm512_setzero_ps());
+  return _mm512_maskz_scalef_ps(kAll16, p, n);
 }
 
 GRASPRT_AVX512 __m512 sigmoid512(__m512 x) {
@@ -62,26 +61,25 @@ GRASPRT_AVX512 __m512 tanh512(__m512 x) {
   return _mm512_sub_ps(one, _mm512_div_ps(two, _mm512_add_ps(exp512(_mm512_mul_ps(two, x)), one)));
 }
 
-GRASPRT_AVX512 __m512 erf512(__m512 x) {
-  const __m512 one = _mm512_set1_ps(1.0f);
-  const __m512 z = _mm512_abs_ps(x);
-  const __m512 t = _mm512_div_ps(one, _mm512_fmadd_ps(_mm512_set1_ps(0.5f), z, one));
-  __m512 p = _mm512_set1_ps(0.17087277f);
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-0.82215223f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(1.48851587f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-1.13520398f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(0.27886807f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-0.18628806f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(0.09678418f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(0.37409196f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(1.00002368f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-1.26551223f));
-  const __m512 erfc = _mm512_mul_ps(t, exp512(_mm512_fnmadd_ps(z, z, p)));
-  const __m512 r = _mm512_sub_ps(one, erfc);
-  // copy the sign of x (erf is odd); NaN stays NaN through r.
-  return _mm512_castsi512_ps(
-      _mm512_or_si512(_mm512_castps_si512(r),
-                      _mm512_and_si512(_mm512_castps_si512(x), _mm512_set1_epi32(INT32_MIN))));
+// erf as x P(x^2) / Q(x^2) on [-4, 4] (outside, erf is +-1 in f32): the
+// rational fit Eigen and XLA use; absolute error < 4e-7, no exp needed.
+GRASPRT_AVX512 __m512 erf512(__m512 a) {
+  const __m512 x = max512(_mm512_set1_ps(-4.0f), min512(_mm512_set1_ps(4.0f), a));
+  const __m512 x2 = _mm512_mul_ps(x, x);
+  __m512 p = _mm512_fmadd_ps(x2, _mm512_set1_ps(-2.72614225801306e-10f),
+                             _mm512_set1_ps(2.77068142495902e-08f));
+  p = _mm512_fmadd_ps(x2, p, _mm512_set1_ps(-2.10102402082508e-06f));
+  p = _mm512_fmadd_ps(x2, p, _mm512_set1_ps(-5.69250639462346e-05f));
+  p = _mm512_fmadd_ps(x2, p, _mm512_set1_ps(-7.34990630326855e-04f));
+  p = _mm512_fmadd_ps(x2, p, _mm512_set1_ps(-2.95459980854025e-03f));
+  p = _mm512_fmadd_ps(x2, p, _mm512_set1_ps(-1.60960333262415e-02f));
+  p = _mm512_mul_ps(x, p);
+  __m512 q = _mm512_fmadd_ps(x2, _mm512_set1_ps(-1.45660718464996e-05f),
+                             _mm512_set1_ps(-2.13374055278905e-04f));
+  q = _mm512_fmadd_ps(x2, q, _mm512_set1_ps(-1.68282697438203e-03f));
+  q = _mm512_fmadd_ps(x2, q, _mm512_set1_ps(-7.37332916720468e-03f));
+  q = _mm512_fmadd_ps(x2, q, _mm512_set1_ps(-1.42647390514189e-02f));
+  return _mm512_div_ps(p, q);
 }
 
 GRASPRT_AVX512 float hsum512(__m512 v) {
