@@ -98,27 +98,59 @@ inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64
   }
 }
 
-// dst[j][0..d) += sum_r w[r][j] * rows_[r][0..d) for the block's n keys.
-inline void rank4_update(const float* w, int64_t n, const float* rows_, int64_t d, float* dst,
-                         int64_t ld) {
-  for (int64_t e = 0; e < d; e += W) {
-    const int64_t left = d - e;
-    const Simd::V r0 = Simd::load(rows_ + e, left), r1 = Simd::load(rows_ + d + e, left);
-    const Simd::V r2 = Simd::load(rows_ + 2 * d + e, left),
-                  r3 = Simd::load(rows_ + 3 * d + e, left);
-    for (int64_t j = 0; j < n; ++j) {
-      float* o = dst + j * ld + e;
-      Simd::V acc = left >= W ? Simd::load(o) : Simd::load(o, left);
-      acc = Simd::fmadd(Simd::set1(w[j]), r0, acc);
-      acc = Simd::fmadd(Simd::set1(w[BK + j]), r1, acc);
-      acc = Simd::fmadd(Simd::set1(w[2 * BK + j]), r2, acc);
-      acc = Simd::fmadd(Simd::set1(w[3 * BK + j]), r3, acc);
-      if (left >= W)
-        Simd::store(o, acc);
-      else
-        Simd::store(o, acc, left);
+// dst[j][0..d) += sum_{i < nr} w[i][j] * rows_[i][0..d) for keys
+// j0..j0+KJ-1 and NV vectors of channels from e: KJ x NV accumulators stay
+// in registers across the nr rows (w rows of BK, rows_ of stride d).
+template <int KJ, int NV>
+inline void rank_block(const float* w, int64_t nr, const float* rows_, int64_t d, int64_t j0,
+                       int64_t e, float* dst, int64_t ld) {
+  const int64_t last = std::min<int64_t>(W, d - e - (NV - 1) * W);  // lanes of the last vector
+  Simd::V acc[KJ][NV];
+  for (int kk = 0; kk < KJ; ++kk)
+    for (int u = 0; u < NV; ++u)
+      acc[kk][u] = Simd::load(dst + (j0 + kk) * ld + e + u * W, u == NV - 1 ? last : W);
+  for (int64_t i = 0; i < nr; ++i) {
+    Simd::V rv[NV];
+    for (int u = 0; u < NV; ++u)
+      rv[u] = Simd::load(rows_ + i * d + e + u * W, u == NV - 1 ? last : W);
+    for (int kk = 0; kk < KJ; ++kk) {
+      const Simd::V b = Simd::set1(w[i * BK + j0 + kk]);
+      for (int u = 0; u < NV; ++u) acc[kk][u] = Simd::fmadd(b, rv[u], acc[kk][u]);
     }
   }
+  for (int kk = 0; kk < KJ; ++kk)
+    for (int u = 0; u < NV; ++u)
+      Simd::store(dst + (j0 + kk) * ld + e + u * W, acc[kk][u], u == NV - 1 ? last : W);
+}
+
+template <int KJ>
+inline void rank_keys(const float* w, int64_t nr, const float* rows_, int64_t d, int64_t j0,
+                      float* dst, int64_t ld) {
+  for (int64_t e = 0; e < d; e += 4 * W) {
+    switch (std::min<int64_t>(4, (d - e + W - 1) / W)) {
+      case 1:
+        rank_block<KJ, 1>(w, nr, rows_, d, j0, e, dst, ld);
+        break;
+      case 2:
+        rank_block<KJ, 2>(w, nr, rows_, d, j0, e, dst, ld);
+        break;
+      case 3:
+        rank_block<KJ, 3>(w, nr, rows_, d, j0, e, dst, ld);
+        break;
+      default:
+        rank_block<KJ, 4>(w, nr, rows_, d, j0, e, dst, ld);
+        break;
+    }
+  }
+}
+
+// dst[j][0..d) += sum_{i < nr} w[i][j] * rows_[i][0..d) for the block's n
+// keys, rows i in order (the same summation order as one row at a time).
+inline void rank_update(const float* w, int64_t nr, int64_t n, const float* rows_, int64_t d,
+                        float* dst, int64_t ld) {
+  int64_t j = 0;
+  for (; j + 4 <= n; j += 4) rank_keys<4>(w, nr, rows_, d, j, dst, ld);
+  for (; j < n; ++j) rank_keys<1>(w, nr, rows_, d, j, dst, ld);
 }
 
 }  // namespace
@@ -225,11 +257,15 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
                    const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq,
                    float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,
                    float* dv_part) {
-  alignas(64) float qp[4 * kMaxD];
-  alignas(64) float gp[4 * kMaxD];   // dO rows
+  // kRows query rows per rank update of dK/dV: their scaled q and dO rows,
+  // P and dS are kept for the whole group.
+  constexpr int64_t kRows = 16;
+  alignas(64) float qpc[kRows * kMaxD];
+  alignas(64) float gpc[kRows * kMaxD];  // dO rows
+  alignas(64) float pc[kRows * BK];
+  alignas(64) float dsc[kRows * BK];
   alignas(64) float dqt[4 * kMaxD];  // dQ rows of a partial tile
   alignas(64) float s[4 * BK];
-  alignas(64) float dp[4 * BK];
   const int64_t ldk = a.h * a.dk, ldv = a.h * a.dv;
   const float* qb = q + b * a.lq * ldk + h * a.dk;
   const float* kb = k + b * a.lk * ldk + h * a.dk;
@@ -259,7 +295,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   for (int64_t c0 = i_begin; c0 < i_end; c0 += kChunk) {
     const int64_t c1 = std::min(i_end, c0 + kChunk);
     for (int64_t i0 = c0; i0 < c1; i0 += 4) {
-      const int64_t rows = load_rows(qb, ldk, c1, a.dk, i0, a.scale, qp);
+      const int64_t rows = load_rows(qb, ldk, c1, a.dk, i0, a.scale, qpc);
       for (int r = 0; r < rows; ++r) {
         lrs[i0 - c0 + r] = lse[(b * a.h + h) * a.lq + i0 + r];
         double d0 = 0;
@@ -272,7 +308,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
       const int64_t kend = key_end(a, i0, rows);
       if (dprobs) {  // D_i += (1/H) sum_j P_ij dA_ij
         for (int64_t j0 = 0; j0 < kend; j0 += BK) {
-          dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s);
+          dot_tile(qpc, a.dk, kt + (j0 / BK) * a.dk * BK, s);
           mask_tile(a, i0, j0, s);
           const int64_t n = std::min<int64_t>(BK, kend - j0);
           for (int64_t r = 0; r < rows; ++r) {
@@ -288,54 +324,73 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
     if (dqb)
       for (int64_t i = c0; i < c1; ++i) std::fill(dqb + i * ldk, dqb + i * ldk + a.dk, 0.0f);
     for (int64_t j0 = 0; j0 < a.lk; j0 += BK) {
-      for (int64_t i0 = c0; i0 < c1; i0 += 4) {
-        const int64_t rows = std::min<int64_t>(4, c1 - i0);
-        const int64_t kend = key_end(a, i0, rows);
-        if (j0 >= kend) continue;  // causal: this block is after every query of the tile
-        load_rows(qb, ldk, c1, a.dk, i0, a.scale, qp);
-        if (gb)
-          load_rows(gb, ldv, c1, a.dv, i0, 1.0f, gp);
-        else
-          std::fill(gp, gp + 4 * a.dv, 0.0f);
-        const int64_t n = std::min<int64_t>(BK, kend - j0);
-        const int nv = live_vectors(n);
-        dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, s, nv);
-        mask_tile(a, i0, j0, s, nv);
-        dot_tile(gp, a.dv, vt + (j0 / BK) * a.dv * BK, dp, nv);
-        for (int r = 0; r < 4; ++r) {
-          const bool live = r < rows;
-          const Simd::V lv = Simd::set1(live ? lrs[i0 - c0 + r] : 0.0f),
-                        dv_ = Simd::set1(live ? dds[i0 - c0 + r] : 0.0f);
-          for (int u = 0; u < nv; ++u) {
-            const Simd::V p =
-                live ? Simd::exp(Simd::sub(Simd::load(s + r * BK + u * W), lv)) : Simd::zero();
-            Simd::V g = Simd::load(dp + r * BK + u * W);
-            if (dprobs && live) {
-              const int64_t cc = u * W;
-              const Simd::V da =
-                  cc < n ? Simd::load(dprobs + (b * a.lq + i0 + r) * a.lk + j0 + cc, n - cc)
-                         : Simd::zero();
-              g = Simd::fmadd(da, Simd::set1(inv_h), g);
+      const int64_t nb = std::min<int64_t>(BK, a.lk - j0);
+      for (int64_t h0 = c0; h0 < c1; h0 += kRows) {
+        const int64_t h1 = std::min(c1, h0 + kRows);
+        const int64_t nr = (h1 - h0 + 3) / 4 * 4;  // whole tiles, dead rows zero
+        for (int64_t i0 = h0; i0 < h1; i0 += 4) {
+          const int64_t t = i0 - h0;
+          float* qp = qpc + t * a.dk;
+          float* gp = gpc + t * a.dv;
+          float* ps = pc + t * BK;
+          float* dps = dsc + t * BK;
+          const int64_t rows = std::min<int64_t>(4, c1 - i0);
+          const int64_t kend = key_end(a, i0, rows);
+          if (j0 >= kend) {  // causal: the block is after every query of the tile
+            std::fill(qp, qp + 4 * a.dk, 0.0f);
+            std::fill(gp, gp + 4 * a.dv, 0.0f);
+            std::fill(ps, ps + 4 * BK, 0.0f);
+            std::fill(dps, dps + 4 * BK, 0.0f);
+            continue;
+          }
+          load_rows(qb, ldk, c1, a.dk, i0, a.scale, qp);
+          if (gb)
+            load_rows(gb, ldv, c1, a.dv, i0, 1.0f, gp);
+          else
+            std::fill(gp, gp + 4 * a.dv, 0.0f);
+          const int64_t n = std::min<int64_t>(BK, kend - j0);
+          const int nv = live_vectors(n);
+          dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, ps, nv);
+          mask_tile(a, i0, j0, ps, nv);
+          dot_tile(gp, a.dv, vt + (j0 / BK) * a.dv * BK, dps, nv);
+          for (int r = 0; r < 4; ++r) {
+            const bool live = r < rows;
+            const Simd::V lv = Simd::set1(live ? lrs[i0 - c0 + r] : 0.0f),
+                          dv_ = Simd::set1(live ? dds[i0 - c0 + r] : 0.0f);
+            for (int u = 0; u < nv; ++u) {
+              const Simd::V p =
+                  live ? Simd::exp(Simd::sub(Simd::load(ps + r * BK + u * W), lv)) : Simd::zero();
+              Simd::V g = Simd::load(dps + r * BK + u * W);
+              if (dprobs && live) {
+                const int64_t cc = u * W;
+                const Simd::V da =
+                    cc < n ? Simd::load(dprobs + (b * a.lq + i0 + r) * a.lk + j0 + cc, n - cc)
+                           : Simd::zero();
+                g = Simd::fmadd(da, Simd::set1(inv_h), g);
+              }
+              Simd::store(ps + r * BK + u * W, p);                                 // P
+              Simd::store(dps + r * BK + u * W, Simd::mul(p, Simd::sub(g, dv_)));  // dS
             }
-            Simd::store(s + r * BK + u * W, p);                                 // P
-            Simd::store(dp + r * BK + u * W, Simd::mul(p, Simd::sub(g, dv_)));  // dS
+            // keys past kend (causal tail of this tile) contribute nothing
+            for (int64_t c = n; c < nb; ++c) ps[r * BK + c] = dps[r * BK + c] = 0.0f;
+          }
+          if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
+            if (rows == 4) {
+              accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqb + i0 * ldk, ldk);
+            } else {  // partial tile: the rows past it belong to others
+              for (int r = 0; r < 4; ++r)
+                for (int64_t e = 0; e < a.dk; ++e)
+                  dqt[r * a.dk + e] = r < rows ? dqb[(i0 + r) * ldk + e] : 0.0f;
+              accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqt, a.dk);
+              for (int64_t r = 0; r < rows; ++r)
+                std::copy(dqt + r * a.dk, dqt + (r + 1) * a.dk, dqb + (i0 + r) * ldk);
+            }
           }
         }
-        // dV[j] += sum_r P[r][j] dO[r];  dK[j] += sum_r dS[r][j] qp[r] (qp holds scale * q).
-        if (dvb) rank4_update(s, n, gp, a.dv, dvb + j0 * ldv_out, ldv_out);
-        if (dkb) rank4_update(dp, n, qp, a.dk, dkb + j0 * ldk_out, ldk_out);
-        if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
-          if (rows == 4) {
-            accumulate_rows(dp, n, kb + j0 * ldk, ldk, a.dk, dqb + i0 * ldk, ldk);
-          } else {  // partial tile: the rows past it belong to others
-            for (int r = 0; r < 4; ++r)
-              for (int64_t e = 0; e < a.dk; ++e)
-                dqt[r * a.dk + e] = r < rows ? dqb[(i0 + r) * ldk + e] : 0.0f;
-            accumulate_rows(dp, n, kb + j0 * ldk, ldk, a.dk, dqt, a.dk);
-            for (int64_t r = 0; r < rows; ++r)
-              std::copy(dqt + r * a.dk, dqt + (r + 1) * a.dk, dqb + (i0 + r) * ldk);
-          }
-        }
+        // dV[j] += sum_i P[i][j] dO[i];  dK[j] += sum_i dS[i][j] qp[i] (qp holds scale * q),
+        // over the kRows queries at once: the accumulators stay in registers.
+        if (dvb) rank_update(pc, nr, nb, gpc, a.dv, dvb + j0 * ldv_out, ldv_out);
+        if (dkb) rank_update(dsc, nr, nb, qpc, a.dk, dkb + j0 * ldk_out, ldk_out);
       }
     }
     if (dqb) {
