@@ -71,16 +71,23 @@ inline void row_offsets(const Plan& p, int64_t r, int64_t* oa, int64_t* ob) {
   }
 }
 
+// Work items are (row, column chunk) pairs so that a single long row (equal
+// shapes merge into one) still spreads over the threads.
 template <typename T>
-void run_rows(BinaryOp op, const Plan& p, const T* a, const T* b, T* o, int64_t r0, int64_t r1) {
+void run_rows(BinaryOp op, const Plan& p, const T* a, const T* b, T* o, int64_t w0, int64_t w1,
+              int64_t chunks) {
   const size_t l = static_cast<size_t>(p.rank - 1);
-  const int64_t n = p.n[l], sa = p.sa[l], sb = p.sb[l];
-  for (int64_t r = r0; r < r1; ++r) {
+  const int64_t len = p.n[l], sa = p.sa[l], sb = p.sb[l];
+  const int64_t cw = (len + chunks - 1) / chunks;
+  for (int64_t w = w0; w < w1; ++w) {
+    const int64_t r = w / chunks, c0 = (w % chunks) * cw;
+    const int64_t n = std::min(len, c0 + cw) - c0;
+    if (n <= 0) continue;
     int64_t oa, ob;
     row_offsets(p, r, &oa, &ob);
-    const T* ar = a + oa;
-    const T* br = b + ob;
-    T* orow = o + r * n;
+    const T* ar = a + oa + c0 * sa;
+    const T* br = b + ob + c0 * sb;
+    T* orow = o + r * len + c0;
     // separate loops per stride pattern so each one vectorises
     if (op == BinaryOp::kAdd) {
       if (sa == 1 && sb == 1)
@@ -288,9 +295,13 @@ Status binary_t(BinaryOp op, const Tensor& a, const Tensor& b, Tensor& out, Kern
   const Plan plan = make_plan(os, a.shape(), b.shape());
   const int64_t inner = plan.n[static_cast<size_t>(plan.rank - 1)];
   const int64_t rows = inner == 0 ? 0 : os.numel() / inner;
+  constexpr int64_t kChunk = 1 << 15;  // elements per work item at least
+  const int64_t chunks = std::max<int64_t>(1, inner / kChunk);
+  const int64_t cw = inner == 0 ? 1 : (inner + chunks - 1) / chunks;
   parallel_for(
-      rows, [&](int64_t r0, int64_t r1) { run_rows(op, plan, ap, bp, op_, r0, r1); },
-      std::max<int64_t>(1, (1 << 15) / std::max<int64_t>(inner, 1)));
+      rows * chunks,
+      [&](int64_t w0, int64_t w1) { run_rows(op, plan, ap, bp, op_, w0, w1, chunks); },
+      std::max<int64_t>(1, kChunk / std::max<int64_t>(cw, 1)));
   return Status::ok();
 }
 

@@ -42,11 +42,35 @@ inline float vsumsq_dev(const float* p, int64_t n, float m) {
   return Simd::hsum(Simd::add(a0, a1));
 }
 
+// Mean and 1/sqrt(var + eps) of a row. Rows up to kStatChunk elements: two
+// passes (sum, then squared deviations) over the L1/L2-resident row. Longer
+// rows (a VAE group of 4 channels x 256^2 is 1 MiB) are done chunk by chunk,
+// each chunk's two passes hitting L1, and the chunks' (mean, M2) merged in
+// f64 (Chan et al.): the row is read from memory once instead of twice.
+constexpr int64_t kStatChunk = 4096;
+
 inline void row_stats(const float* x, int64_t m, float eps, float* mean, float* rstd) {
-  const float mu = vsum(x, m) / static_cast<float>(m);
-  const float var = vsumsq_dev(x, m, mu) / static_cast<float>(m);
-  *mean = mu;
-  *rstd = static_cast<float>(1.0 / std::sqrt(static_cast<double>(var) + static_cast<double>(eps)));
+  if (m <= kStatChunk) {
+    const float mu = vsum(x, m) / static_cast<float>(m);
+    const float var = vsumsq_dev(x, m, mu) / static_cast<float>(m);
+    *mean = mu;
+    *rstd = static_cast<float>(1.0 / std::sqrt(static_cast<double>(var) + static_cast<double>(eps)));
+    return;
+  }
+  double mu = 0, m2 = 0;
+  int64_t seen = 0;
+  for (int64_t c = 0; c < m; c += kStatChunk) {
+    const int64_t len = std::min<int64_t>(kStatChunk, m - c);
+    const float mc = vsum(x + c, len) / static_cast<float>(len);
+    const double m2c = static_cast<double>(vsumsq_dev(x + c, len, mc));
+    const double delta = static_cast<double>(mc) - mu;
+    const double tot = static_cast<double>(seen + len);
+    mu += delta * static_cast<double>(len) / tot;
+    m2 += m2c + delta * delta * static_cast<double>(seen) * static_cast<double>(len) / tot;
+    seen += len;
+  }
+  *mean = static_cast<float>(mu);
+  *rstd = static_cast<float>(1.0 / std::sqrt(m2 / static_cast<double>(m) + static_cast<double>(eps)));
 }
 
 inline Simd::V silu_v(Simd::V z) { return Simd::mul(z, Simd::sigmoid(z)); }

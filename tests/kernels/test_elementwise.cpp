@@ -26,7 +26,9 @@ std::vector<OpCase> binary_cases(BinaryOp op) {
                                                       {{1}, {6, 3}},
                                                       {{4, 33}, {4, 1}},
                                                       {{1, 2, 3, 4, 5}, {2, 1, 4, 1}},
-                                                      {{100000}, {100000}}};
+                                                      {{100000}, {100000}},
+                                                      // few rows: the VJP's column chunks
+                                                      {{2, 3, 256}, {256}}};
   std::vector<OpCase> v;
   uint64_t seed = op == BinaryOp::kAdd ? 4000 : 4500;
   for (const auto& [a, b] : pairs) {

@@ -21,13 +21,15 @@ GRASPRT_OP_CASES(group_norm_cases) {
     int64_t groups;
   };
   // odd spatial sizes (7x5, 1x1, 1-D, 3-D), channels per group 1..20, the
-  // U-Net's 32 groups of 320 channels.
+  // U-Net's 32 groups of 320 channels, and groups of 4800 elements: past
+  // the 4096-element statistics chunk, with a partial last chunk.
   const std::vector<G> gs = {{{1, 32, 7, 5}, 8}, {{2, 64, 1, 1}, 32},    {{1, 320, 8, 8}, 32},
                              {{1, 6, 5}, 3},     {{1, 64, 4, 4, 4}, 32}, {{1, 40, 3, 17}, 2},
-                             {{1, 3, 2, 2}, 3}};
+                             {{1, 3, 2, 2}, 3},  {{1, 4, 48, 50}, 2}};
   std::vector<OpCase> v;
-  uint64_t seed = 2000;
   for (bool silu : {false, true}) {
+    // the silu cases keep the seeds they had before the 4800-element case
+    uint64_t seed = silu ? 2021 : 2000;
     for (const G& g : gs) {
       OpCase c;
       c.op = "group_norm";
