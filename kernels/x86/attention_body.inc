@@ -173,6 +173,65 @@ void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst)
   }
 }
 
+// Short key sequences (the 77 text tokens, 8x8 / 16x16 self-attention):
+// all scores of the 4-row tile fit in a few KiB, so the softmax is done
+// once per row over the whole row, without the online rescaling and the
+// per-block reductions.
+constexpr int64_t kWholeRowKeys = 256;
+
+namespace {
+void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, const float* vb,
+                        int64_t ldv, int64_t rows, int64_t i0, float* acc, float* ob, float* lse_row) {
+  alignas(64) float s[(kWholeRowKeys / BK + 1) * 4 * BK];
+  const int64_t kend = key_end(a, i0, rows);
+  const int64_t blocks = (kend + BK - 1) / BK;
+  for (int64_t jb = 0; jb < blocks; ++jb) {
+    const int64_t j0 = jb * BK;
+    const int nv = live_vectors(std::min<int64_t>(BK, kend - j0));
+    dot_tile(qp, a.dk, kt + jb * a.dk * BK, s + jb * 4 * BK, nv);
+    mask_tile(a, i0, j0, s + jb * 4 * BK, nv);
+  }
+  float l[4];
+  float m[4];
+  for (int r = 0; r < 4; ++r) {
+    Simd::V mx = Simd::set1(kNegInf);
+    for (int64_t jb = 0; jb < blocks; ++jb) {
+      const float* sr = s + jb * 4 * BK + r * BK;
+      const int nv = live_vectors(std::min<int64_t>(BK, kend - jb * BK));
+      for (int u = 0; u < nv; ++u) mx = Simd::max(mx, Simd::load(sr + u * W));
+    }
+    // A NaN score may or may not win the max; either way exp(NaN - m) makes
+    // l and the whole row NaN, as in the reference.
+    m[r] = Simd::hmax(mx);
+    const Simd::V bv = Simd::set1(m[r] == kNegInf ? 0.0f : m[r]);
+    Simd::V sum = Simd::zero();
+    for (int64_t jb = 0; jb < blocks; ++jb) {
+      float* sr = s + jb * 4 * BK + r * BK;
+      const int nv = live_vectors(std::min<int64_t>(BK, kend - jb * BK));
+      for (int u = 0; u < nv; ++u) {
+        const Simd::V p = Simd::exp(Simd::sub(Simd::load(sr + u * W), bv));
+        sum = Simd::add(sum, p);
+        Simd::store(sr + u * W, p);
+      }
+    }
+    l[r] = Simd::hsum(sum);
+  }
+  std::fill(acc, acc + 4 * a.dv, 0.0f);
+  for (int64_t jb = 0; jb < blocks; ++jb) {
+    const int64_t j0 = jb * BK;
+    accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, a.dv,
+                    acc, a.dv);
+  }
+  for (int64_t r = 0; r < rows; ++r) {
+    const Simd::V inv = Simd::set1(1.0f / l[r]);
+    for (int64_t c = 0; c < a.dv; c += W)
+      Simd::store(ob + (i0 + r) * ldv + c, Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)),
+                  a.dv - c);
+    lse_row[r] = m[r] == __builtin_inff() ? m[r] : m[r] + std::log(l[r]);
+  }
+}
+}  // namespace
+
 void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
                    int64_t h, int64_t i0, float* out, float* lse) {
   alignas(64) float qp[4 * kMaxD];
@@ -180,6 +239,11 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
   alignas(64) float s[4 * BK];
   const int64_t ldq = a.h * a.dk, ldv = a.h * a.dv;
   const int64_t rows = load_rows(q + b * a.lq * ldq + h * a.dk, ldq, a.lq, a.dk, i0, a.scale, qp);
+  if (a.lk <= kWholeRowKeys) {
+    fwd_tile_whole_row(a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, acc,
+                       out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0);
+    return;
+  }
   std::fill(acc, acc + 4 * a.dv, 0.0f);
   float m[4] = {kNegInf, kNegInf, kNegInf, kNegInf}, l[4] = {0, 0, 0, 0};
   const int64_t kend = key_end(a, i0, rows);
