@@ -97,6 +97,20 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
       GRASPRT_ASSIGN_OR_RETURN(cv.w16_, PackedBf16Operand::pack(w, PackedOperand::Side::kLeft));
       cv.use_bf16_ = true;
     }
+    const bool pointwise = k == cv.cin_ && params.stride == 1 && params.padding == 0;
+    if (cv.spatial_ == 3 && p == KernelPath::kAvx512 && !pointwise &&
+        Conv3dDirect::supports(cv.kd_, cv.kh_, cv.kw_, params.stride, params.padding)) {
+      GRASPRT_ASSIGN_OR_RETURN(
+          cv.direct_, Conv3dDirect::create(weight.data<float>(), cv.cout_, cv.cin_, cv.kd_, cv.kh_,
+                                           cv.kw_, cv.use_bf16_));
+      cv.use_direct_ = true;
+      if (with_vjp && params.stride == 2) {
+        GRASPRT_ASSIGN_OR_RETURN(
+            cv.vjp_s2_, Conv3dStridedVjp::create(weight.data<float>(), cv.cout_, cv.cin_, cv.kd_,
+                                                 cv.kh_, cv.kw_, params.padding));
+        cv.vjp_strided_ = true;
+      }
+    }
     const int64_t min_k = std::min({cv.spatial_ == 3 ? cv.kd_ : cv.kh_, cv.kh_, cv.kw_});
     // As a conv the VJP has M = Cin rows: with very few input channels (the
     // VAE's 4-channel conv_in) the MR tile is mostly padding and the im2col
@@ -117,6 +131,11 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
       GRASPRT_ASSIGN_OR_RETURN(
           cv.wt_, PackedOperand::pack(MatrixView::row_major(f, cv.cin_, cv.cout_ * taps),
                                       PackedOperand::Side::kLeft, p));
+      if (cv.use_direct_) {
+        GRASPRT_ASSIGN_OR_RETURN(cv.direct_vjp_, Conv3dDirect::create(f, cv.cin_, cv.cout_, cv.kd_,
+                                                                      cv.kh_, cv.kw_, false));
+        cv.vjp_direct_ = true;
+      }
     } else if (with_vjp) {
       GRASPRT_ASSIGN_OR_RETURN(cv.wt_,
                                PackedOperand::pack(w.transposed(), PackedOperand::Side::kLeft, p));
@@ -202,6 +221,13 @@ size_t Conv::scratch_bytes(const Shape& input) const {
   size_t vjp = 0;
   if (with_vjp_)
     vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), flipped(g)) : vjp_scratch(w_.ukernel(), g);
+  if (use_direct_) {
+    const size_t v = !with_vjp_     ? 0
+                     : vjp_direct_  ? direct_vjp_.scratch_bytes(flipped(g), input[0])
+                     : vjp_strided_ ? vjp_s2_.scratch_bytes(g)
+                                    : vjp_scratch(w_.ukernel(), g);
+    return std::max(direct_.scratch_bytes(g, input[0]), v);
+  }
   const size_t fwd = use_bf16_
                          ? gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads())
                          : forward_scratch(w_.ukernel(), g);
@@ -229,6 +255,13 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
     return Status::ok();
   }
   AlignedBuffer own;
+  if (use_direct_) {
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * dbuf,
+                             scratch_ptr(direct_.scratch_bytes(g, n), scratch, &own));
+    direct_.run(x.data<float>(), has_bias ? bias_.data<float>() : nullptr, y.data<float>(), n, g,
+                dbuf);
+    return Status::ok();
+  }
   if (use_bf16_) {
     const size_t need = gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads());
     GRASPRT_ASSIGN_OR_RETURN(std::byte * buf16, scratch_ptr(need, scratch, &own));
@@ -285,6 +318,19 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
   }
   const GemmUkernel& uk = wt_.ukernel();
   AlignedBuffer own;
+  if (vjp_strided_) {
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * sbuf,
+                             scratch_ptr(vjp_s2_.scratch_bytes(g), scratch, &own));
+    vjp_s2_.run(dy.data<float>(), dx.data<float>(), n, g, sbuf);
+    return Status::ok();
+  }
+  if (vjp_direct_) {
+    const ConvGeometry f = flipped(g);
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * vbuf,
+                             scratch_ptr(direct_vjp_.scratch_bytes(f, n), scratch, &own));
+    direct_vjp_.run(dy.data<float>(), nullptr, dx.data<float>(), n, f, vbuf);
+    return Status::ok();
+  }
   if (vjp_by_conv_) {
     const ConvGeometry f = flipped(g);
     GRASPRT_ASSIGN_OR_RETURN(std::byte * fbuf, scratch_ptr(forward_scratch(uk, f), scratch, &own));

@@ -18,6 +18,9 @@
 // otherwise dcol = W^T dY in column blocks scattered back (col2im) with
 // threads owning input channels.
 //
+// 3-D convs other than pointwise ones run a direct kernel on AVX-512
+// (kernels/conv3d_direct.hpp), the stride-1 VJP too.
+//
 // Weights may be kept in bf16 (WeightPrecision, see gemm.hpp): forward
 // then uses vdpbf16ps where the CPU has it; the VJP stays f32 with the
 // bf16-rounded weights.
@@ -28,6 +31,8 @@
 
 #include "engine/tensor.hpp"
 #include "engine/workspace.hpp"
+#include "kernels/conv3d_direct.hpp"
+#include "kernels/conv3d_direct_vjp.hpp"
 #include "kernels/gemm.hpp"
 #include "kernels/gemm_bf16.hpp"
 #include "kernels/kernel_path.hpp"
@@ -47,6 +52,9 @@ class Conv {
                              WeightPrecision precision = WeightPrecision::kF32);
   // True when forward() runs the vdpbf16ps path.
   bool uses_bf16() const { return use_bf16_; }
+  // True when forward() / vjp_input() run the direct conv3d kernel.
+  bool uses_direct() const { return use_direct_; }
+  bool vjp_uses_direct() const { return vjp_direct_ || vjp_strided_; }
 
   int spatial_rank() const { return spatial_; }  // 2 or 3
   KernelPath path() const { return path_; }
@@ -74,6 +82,13 @@ class Conv {
   PackedOperand wt_;
   bool vjp_by_conv_ = false;
   bool with_vjp_ = false;
+  // 3-D convs on AVX-512 that are not pointwise (see conv3d_direct.hpp and
+  // docs/kernels-conv3d.md for the rule): the direct kernel, and for the
+  // stride-1 VJP the direct kernel on the flipped weights, for stride 2 its
+  // 8 parity phases (conv3d_direct_vjp.hpp).
+  Conv3dDirect direct_, direct_vjp_;
+  Conv3dStridedVjp vjp_s2_;
+  bool use_direct_ = false, vjp_direct_ = false, vjp_strided_ = false;
 };
 
 }  // namespace grasprt::kernels

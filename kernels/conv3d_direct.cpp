@@ -1,0 +1,93 @@
+#include "kernels/conv3d_direct.hpp"
+
+#include <algorithm>
+#include <cstring>
+
+#include "engine/dtype.hpp"
+#include "engine/threads.hpp"
+
+namespace grasprt::kernels {
+
+void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, int64_t d0,
+                   int64_t d1, float* dst) {
+  const int64_t plane = h * w, vol = d * plane;
+  for (int64_t id = d0; id < d1; ++id)
+    for (int64_t ih = 0; ih < h; ++ih)
+      for (int64_t ci = 0; ci < cin; ++ci)
+        std::memcpy(dst + ((id * h + ih) * cin + ci) * w, src + ci * vol + id * plane + ih * w,
+                    sizeof(float) * static_cast<size_t>(w));
+}
+
+bool Conv3dDirect::supports(int64_t kd, int64_t kh, int64_t kw, int stride, int /*padding*/) {
+  return (stride == 1 || stride == 2) && kd <= 7 && kh <= 7 && kw <= 7;
+}
+
+Result<Conv3dDirect> Conv3dDirect::create(const float* w, int64_t cout, int64_t cin, int64_t kd,
+                                          int64_t kh, int64_t kw, bool bf16) {
+  Conv3dDirect d;
+  d.cout_ = cout;
+  d.cin_ = cin;
+  d.taps_ = kd * kh * kw;
+  d.bf16_ = bf16;
+  const int64_t ncob = (cout + kConv3dCb - 1) / kConv3dCb;
+  const int64_t steps = bf16 ? (cin + 1) / 2 : cin;
+  const size_t elems = static_cast<size_t>(ncob * d.taps_ * steps * kConv3dCb);
+  GRASPRT_ASSIGN_OR_RETURN(d.w_, AlignedBuffer::allocate_zeroed(elems * 4));
+  // w [co][ci][tap] -> [co / Cb][tap][ci (or pair)][co % Cb]
+  for (int64_t co = 0; co < cout; ++co)
+    for (int64_t ci = 0; ci < cin; ++ci)
+      for (int64_t t = 0; t < d.taps_; ++t) {
+        const float v = w[(co * cin + ci) * d.taps_ + t];
+        const int64_t cob = co / kConv3dCb, c = co % kConv3dCb;
+        const size_t at = static_cast<size_t>(
+            ((cob * d.taps_ + t) * steps + (bf16 ? ci / 2 : ci)) * kConv3dCb + c);
+        if (bf16) {
+          auto* dst = reinterpret_cast<uint16_t*>(d.w_.data());
+          dst[2 * at + (ci & 1)] = f32_to_bf16(v);
+        } else {
+          reinterpret_cast<float*>(d.w_.data())[at] = v;
+        }
+      }
+  return d;
+}
+
+size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g, int64_t /*n*/) const {
+  return sizeof(uint32_t) * static_cast<size_t>((bf16_ ? (g.cin + 1) / 2 : g.cin) * g.in_plane());
+}
+
+void Conv3dDirect::pack(const float* xb, const ConvGeometry& g, std::byte* dst) const {
+  parallel_for(g.id, [&](int64_t d0, int64_t d1) {
+    if (bf16_)
+      bf16_pack_rows_avx512bf16(xb, g.cin, g.id, g.ih, g.iw, d0, d1,
+                                reinterpret_cast<uint32_t*>(dst));
+    else
+      f32_pack_rows(xb, g.cin, g.id, g.ih, g.iw, d0, d1, reinterpret_cast<float*>(dst));
+  });
+}
+
+void Conv3dDirect::run_packed(const std::byte* xp, const float* bias, float* yb,
+                              const ConvGeometry& g) const {
+  const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
+  const Conv3dDirectJob job{&g,    xp,       w_.data(), bias,         yb,
+                            steps, tiles(g), g.iw,      steps * g.iw, g.ih * steps * g.iw};
+  parallel_for(g.od * job.tiles, [&](int64_t i0, int64_t i1) {
+    if (bf16_)
+      bf16_conv3d_direct_avx512bf16(job, i0, i1);
+    else
+      f32_conv3d_direct_avx512(job, i0, i1);
+  });
+}
+
+int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
+  return conv3d_tiles(g.oh * ((g.ow + 15) / 16));
+}
+
+void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
+                       const ConvGeometry& g, std::byte* scratch) const {
+  for (int64_t b = 0; b < n; ++b) {
+    pack(x + b * g.cin * g.in_plane(), g, scratch);
+    run_packed(scratch, bias, y + b * g.cout * g.p(), g);
+  }
+}
+
+}  // namespace grasprt::kernels

@@ -1,0 +1,97 @@
+// Direct 3-D convolution (internal to kernels/conv.cpp): no im2col matrix.
+//
+// Layout: NCDHW in and out (the op interface). Each image is first repacked
+// to [D][H][Cin][W] (memory-bound, ~2 % of the conv at the U-Net shapes) so
+// that the input-channel loop walks consecutive rows instead of jumping a
+// whole plane (a new page per load): 10-20 % faster at 32^3 and 64^3,
+// measured. Output pixels run along W in the 16 zmm lanes and a block of kCb
+// output channels sits in registers: a tile is kNv vectors of 16 output
+// pixels (consecutive in the (oh, ow) order of one output plane, so short rows
+// pack several per tile) x kCb output channels = 24 accumulators. For every
+// tap (a, b, c) the tile's input rows are loaded once per input channel
+// (masked loads give the zero padding at the W borders and rows outside the
+// volume; taps outside D are skipped) and multiplied by broadcast weights.
+// Stride 2 loads 32 input floats per vector and keeps the even lanes.
+//
+// Weights are packed once at create() as [Cout/kCb][taps][Cin][kCb] (the
+// last block zero-padded). bf16: weights and activations rounded to bf16,
+// channel pairs interleaved in the repack ([D][H][Cin/2][W][2]) and
+// multiplied with vdpbf16ps: one instruction per pair of input channels.
+//
+// Threads: a static split of the (image, output plane, tile) items; each
+// output element is summed by one thread in a fixed order (bias, then taps in
+// (a, b, c) order, input channels inside), so results are bit-identical for
+// every thread count.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "engine/aligned_buffer.hpp"
+#include "engine/status.hpp"
+#include "kernels/conv_geometry.hpp"
+
+namespace grasprt::kernels {
+
+// Register tile (see above). kCb output channels x kNv pixel vectors.
+inline constexpr int kConv3dCb = 8;
+inline constexpr int kConv3dNv = 3;
+
+// What the ISA files run: items [i0, i1) of the (image, plane, tile) split.
+struct Conv3dDirectJob {
+  const ConvGeometry* g;
+  const void* x;      // f32 [N][Cin][D][H][W], or bf16 pairs [N][ceil(Cin/2)][D][H][W][2]
+  const void* w;      // packed weights [Cout/kCb][taps][cin_steps][kCb] (f32 or bf16 pairs)
+  const float* bias;  // [Cout] or nullptr
+  float* y;           // [N][Cout][OD][OH][OW]
+  int64_t cin_steps;  // Cin (f32) or ceil(Cin/2) (bf16)
+  int64_t tiles;      // tiles per output plane (see conv3d_tiles)
+  // Element strides of x between input channels, rows (h) and planes (d):
+  // NCDHW (H*W*D, W, H*W) or the repacked [D][H][Cin][W] (W, Cin*W, H*Cin*W).
+  int64_t ci_stride, row_stride, plane_stride;
+};
+// Largest kernel volume the direct kernel takes (7 per axis).
+inline constexpr int kMaxTaps = 343;
+
+// Tiles per output plane: 3 vectors each, except that a 3 + 1 remainder
+// runs as 2 + 2.
+inline int64_t conv3d_tiles(int64_t vecs) {
+  return (vecs + kConv3dNv - 1) / kConv3dNv;
+}
+void f32_conv3d_direct_avx512(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
+void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
+// Repacks an image [Cin][D][H][W] into [D][H][Cin][W] rows for input planes
+// [d0, d1): f32, or bf16 pairs of channels 2c, 2c+1 (zero past Cin) as
+// [D][H][ceil(Cin/2)][W] (round to nearest even).
+void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, int64_t d0,
+                   int64_t d1, float* dst);
+void bf16_pack_rows_avx512bf16(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w,
+                               int64_t d0, int64_t d1, uint32_t* dst);
+
+class Conv3dDirect {
+ public:
+  // True when the direct kernel handles this conv (AVX-512, stride 1 or 2,
+  // every kernel extent <= 7 and padding < kernel extent).
+  static bool supports(int64_t kd, int64_t kh, int64_t kw, int stride, int padding);
+  // w: [Cout, Cin, kD, kH, kW] f32 (already bf16-rounded when bf16).
+  static Result<Conv3dDirect> create(const float* w, int64_t cout, int64_t cin, int64_t kd,
+                                     int64_t kh, int64_t kw, bool bf16);
+  bool bf16() const { return bf16_; }
+  // Scratch for one call on geometry g with n images (the bf16 input repack).
+  size_t scratch_bytes(const ConvGeometry& g, int64_t n) const;
+  // y = conv(x) + bias for n images; scratch of scratch_bytes(g, n).
+  void run(const float* x, const float* bias, float* y, int64_t n, const ConvGeometry& g,
+           std::byte* scratch) const;
+  // The same in two steps for one image, so several convs over the same
+  // input repack it once: pack() writes scratch_bytes(g, 1) bytes at dst.
+  void pack(const float* xb, const ConvGeometry& g, std::byte* dst) const;
+  void run_packed(const std::byte* xp, const float* bias, float* yb, const ConvGeometry& g) const;
+
+ private:
+  static int64_t tiles(const ConvGeometry& g);
+  AlignedBuffer w_;
+  int64_t cout_ = 0, cin_ = 0, taps_ = 0;
+  bool bf16_ = false;
+};
+
+}  // namespace grasprt::kernels

@@ -1,0 +1,156 @@
+// Body of the direct conv3d microkernel (see kernels/conv3d_direct.hpp),
+// shared by the f32 and bf16 ISA files. The includer defines
+// GRASPRT_CONV3D_TARGET and a policy struct with
+//   using T;                                  // stored element (float or bf16 pair)
+//   static __m512 load(__mmask16, const T*);   // 16 elements, zero where masked
+//   static __m512 madd(__m512 acc, __m512 x, const T* w);  // acc += x * broadcast(*w)
+// and then instantiates run_items<Policy>.
+
+namespace {
+
+constexpr int kCb = kConv3dCb;
+constexpr int kNv = kConv3dNv;
+
+// Lanes l in [0, 16) with 0 <= i0 + l < n.
+GRASPRT_CONV3D_TARGET inline __mmask16 lane_mask(int64_t i0, int64_t n) {
+  const int64_t lo = std::clamp<int64_t>(-i0, 0, 16);
+  const int64_t hi = std::clamp<int64_t>(n - i0, lo, 16);
+  return static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
+}
+
+// One tile: NV pixel vectors starting at vector v0 of output plane od of
+// image b, for every output-channel block.
+template <class P, int S, int NV>
+GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_t od, int64_t v0) {
+  using T = typename P::T;
+  const ConvGeometry& g = *j.g;
+  const int64_t vr = (g.ow + 15) / 16;  // vectors per output row
+  const int64_t taps = g.kd * g.kh * g.kw;
+  const int64_t out_plane = g.oh * g.ow;
+  const int64_t steps = j.cin_steps;
+  const T* xb = static_cast<const T*>(j.x) + b * steps * g.in_plane();
+  const int64_t cs = j.ci_stride, rs = j.row_stride, ps = j.plane_stride;
+  int64_t oh[NV], ow0[NV];
+  __mmask16 sm[NV];  // output lanes inside the row
+  for (int v = 0; v < NV; ++v) {
+    oh[v] = (v0 + v) / vr;
+    ow0[v] = (v0 + v) % vr * 16;
+    sm[v] = lane_mask(0, g.ow - ow0[v]);
+  }
+  // The taps inside the volume along D, with each vector's input offset and
+  // load masks (0 for rows outside H, the W borders masked lane by lane).
+  int64_t off[kMaxTaps][NV], wtap[kMaxTaps];
+  __mmask16 m0[kMaxTaps][NV], m1[kMaxTaps][NV];
+  int nt = 0;
+  for (int64_t a = 0; a < g.kd; ++a) {
+    const int64_t id = od * S + a - g.pd;
+    if (id < 0 || id >= g.id) continue;
+    for (int64_t bb = 0; bb < g.kh; ++bb)
+      for (int64_t c = 0; c < g.kw; ++c, ++nt) {
+        wtap[nt] = (a * g.kh + bb) * g.kw + c;
+        for (int v = 0; v < NV; ++v) {
+          const int64_t ih = oh[v] * S + bb - g.ph;
+          const int64_t iw0 = ow0[v] * S + c - g.pw;
+          if (ih < 0 || ih >= g.ih) {
+            off[nt][v] = 0;
+            m0[nt][v] = m1[nt][v] = 0;
+          } else {
+            off[nt][v] = id * ps + ih * rs + iw0;
+            m0[nt][v] = lane_mask(iw0, g.iw);
+            m1[nt][v] = S == 2 ? lane_mask(iw0 + 16, g.iw) : 0;
+          }
+        }
+      }
+  }
+  const __m512i even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+  const int64_t ncob = (g.cout + kCb - 1) / kCb;
+  for (int64_t cob = 0; cob < ncob; ++cob) {
+    const int64_t co0 = cob * kCb;
+    const int cv = static_cast<int>(std::min<int64_t>(kCb, g.cout - co0));
+    float* yc = j.y + ((b * g.cout + co0) * g.od + od) * out_plane;
+    __m512 acc[NV][kCb];
+#pragma GCC unroll 8
+    for (int c = 0; c < kCb; ++c) {
+      const __m512 init = j.bias && c < cv ? _mm512_set1_ps(j.bias[co0 + c]) : _mm512_setzero_ps();
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) acc[v][c] = init;
+    }
+    const T* wc = static_cast<const T*>(j.w) + cob * taps * steps * kCb;
+    for (int t = 0; t < nt; ++t) {
+      const T* ptr[NV];
+      __mmask16 k0[NV], k1[NV];
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) {
+        ptr[v] = xb + off[t][v];
+        k0[v] = m0[t][v];
+        k1[v] = m1[t][v];
+      }
+      const T* wt = wc + wtap[t] * steps * kCb;
+      for (int64_t ci = 0; ci < steps; ++ci) {
+        __m512 xv[NV];
+#pragma GCC unroll 4
+        for (int v = 0; v < NV; ++v) {
+          if constexpr (S == 1) {
+            xv[v] = P::load(k0[v], ptr[v]);
+          } else {
+            const __m512 lo = P::load(k0[v], ptr[v]);
+            const __m512 hi = P::load(k1[v], ptr[v] + 16);
+            xv[v] = _mm512_permutex2var_ps(lo, even, hi);
+          }
+          ptr[v] += cs;
+        }
+#pragma GCC unroll 8
+        for (int c2 = 0; c2 < kCb; ++c2)
+#pragma GCC unroll 4
+          for (int v = 0; v < NV; ++v) acc[v][c2] = P::madd(acc[v][c2], xv[v], wt + c2);
+        wt += kCb;
+      }
+    }
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) {
+      float* yv = yc + oh[v] * g.ow + ow0[v];
+      // Constant indices only, so acc stays in registers.
+#pragma GCC unroll 8
+      for (int c2 = 0; c2 < kCb; ++c2)
+        if (c2 < cv) _mm512_mask_storeu_ps(yv + c2 * g.od * out_plane, sm[v], acc[v][c2]);
+    }
+  }
+}
+
+template <class P, int S>
+GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
+  const ConvGeometry& g = *j.g;
+  const int64_t vecs = g.oh * ((g.ow + 15) / 16);  // pixel vectors per output plane
+  for (int64_t i = i0; i < i1; ++i) {
+    const int64_t t = i % j.tiles;
+    const int64_t bd = i / j.tiles;
+    const int64_t od = bd % g.od, b = bd / g.od;
+    int64_t v0 = t * kNv;
+    int64_t nv = std::min<int64_t>(kNv, vecs - v0);
+    if (vecs % kNv == 1 && vecs > kNv && t >= j.tiles - 2) {  // 3+1 -> 2+2
+      v0 = vecs - 4 + (t - (j.tiles - 2)) * 2;
+      nv = 2;
+    }
+    switch (nv) {
+      case 3:
+        conv_tile<P, S, 3>(j, b, od, v0);
+        break;
+      case 2:
+        conv_tile<P, S, 2>(j, b, od, v0);
+        break;
+      default:
+        conv_tile<P, S, 1>(j, b, od, v0);
+        break;
+    }
+  }
+}
+
+template <class P>
+GRASPRT_CONV3D_TARGET void run_items(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
+  if (j.g->sw == 2)
+    run_items_s<P, 2>(j, i0, i1);
+  else
+    run_items_s<P, 1>(j, i0, i1);
+}
+
+}  // namespace
