@@ -86,6 +86,7 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
         k1[v] = m1[t][v];
       }
       const T* wt = wc + wtap[t] * steps * kCb;
+#pragma GCC unroll 2
       for (int64_t ci = 0; ci < steps; ++ci) {
         __m512 xv[NV];
 #pragma GCC unroll 4
