@@ -223,10 +223,10 @@ size_t Conv::scratch_bytes(const Shape& input) const {
     vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), flipped(g)) : vjp_scratch(w_.ukernel(), g);
   if (use_direct_) {
     const size_t v = !with_vjp_     ? 0
-                     : vjp_direct_  ? direct_vjp_.scratch_bytes(flipped(g), input[0])
+                     : vjp_direct_  ? direct_vjp_.scratch_bytes(flipped(g))
                      : vjp_strided_ ? vjp_s2_.scratch_bytes(g)
                                     : vjp_scratch(w_.ukernel(), g);
-    return std::max(direct_.scratch_bytes(g, input[0]), v);
+    return std::max(direct_.scratch_bytes(g), v);
   }
   const size_t fwd = use_bf16_
                          ? gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads())
@@ -257,7 +257,7 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
   AlignedBuffer own;
   if (use_direct_) {
     GRASPRT_ASSIGN_OR_RETURN(std::byte * dbuf,
-                             scratch_ptr(direct_.scratch_bytes(g, n), scratch, &own));
+                             scratch_ptr(direct_.scratch_bytes(g), scratch, &own));
     direct_.run(x.data<float>(), has_bias ? bias_.data<float>() : nullptr, y.data<float>(), n, g,
                 dbuf);
     return Status::ok();
@@ -327,7 +327,7 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
   if (vjp_direct_) {
     const ConvGeometry f = flipped(g);
     GRASPRT_ASSIGN_OR_RETURN(std::byte * vbuf,
-                             scratch_ptr(direct_vjp_.scratch_bytes(f, n), scratch, &own));
+                             scratch_ptr(direct_vjp_.scratch_bytes(f), scratch, &own));
     direct_vjp_.run(dy.data<float>(), nullptr, dx.data<float>(), n, f, vbuf);
     return Status::ok();
   }

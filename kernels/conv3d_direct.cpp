@@ -8,14 +8,25 @@
 
 namespace grasprt::kernels {
 
-void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, int64_t d0,
-                   int64_t d1, float* dst) {
+void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, Conv3dRows rows,
+                   int64_t d0, int64_t d1, float* dst) {
   const int64_t plane = h * w, vol = d * plane;
   for (int64_t id = d0; id < d1; ++id)
     for (int64_t ih = 0; ih < h; ++ih)
-      for (int64_t ci = 0; ci < cin; ++ci)
-        std::memcpy(dst + ((id * h + ih) * cin + ci) * w, src + ci * vol + id * plane + ih * w,
+      for (int64_t ci = 0; ci < cin; ++ci) {
+        float* row = dst + ((id * h + ih) * cin + ci) * rows.wp;
+        std::fill(row, row + rows.halo, 0.0f);
+        std::memcpy(row + rows.halo, src + ci * vol + id * plane + ih * w,
                     sizeof(float) * static_cast<size_t>(w));
+        std::fill(row + rows.halo + w, row + rows.wp, 0.0f);
+      }
+}
+
+Conv3dRows conv3d_rows(const ConvGeometry& g) {
+  // Input columns the used lanes read: [-pw, (OW - 1) * sw + kw - 1 - pw].
+  const int64_t left = std::max<int64_t>(g.pw, 0);
+  const int64_t right = std::max<int64_t>((g.ow - 1) * g.sw + g.kw - 1 - g.pw - (g.iw - 1), 0);
+  return {left, left + g.iw + right};
 }
 
 bool Conv3dDirect::supports(int64_t kd, int64_t kh, int64_t kw, int stride, int /*padding*/) {
@@ -51,25 +62,59 @@ Result<Conv3dDirect> Conv3dDirect::create(const float* w, int64_t cout, int64_t 
   return d;
 }
 
-size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g, int64_t /*n*/) const {
-  return sizeof(uint32_t) * static_cast<size_t>((bf16_ ? (g.cin + 1) / 2 : g.cin) * g.in_plane());
+namespace {
+// Elements of the repacked image; after it a tail of 64 (the unused lanes of
+// its last vectors, 32 elements for stride 2), then the zero rows and their
+// tail.
+int64_t packed_elems(const ConvGeometry& g, int64_t steps, Conv3dRows rows) {
+  return steps * g.id * g.ih * rows.wp + 64;
+}
+int64_t zero_elems(int64_t steps, Conv3dRows rows) {
+  return steps * rows.wp + 64;
+}
+}  // namespace
+
+size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g) const {
+  return scratch_bytes(g, conv3d_rows(g));
 }
 
-void Conv3dDirect::pack(const float* xb, const ConvGeometry& g, std::byte* dst) const {
+size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g, Conv3dRows rows) const {
+  const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
+  return sizeof(uint32_t) *
+         static_cast<size_t>(packed_elems(g, steps, rows) + zero_elems(steps, rows));
+}
+
+void Conv3dDirect::pack(const float* xb, const ConvGeometry& g, Conv3dRows rows,
+                        std::byte* dst) const {
+  const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
   parallel_for(g.id, [&](int64_t d0, int64_t d1) {
     if (bf16_)
-      bf16_pack_rows_avx512bf16(xb, g.cin, g.id, g.ih, g.iw, d0, d1,
+      bf16_pack_rows_avx512bf16(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1,
                                 reinterpret_cast<uint32_t*>(dst));
     else
-      f32_pack_rows(xb, g.cin, g.id, g.ih, g.iw, d0, d1, reinterpret_cast<float*>(dst));
+      f32_pack_rows(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1, reinterpret_cast<float*>(dst));
   });
+  // The tails and the zero rows (32-bit elements).
+  const int64_t image = packed_elems(g, steps, rows) - 64;
+  std::memset(dst + 4 * image, 0,
+              sizeof(uint32_t) * static_cast<size_t>(64 + zero_elems(steps, rows)));
 }
 
-void Conv3dDirect::run_packed(const std::byte* xp, const float* bias, float* yb,
+void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float* bias, float* yb,
                               const ConvGeometry& g) const {
   const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
-  const Conv3dDirectJob job{&g,    xp,       w_.data(), bias,         yb,
-                            steps, tiles(g), g.iw,      steps * g.iw, g.ih * steps * g.iw};
+  const Conv3dDirectJob job{&g,
+                            xp,
+                            w_.data(),
+                            bias,
+                            yb,
+                            steps,
+                            tiles(g),
+                            rows.wp,
+                            steps * rows.wp,
+                            g.ih * steps * rows.wp,
+                            rows.halo,
+                            xp + 4 * packed_elems(g, steps, rows)};
   parallel_for(g.od * job.tiles, [&](int64_t i0, int64_t i1) {
     if (bf16_)
       bf16_conv3d_direct_avx512bf16(job, i0, i1);
@@ -84,9 +129,10 @@ int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
 
 void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
                        const ConvGeometry& g, std::byte* scratch) const {
+  const Conv3dRows rows = conv3d_rows(g);
   for (int64_t b = 0; b < n; ++b) {
-    pack(x + b * g.cin * g.in_plane(), g, scratch);
-    run_packed(scratch, bias, y + b * g.cout * g.p(), g);
+    pack(x + b * g.cin * g.in_plane(), g, rows, scratch);
+    run_packed(scratch, rows, bias, y + b * g.cout * g.p(), g);
   }
 }
 

@@ -1,21 +1,22 @@
 // Direct 3-D convolution (internal to kernels/conv.cpp): no im2col matrix.
 //
 // Layout: NCDHW in and out (the op interface). Each image is first repacked
-// to [D][H][Cin][W] (memory-bound, ~2 % of the conv at the U-Net shapes) so
-// that the input-channel loop walks consecutive rows instead of jumping a
-// whole plane (a new page per load): 10-20 % faster at 32^3 and 64^3,
-// measured. Output pixels run along W in the 16 zmm lanes and a block of kCb
-// output channels sits in registers: a tile is kNv vectors of 16 output
-// pixels (consecutive in the (oh, ow) order of one output plane, so short rows
-// pack several per tile) x kCb output channels = 24 accumulators. For every
-// tap (a, b, c) the tile's input rows are loaded once per input channel
-// (masked loads give the zero padding at the W borders and rows outside the
-// volume; taps outside D are skipped) and multiplied by broadcast weights.
-// Stride 2 loads 32 input floats per vector and keeps the even lanes.
+// to [D][H][Cin][Wp] rows with a zero halo along W (memory-bound, ~2-4 % of
+// the conv at the U-Net shapes): the input-channel loop then walks
+// consecutive rows instead of jumping a whole plane (a new page per load),
+// and no load needs a mask; measured 10-20 % faster each at 32^3 and 64^3.
+// Output pixels run along W in the 16 zmm lanes and a block of kCb output
+// channels sits in registers: a tile is kNv vectors of 16 output pixels
+// (consecutive in the (oh, ow) order of one output plane, so short rows pack
+// several per tile) x kCb output channels = 24 accumulators. For every tap
+// (a, b, c) the tile's input rows are loaded once per input channel (rows
+// outside H read a block of zero rows; taps outside D are skipped) and
+// multiplied by broadcast weights. Stride 2 loads 32 input floats per vector
+// and keeps the even lanes. Stores are masked at the end of each output row.
 //
 // Weights are packed once at create() as [Cout/kCb][taps][Cin][kCb] (the
 // last block zero-padded). bf16: weights and activations rounded to bf16,
-// channel pairs interleaved in the repack ([D][H][Cin/2][W][2]) and
+// channel pairs interleaved in the repack ([D][H][Cin/2][Wp][2]) and
 // multiplied with vdpbf16ps: one instruction per pair of input channels.
 //
 // Threads: a static split of the (image, output plane, tile) items; each
@@ -46,10 +47,19 @@ struct Conv3dDirectJob {
   float* y;           // [N][Cout][OD][OH][OW]
   int64_t cin_steps;  // Cin (f32) or ceil(Cin/2) (bf16)
   int64_t tiles;      // tiles per output plane (see conv3d_tiles)
-  // Element strides of x between input channels, rows (h) and planes (d):
-  // NCDHW (H*W*D, W, H*W) or the repacked [D][H][Cin][W] (W, Cin*W, H*Cin*W).
-  int64_t ci_stride, row_stride, plane_stride;
+  // The repacked image: element strides between input channels, rows (h)
+  // and planes (d) of [D][H][Cin][Wp], the left halo, and a block of zero
+  // rows ([Cin][Wp]) that stands in for rows outside H.
+  int64_t ci_stride, row_stride, plane_stride, halo;
+  const void* zero_rows;
 };
+// Row layout of the repack for geometry g: Wp = halo + W + right halo, so
+// that every lane an output pixel uses is inside its padded row (zeros in
+// the halo) and loads need no masks.
+struct Conv3dRows {
+  int64_t halo, wp;
+};
+Conv3dRows conv3d_rows(const ConvGeometry& g);
 // Largest kernel volume the direct kernel takes (7 per axis).
 inline constexpr int kMaxTaps = 343;
 
@@ -60,13 +70,13 @@ inline int64_t conv3d_tiles(int64_t vecs) {
 }
 void f32_conv3d_direct_avx512(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
 void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
-// Repacks an image [Cin][D][H][W] into [D][H][Cin][W] rows for input planes
-// [d0, d1): f32, or bf16 pairs of channels 2c, 2c+1 (zero past Cin) as
-// [D][H][ceil(Cin/2)][W] (round to nearest even).
-void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, int64_t d0,
-                   int64_t d1, float* dst);
+// Repacks an image [Cin][D][H][W] into [D][H][Cin][Wp] rows (zero halo, see
+// Conv3dRows) for input planes [d0, d1): f32, or bf16 pairs of channels 2c,
+// 2c+1 (zero past Cin) as [D][H][ceil(Cin/2)][Wp] (round to nearest even).
+void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, Conv3dRows rows,
+                   int64_t d0, int64_t d1, float* dst);
 void bf16_pack_rows_avx512bf16(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w,
-                               int64_t d0, int64_t d1, uint32_t* dst);
+                               Conv3dRows rows, int64_t d0, int64_t d1, uint32_t* dst);
 
 class Conv3dDirect {
  public:
@@ -77,15 +87,18 @@ class Conv3dDirect {
   static Result<Conv3dDirect> create(const float* w, int64_t cout, int64_t cin, int64_t kd,
                                      int64_t kh, int64_t kw, bool bf16);
   bool bf16() const { return bf16_; }
-  // Scratch for one call on geometry g with n images (the bf16 input repack).
-  size_t scratch_bytes(const ConvGeometry& g, int64_t n) const;
-  // y = conv(x) + bias for n images; scratch of scratch_bytes(g, n).
+  // Scratch for one call on geometry g (the repacked image).
+  size_t scratch_bytes(const ConvGeometry& g) const;
+  // y = conv(x) + bias for n images; scratch of scratch_bytes(g).
   void run(const float* x, const float* bias, float* y, int64_t n, const ConvGeometry& g,
            std::byte* scratch) const;
   // The same in two steps for one image, so several convs over the same
-  // input repack it once: pack() writes scratch_bytes(g, 1) bytes at dst.
-  void pack(const float* xb, const ConvGeometry& g, std::byte* dst) const;
-  void run_packed(const std::byte* xp, const float* bias, float* yb, const ConvGeometry& g) const;
+  // input (the VJP's phases) repack it once, with a row layout wide enough
+  // for all of them: pack() writes scratch_bytes(g, rows) bytes at dst.
+  size_t scratch_bytes(const ConvGeometry& g, Conv3dRows rows) const;
+  void pack(const float* xb, const ConvGeometry& g, Conv3dRows rows, std::byte* dst) const;
+  void run_packed(const std::byte* xp, Conv3dRows rows, const float* bias, float* yb,
+                  const ConvGeometry& g) const;
 
  private:
   static int64_t tiles(const ConvGeometry& g);

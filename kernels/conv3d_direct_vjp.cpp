@@ -1,5 +1,6 @@
 #include "kernels/conv3d_direct_vjp.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <vector>
 
@@ -77,18 +78,35 @@ ConvGeometry Conv3dStridedVjp::phase_geometry(const ConvGeometry& g, int q) cons
   return f;
 }
 
+bool Conv3dStridedVjp::phase_empty(int q) const {
+  return axis_[0][q >> 2].len == 0 || axis_[1][(q >> 1) & 1].len == 0 || axis_[2][q & 1].len == 0;
+}
+
 int Conv3dStridedVjp::first_phase() const {
   for (int q = 0; q < 8; ++q)
-    if (axis_[0][q >> 2].len > 0 && axis_[1][(q >> 1) & 1].len > 0 && axis_[2][q & 1].len > 0)
-      return q;
+    if (!phase_empty(q)) return q;
   return -1;
+}
+
+Conv3dRows Conv3dStridedVjp::rows(const ConvGeometry& g) const {
+  Conv3dRows r{0, 0};
+  int64_t right = 0;
+  for (int q = 0; q < 8; ++q) {
+    if (phase_empty(q)) continue;
+    const ConvGeometry f = phase_geometry(g, q);
+    const Conv3dRows p = conv3d_rows(f);
+    r.halo = std::max(r.halo, p.halo);
+    right = std::max(right, p.wp - p.halo - f.iw);
+  }
+  r.wp = r.halo + g.ow + right;
+  return r;
 }
 
 size_t Conv3dStridedVjp::scratch_bytes(const ConvGeometry& g) const {
   const size_t phases = sizeof(float) * static_cast<size_t>(g.cin * g.in_plane());
   const int q0 = first_phase();
   if (q0 < 0) return phases;
-  return (phases + 63) / 64 * 64 + phase_[q0].scratch_bytes(phase_geometry(g, q0), 1);
+  return (phases + 63) / 64 * 64 + phase_[q0].scratch_bytes(phase_geometry(g, q0), rows(g));
 }
 
 void Conv3dStridedVjp::run(const float* dy, float* dx, int64_t n, const ConvGeometry& g,
@@ -97,10 +115,11 @@ void Conv3dStridedVjp::run(const float* dy, float* dx, int64_t n, const ConvGeom
   std::byte* packed =
       scratch + (sizeof(float) * static_cast<size_t>(g.cin * g.in_plane()) + 63) / 64 * 64;
   const int q0 = first_phase();  // every phase reads the same dy: repack it once
+  const Conv3dRows rw = rows(g);
   for (int64_t b = 0; b < n; ++b) {
     const float* dyb = dy + b * g.cout * g.p();
     float* dxb = dx + b * g.cin * g.in_plane();
-    if (q0 >= 0) phase_[q0].pack(dyb, phase_geometry(g, q0), packed);
+    if (q0 >= 0) phase_[q0].pack(dyb, phase_geometry(g, q0), rw, packed);
     // Phase q's image [Cin][nz][ny][nx] at ph + offset[q]; empty sub-kernels
     // give zeros.
     int64_t offset[8];
@@ -111,7 +130,7 @@ void Conv3dStridedVjp::run(const float* dy, float* dx, int64_t n, const ConvGeom
       offset[q] = at;
       zero[q] = f.kd == 0 || f.kh == 0 || f.kw == 0;
       if (f.od > 0 && f.oh > 0 && f.ow > 0 && !zero[q]) {
-        phase_[q].run_packed(packed, nullptr, ph + at, f);
+        phase_[q].run_packed(packed, rw, nullptr, ph + at, f);
       }
       at += g.cin * f.od * f.oh * f.ow;
     }

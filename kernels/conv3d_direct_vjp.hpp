@@ -39,7 +39,10 @@ class Conv3dStridedVjp {
   std::array<std::array<AxisPhase, 2>, 3> axis_{};
   std::array<Conv3dDirect, 8> phase_;
   int64_t cin_ = 0, cout_ = 0;
-  int first_phase() const;  // first phase with a non-empty sub-kernel, or -1
+  bool phase_empty(int q) const;  // a sub-kernel without taps: dx phase q is 0
+  int first_phase() const;        // first phase with a non-empty sub-kernel, or -1
+  // The repacked dy's row layout: wide enough for every phase.
+  Conv3dRows rows(const ConvGeometry& g) const;
   static AxisPhase axis_phase(int64_t k, int padding, int r);
   ConvGeometry phase_geometry(const ConvGeometry& g, int q) const;
 };

@@ -14,8 +14,8 @@ namespace grasprt::kernels {
 namespace {
 struct Bf16Policy {
   using T = uint32_t;  // (bf16 of channel 2c) | (bf16 of channel 2c+1) << 16
-  GRASPRT_CONV3D_TARGET static __m512 load(__mmask16 m, const uint32_t* p) {
-    return _mm512_castsi512_ps(_mm512_maskz_loadu_epi32(m, p));
+  GRASPRT_CONV3D_TARGET static __m512 load(const uint32_t* p) {
+    return _mm512_castsi512_ps(_mm512_loadu_si512(p));
   }
   GRASPRT_CONV3D_TARGET static __m512 madd(__m512 acc, __m512 x, const uint32_t* w) {
     int32_t pair;
@@ -34,8 +34,8 @@ GRASPRT_CONV3D_TARGET void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& 
 }
 
 GRASPRT_CONV3D_TARGET void bf16_pack_rows_avx512bf16(const float* src, int64_t cin, int64_t d,
-                                                     int64_t h, int64_t w, int64_t d0, int64_t d1,
-                                                     uint32_t* dst) {
+                                                     int64_t h, int64_t w, Conv3dRows rows,
+                                                     int64_t d0, int64_t d1, uint32_t* dst) {
   alignas(64) static constexpr uint16_t kIdx[32] = {0,  16, 1,  17, 2,  18, 3,  19, 4,  20, 5,
                                                     21, 6,  22, 7,  23, 8,  24, 9,  25, 10, 26,
                                                     11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
@@ -46,7 +46,10 @@ GRASPRT_CONV3D_TARGET void bf16_pack_rows_avx512bf16(const float* src, int64_t c
       for (int64_t cp = 0; cp < pairs; ++cp) {
         const float* s0 = src + 2 * cp * vol + id * plane + ih * w;
         const float* s1 = 2 * cp + 1 < cin ? s0 + vol : nullptr;
-        uint32_t* o = dst + ((id * h + ih) * pairs + cp) * w;
+        uint32_t* row = dst + ((id * h + ih) * pairs + cp) * rows.wp;
+        for (int64_t v = 0; v < rows.halo; ++v) row[v] = 0;
+        for (int64_t v = rows.halo + w; v < rows.wp; ++v) row[v] = 0;
+        uint32_t* o = row + rows.halo;
         for (int64_t v = 0; v < w; v += 16) {
           const __mmask16 m = lane_mask(v, w);
           const __m512 a = _mm512_maskz_loadu_ps(m, s0 + v);

@@ -2,7 +2,7 @@
 // shared by the f32 and bf16 ISA files. The includer defines
 // GRASPRT_CONV3D_TARGET and a policy struct with
 //   using T;                                  // stored element (float or bf16 pair)
-//   static __m512 load(__mmask16, const T*);   // 16 elements, zero where masked
+//   static __m512 load(const T*);              // 16 elements
 //   static __m512 madd(__m512 acc, __m512 x, const T* w);  // acc += x * broadcast(*w)
 // and then instantiates run_items<Policy>.
 
@@ -28,7 +28,8 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
   const int64_t taps = g.kd * g.kh * g.kw;
   const int64_t out_plane = g.oh * g.ow;
   const int64_t steps = j.cin_steps;
-  const T* xb = static_cast<const T*>(j.x) + b * steps * g.in_plane();
+  const T* xb = static_cast<const T*>(j.x);  // the repacked image b
+  const T* zero = static_cast<const T*>(j.zero_rows);
   const int64_t cs = j.ci_stride, rs = j.row_stride, ps = j.plane_stride;
   int64_t oh[NV], ow0[NV];
   __mmask16 sm[NV];  // output lanes inside the row
@@ -37,10 +38,10 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
     ow0[v] = (v0 + v) % vr * 16;
     sm[v] = lane_mask(0, g.ow - ow0[v]);
   }
-  // The taps inside the volume along D, with each vector's input offset and
-  // load masks (0 for rows outside H, the W borders masked lane by lane).
-  int64_t off[kMaxTaps][NV], wtap[kMaxTaps];
-  __mmask16 m0[kMaxTaps][NV], m1[kMaxTaps][NV];
+  // The taps inside the volume along D, with each vector's first input
+  // element (in the zero rows for rows outside H; the halo covers W).
+  const T* base[kMaxTaps][NV];
+  int64_t wtap[kMaxTaps];
   int nt = 0;
   for (int64_t a = 0; a < g.kd; ++a) {
     const int64_t id = od * S + a - g.pd;
@@ -50,15 +51,8 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
         wtap[nt] = (a * g.kh + bb) * g.kw + c;
         for (int v = 0; v < NV; ++v) {
           const int64_t ih = oh[v] * S + bb - g.ph;
-          const int64_t iw0 = ow0[v] * S + c - g.pw;
-          if (ih < 0 || ih >= g.ih) {
-            off[nt][v] = 0;
-            m0[nt][v] = m1[nt][v] = 0;
-          } else {
-            off[nt][v] = id * ps + ih * rs + iw0;
-            m0[nt][v] = lane_mask(iw0, g.iw);
-            m1[nt][v] = S == 2 ? lane_mask(iw0 + 16, g.iw) : 0;
-          }
+          const int64_t iw0 = ow0[v] * S + c - g.pw + j.halo;
+          base[nt][v] = ih < 0 || ih >= g.ih ? zero + iw0 : xb + id * ps + ih * rs + iw0;
         }
       }
   }
@@ -78,13 +72,8 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
     const T* wc = static_cast<const T*>(j.w) + cob * taps * steps * kCb;
     for (int t = 0; t < nt; ++t) {
       const T* ptr[NV];
-      __mmask16 k0[NV], k1[NV];
 #pragma GCC unroll 4
-      for (int v = 0; v < NV; ++v) {
-        ptr[v] = xb + off[t][v];
-        k0[v] = m0[t][v];
-        k1[v] = m1[t][v];
-      }
+      for (int v = 0; v < NV; ++v) ptr[v] = base[t][v];
       const T* wt = wc + wtap[t] * steps * kCb;
 #pragma GCC unroll 2
       for (int64_t ci = 0; ci < steps; ++ci) {
@@ -92,10 +81,10 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
 #pragma GCC unroll 4
         for (int v = 0; v < NV; ++v) {
           if constexpr (S == 1) {
-            xv[v] = P::load(k0[v], ptr[v]);
+            xv[v] = P::load(ptr[v]);
           } else {
-            const __m512 lo = P::load(k0[v], ptr[v]);
-            const __m512 hi = P::load(k1[v], ptr[v] + 16);
+            const __m512 lo = P::load(ptr[v]);
+            const __m512 hi = P::load(ptr[v] + 16);
             xv[v] = _mm512_permutex2var_ps(lo, even, hi);
           }
           ptr[v] += cs;

@@ -14,9 +14,7 @@ namespace grasprt::kernels {
 namespace {
 struct F32Policy {
   using T = float;
-  GRASPRT_CONV3D_TARGET static __m512 load(__mmask16 m, const float* p) {
-    return _mm512_maskz_loadu_ps(m, p);
-  }
+  GRASPRT_CONV3D_TARGET static __m512 load(const float* p) { return _mm512_loadu_ps(p); }
   GRASPRT_CONV3D_TARGET static __m512 madd(__m512 acc, __m512 x, const float* w) {
     return _mm512_fmadd_ps(x, _mm512_set1_ps(*w), acc);
   }
