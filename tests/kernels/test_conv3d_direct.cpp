@@ -45,6 +45,9 @@ std::vector<OpCase> cases3(const std::vector<Case3>& table, uint64_t seed, bool 
     auto o = [&](int64_t s) { return (s + 2 * cc.pad - cc.k) / cc.stride + 1; };
     c.output_shapes = {Shape{cc.n, cc.cout, o(cc.d), o(cc.h), o(cc.w)}};
     c.seed = seed;
+    // The larger cases' VJPs are checked against autograd; finite differences
+    // (slow in f64) run on the smaller ones.
+    c.finite_diff = cc.cin * cc.cout <= 300;
     const kernels::ConvParams params{cc.stride, cc.pad};
     const auto prec = bf16 ? kernels::WeightPrecision::kBf16 : kernels::WeightPrecision::kF32;
     c.forward = [params, prec](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
