@@ -124,7 +124,7 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
 }
 
 int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
-  return conv3d_tiles(g.oh * ((g.ow + 15) / 16));
+  return conv3d_tiles(g.oh) * ((g.ow + 15) / 16);
 }
 
 void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,

@@ -6,9 +6,9 @@
 // consecutive rows instead of jumping a whole plane (a new page per load),
 // and no load needs a mask; measured 10-20 % faster each at 32^3 and 64^3.
 // Output pixels run along W in the 16 zmm lanes and a block of kCb output
-// channels sits in registers: a tile is kNv vectors of 16 output pixels
-// (consecutive in the (oh, ow) order of one output plane, so short rows pack
-// several per tile) x kCb output channels = 24 accumulators. For every tap
+// channels sits in registers: a tile is one 16-pixel column of kNv
+// consecutive output rows (so its input rows, kD x (kNv + kH - 1) per
+// channel, stay in L1) x kCb output channels = 24 accumulators. For every tap
 // (a, b, c) the tile's input rows are loaded once per input channel (rows
 // outside H read a block of zero rows; taps outside D are skipped) and
 // multiplied by broadcast weights. Stride 2 loads 32 input floats per vector
@@ -63,10 +63,10 @@ Conv3dRows conv3d_rows(const ConvGeometry& g);
 // Largest kernel volume the direct kernel takes (7 per axis).
 inline constexpr int kMaxTaps = 343;
 
-// Tiles per output plane: 3 vectors each, except that a 3 + 1 remainder
-// runs as 2 + 2.
-inline int64_t conv3d_tiles(int64_t vecs) {
-  return (vecs + kConv3dNv - 1) / kConv3dNv;
+// Row groups per output plane: 3 rows each, except that a 3 + 1 remainder
+// runs as 2 + 2 (a plane has groups x vector columns tiles).
+inline int64_t conv3d_tiles(int64_t rows) {
+  return (rows + kConv3dNv - 1) / kConv3dNv;
 }
 void f32_conv3d_direct_avx512(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
 void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64_t i1);

@@ -18,13 +18,15 @@ GRASPRT_CONV3D_TARGET inline __mmask16 lane_mask(int64_t i0, int64_t n) {
   return static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
 }
 
-// One tile: NV pixel vectors starting at vector v0 of output plane od of
-// image b, for every output-channel block.
+// One tile: the 16-pixel vector at column ow0 of NV consecutive output rows
+// oh0.. of output plane od of image b, for every output-channel block. A
+// column of rows (not a run along W) keeps the rows a tile reads small
+// enough for L1: kD x (NV + kH - 1) rows of 16 + halo pixels per channel.
 template <class P, int S, int NV>
-GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_t od, int64_t v0) {
+GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_t od, int64_t oh0,
+                                     int64_t ow0_) {
   using T = typename P::T;
   const ConvGeometry& g = *j.g;
-  const int64_t vr = (g.ow + 15) / 16;  // vectors per output row
   const int64_t taps = g.kd * g.kh * g.kw;
   const int64_t out_plane = g.oh * g.ow;
   const int64_t steps = j.cin_steps;
@@ -34,8 +36,8 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
   int64_t oh[NV], ow0[NV];
   __mmask16 sm[NV];  // output lanes inside the row
   for (int v = 0; v < NV; ++v) {
-    oh[v] = (v0 + v) / vr;
-    ow0[v] = (v0 + v) % vr * 16;
+    oh[v] = oh0 + v;
+    ow0[v] = ow0_;
     sm[v] = lane_mask(0, g.ow - ow0[v]);
   }
   // The taps inside the volume along D, with each vector's first input
@@ -110,26 +112,28 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
 template <class P, int S>
 GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
   const ConvGeometry& g = *j.g;
-  const int64_t vecs = g.oh * ((g.ow + 15) / 16);  // pixel vectors per output plane
+  const int64_t vr = (g.ow + 15) / 16;  // vector columns per output row
+  const int64_t groups = j.tiles / vr;  // groups of kNv rows
   for (int64_t i = i0; i < i1; ++i) {
     const int64_t t = i % j.tiles;
     const int64_t bd = i / j.tiles;
     const int64_t od = bd % g.od, b = bd / g.od;
-    int64_t v0 = t * kNv;
-    int64_t nv = std::min<int64_t>(kNv, vecs - v0);
-    if (vecs % kNv == 1 && vecs > kNv && t >= j.tiles - 2) {  // 3+1 -> 2+2
-      v0 = vecs - 4 + (t - (j.tiles - 2)) * 2;
+    const int64_t grp = t / vr, col = t % vr;
+    int64_t oh0 = grp * kNv;
+    int64_t nv = std::min<int64_t>(kNv, g.oh - oh0);
+    if (g.oh % kNv == 1 && g.oh > kNv && grp >= groups - 2) {  // 3+1 rows -> 2+2
+      oh0 = g.oh - 4 + (grp - (groups - 2)) * 2;
       nv = 2;
     }
     switch (nv) {
       case 3:
-        conv_tile<P, S, 3>(j, b, od, v0);
+        conv_tile<P, S, 3>(j, b, od, oh0, col * 16);
         break;
       case 2:
-        conv_tile<P, S, 2>(j, b, od, v0);
+        conv_tile<P, S, 2>(j, b, od, oh0, col * 16);
         break;
       default:
-        conv_tile<P, S, 1>(j, b, od, v0);
+        conv_tile<P, S, 1>(j, b, od, oh0, col * 16);
         break;
     }
   }
