@@ -1,0 +1,150 @@
+// Body of the direct conv3d microkernel (see kernels/conv3d_direct.hpp),
+// shared by the f32 and bf16 ISA files. The includer defines
+// GRASPRT_CONV3D_TARGET and a policy struct with
+//   using T;                                  // stored element (float or bf16 pair)
+//   static __m512 load(const T*);              // 16 elements
+//   static __m512 madd(__m512 acc, __m512 x, const T* w);  // acc += x * broadcast(*w)
+// and then instantiates run_items<Policy>.
+
+namespace {
+
+constexpr int kCb = kConv3dCb;
+constexpr int kNv = kConv3dNv;
+
+// Lanes l in [0, 16) with 0 <= i0 + l < n.
+GRASPRT_CONV3D_TARGET inline __mmask16 lane_mask(int64_t i0, int64_t n) {
+  const int64_t lo = std::clamp<int64_t>(-i0, 0, 16);
+  const int64_t hi = std::clamp<int64_t>(n - i0, lo, 16);
+  return static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
+}
+
+// One tile: the 16-pixel vector at column ow0 of NV consecutive output rows
+// oh0.. of output plane od of image b, for every output-channel block. A
+// column of rows (not a run along W) keeps the rows a tile reads small
+// enough for L1: kD x (NV + kH - 1) rows of 16 + halo pixels per channel.
+template <class P, int S, int NV>
+GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_t od, int64_t oh0,
+                                     int64_t ow0_) {
+  using T = typename P::T;
+  const ConvGeometry& g = *j.g;
+  const int64_t taps = g.kd * g.kh * g.kw;
+  const int64_t out_plane = g.oh * g.ow;
+  const int64_t steps = j.cin_steps;
+  const T* xb = static_cast<const T*>(j.x);  // the repacked image b
+  const T* zero = static_cast<const T*>(j.zero_rows);
+  const int64_t cs = j.ci_stride, rs = j.row_stride, ps = j.plane_stride;
+  int64_t oh[NV], ow0[NV];
+  __mmask16 sm[NV];  // output lanes inside the row
+  for (int v = 0; v < NV; ++v) {
+    oh[v] = oh0 + v;
+    ow0[v] = ow0_;
+    sm[v] = lane_mask(0, g.ow - ow0[v]);
+  }
+  // The taps inside the volume along D, with each vector's first input
+  // element (in the zero rows for rows outside H; the halo covers W).
+  const T* base[kMaxTaps][NV];
+  int64_t wtap[kMaxTaps];
+  int nt = 0;
+  for (int64_t a = 0; a < g.kd; ++a) {
+    const int64_t id = od * S + a - g.pd;
+    if (id < 0 || id >= g.id) continue;
+    for (int64_t bb = 0; bb < g.kh; ++bb)
+      for (int64_t c = 0; c < g.kw; ++c, ++nt) {
+        wtap[nt] = (a * g.kh + bb) * g.kw + c;
+        for (int v = 0; v < NV; ++v) {
+          const int64_t ih = oh[v] * S + bb - g.ph;
+          const int64_t iw0 = ow0[v] * S + c - g.pw + j.halo;
+          base[nt][v] = ih < 0 || ih >= g.ih ? zero + iw0 : xb + id * ps + ih * rs + iw0;
+        }
+      }
+  }
+  const __m512i even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+  const int64_t ncob = (g.cout + kCb - 1) / kCb;
+  for (int64_t cob = 0; cob < ncob; ++cob) {
+    const int64_t co0 = cob * kCb;
+    const int cv = static_cast<int>(std::min<int64_t>(kCb, g.cout - co0));
+    float* yc = j.y + ((b * g.cout + co0) * g.od + od) * out_plane;
+    __m512 acc[NV][kCb];
+#pragma GCC unroll 8
+    for (int c = 0; c < kCb; ++c) {
+      const __m512 init = j.bias && c < cv ? _mm512_set1_ps(j.bias[co0 + c]) : _mm512_setzero_ps();
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) acc[v][c] = init;
+    }
+    const T* wc = static_cast<const T*>(j.w) + cob * taps * steps * kCb;
+    for (int t = 0; t < nt; ++t) {
+      const T* ptr[NV];
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) ptr[v] = base[t][v];
+      const T* wt = wc + wtap[t] * steps * kCb;
+#pragma GCC unroll 2
+      for (int64_t ci = 0; ci < steps; ++ci) {
+        __m512 xv[NV];
+#pragma GCC unroll 4
+        for (int v = 0; v < NV; ++v) {
+          if constexpr (S == 1) {
+            xv[v] = P::load(ptr[v]);
+          } else {
+            const __m512 lo = P::load(ptr[v]);
+            const __m512 hi = P::load(ptr[v] + 16);
+            xv[v] = _mm512_permutex2var_ps(lo, even, hi);
+          }
+          ptr[v] += cs;
+        }
+#pragma GCC unroll 8
+        for (int c2 = 0; c2 < kCb; ++c2)
+#pragma GCC unroll 4
+          for (int v = 0; v < NV; ++v) acc[v][c2] = P::madd(acc[v][c2], xv[v], wt + c2);
+        wt += kCb;
+      }
+    }
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) {
+      float* yv = yc + oh[v] * g.ow + ow0[v];
+      // Constant indices only, so acc stays in registers.
+#pragma GCC unroll 8
+      for (int c2 = 0; c2 < kCb; ++c2)
+        if (c2 < cv) _mm512_mask_storeu_ps(yv + c2 * g.od * out_plane, sm[v], acc[v][c2]);
+    }
+  }
+}
+
+template <class P, int S>
+GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
+  const ConvGeometry& g = *j.g;
+  const int64_t vr = (g.ow + 15) / 16;  // vector columns per output row
+  const int64_t groups = j.tiles / vr;  // groups of kNv rows
+  for (int64_t i = i0; i < i1; ++i) {
+    const int64_t t = i % j.tiles;
+    const int64_t bd = i / j.tiles;
+    const int64_t od = bd % g.od, b = bd / g.od;
+    const int64_t grp = t / vr, col = t % vr;
+    int64_t oh0 = grp * kNv;
+    int64_t nv = std::min<int64_t>(kNv, g.oh - oh0);
+    if (g.oh % kNv == 1 && g.oh > kNv && grp >= groups - 2) {  // 3+1 rows -> 2+2
+      oh0 = g.oh - 4 + (grp - (groups - 2)) * 2;
+      nv = 2;
+    }
+    switch (nv) {
+      case 3:
+        conv_tile<P, S, 3>(j, b, od, oh0, col * 16);
+        break;
+      case 2:
+        conv_tile<P, S, 2>(j, b, od, oh0, col * 16);
+        break;
+      default:
+        conv_tile<P, S, 1>(j, b, od, oh0, col * 16);
+        break;
+    }
+  }
+}
+
+template <class P>
+GRASPRT_CONV3D_TARGET void run_items(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
+  if (j.g->sw == 2)
+    run_items_s<P, 2>(j, i0, i1);
+  else
+    run_items_s<P, 1>(j, i0, i1);
+}
+
+}  // namespace
