@@ -10,6 +10,10 @@
 // ascending distance (ties in input order of the leaf scan). Distances are
 // squared Euclidean in Scalar.
 //
+// Leaf access (leaf_count / leaf_range / leaf_box / point_in_leaf_order /
+// original_index / leaves_near_box) lets a caller answer all-points
+// queries leaf by leaf (see search_hybrid_self in neighbors.hpp).
+//
 // Thread safety: a built tree is immutable; concurrent queries are safe.
 #pragma once
 
@@ -47,6 +51,48 @@ class KdTree {
                   &reordered[static_cast<size_t>(i) * Dim]);
     }
     pts_.swap(reordered);
+    // Tight boxes of the leaves (split planes only bound them loosely).
+    leaves_.clear();
+    leaf_box_.clear();
+    for (int id = 0; id < static_cast<int>(nodes_.size()); ++id) {
+      if (nodes_[static_cast<size_t>(id)].dim >= 0) continue;
+      nodes_[static_cast<size_t>(id)].child = static_cast<int>(leaves_.size());
+      leaves_.push_back(id);
+      const Node& nd = nodes_[static_cast<size_t>(id)];
+      Scalar lo[Dim], hi[Dim];
+      for (int d = 0; d < Dim; ++d) {
+        lo[d] = std::numeric_limits<Scalar>::max();
+        hi[d] = std::numeric_limits<Scalar>::lowest();
+      }
+      for (int i = nd.begin; i < nd.end; ++i) {
+        for (int d = 0; d < Dim; ++d) {
+          lo[d] = std::min(lo[d], pts_[static_cast<size_t>(i) * Dim + d]);
+          hi[d] = std::max(hi[d], pts_[static_cast<size_t>(i) * Dim + d]);
+        }
+      }
+      leaf_box_.insert(leaf_box_.end(), lo, lo + Dim);
+      leaf_box_.insert(leaf_box_.end(), hi, hi + Dim);
+    }
+  }
+
+  int leaf_count() const { return static_cast<int>(leaves_.size()); }
+  // Positions [begin, end) in leaf order of leaf `l`.
+  std::pair<int, int> leaf_range(int l) const {
+    const Node& nd = nodes_[static_cast<size_t>(leaves_[static_cast<size_t>(l)])];
+    return {nd.begin, nd.end};
+  }
+  // Tight bounding box of leaf l: Dim lower then Dim upper bounds.
+  const Scalar* leaf_box(int l) const { return &leaf_box_[static_cast<size_t>(l) * 2 * Dim]; }
+  // Coordinates of the point at leaf-order position `pos`, and its input index.
+  const Scalar* point_in_leaf_order(int pos) const { return &pts_[static_cast<size_t>(pos) * Dim]; }
+  int original_index(int pos) const { return order_[static_cast<size_t>(pos)]; }
+
+  // Appends to `out` every leaf whose tight box is closer than sqrt(r2) to
+  // the box [lo, hi] (a superset of the leaves holding points within that
+  // distance of any point in the box), in tree order.
+  void leaves_near_box(const Scalar* lo, const Scalar* hi, Scalar r2, std::vector<int>* out) const {
+    if (n_ == 0) return;
+    near_box(0, lo, hi, r2, out);
   }
 
   int size() const { return n_; }
@@ -80,7 +126,7 @@ class KdTree {
   struct Node {
     Scalar split;
     int dim;    // -1 for a leaf
-    int child;  // left child index; right child is child + 1
+    int child;  // inner node: left child (right = child + 1); leaf: its leaf number
     int begin, end;
   };
 
@@ -208,7 +254,34 @@ class KdTree {
     }
   }
 
+  static Scalar box_gap2(const Scalar* alo, const Scalar* ahi, const Scalar* blo,
+                         const Scalar* bhi) {
+    Scalar s = 0;
+    for (int d = 0; d < Dim; ++d) {
+      const Scalar g = std::max({Scalar(0), blo[d] - ahi[d], alo[d] - bhi[d]});
+      s += g * g;
+    }
+    return s;
+  }
+
+  void near_box(int id, const Scalar* lo, const Scalar* hi, Scalar r2,
+                std::vector<int>* out) const {
+    const Node& nd = nodes_[static_cast<size_t>(id)];
+    if (nd.dim < 0) {
+      const Scalar* b = leaf_box(nd.child);
+      if (box_gap2(lo, hi, b, b + Dim) < r2) out->push_back(nd.child);
+      return;
+    }
+    // Left cell: coordinates <= split along dim; right: >= split.
+    const Scalar gl = std::max(Scalar(0), lo[nd.dim] - nd.split);
+    const Scalar gr = std::max(Scalar(0), nd.split - hi[nd.dim]);
+    if (gl * gl < r2) near_box(nd.child, lo, hi, r2, out);
+    if (gr * gr < r2) near_box(nd.child + 1, lo, hi, r2, out);
+  }
+
   int n_ = 0;
+  std::vector<int> leaves_;       // node id per leaf, in tree order
+  std::vector<Scalar> leaf_box_;  // per leaf: Dim lower, Dim upper
   std::vector<Scalar> pts_;
   std::vector<int> order_;
   std::vector<Node> nodes_;

@@ -46,19 +46,22 @@ Status estimate_normals(PointCloud* cloud, const NeighborLists& nl, const Normal
     return make_error(ErrorCode::kInvalidArgument,
                       "estimate_normals: radius must be > 0 and max_nn >= 1");
   }
-  const double r2 = params.radius * params.radius;
+  if (nl.radius < params.radius || (nl.max_nn < params.max_nn && nl.max_nn < static_cast<int>(n))) {
+    return make_error(ErrorCode::kInvalidArgument,
+                      "estimate_normals: neighbour lists (radius " + std::to_string(nl.radius) +
+                          ", max_nn " + std::to_string(nl.max_nn) +
+                          ") are smaller than the requested neighbourhood");
+  }
   const Eigen::Vector3d c = centroid(cloud->points);
   cloud->normals.resize(n);
   parallel_for(
       static_cast<int64_t>(n),
       [&](int64_t b, int64_t e) {
+        NeighborScratch scratch;
         for (int64_t i = b; i < e; ++i) {
-          const int* idx = &nl.index[static_cast<size_t>(i) * static_cast<size_t>(nl.max_nn)];
-          const double* d2 = &nl.dist2[static_cast<size_t>(i) * static_cast<size_t>(nl.max_nn)];
-          int k = 0;
-          const int limit = std::min(nl.count[static_cast<size_t>(i)], params.max_nn);
-          while (k < limit && d2[k] < r2) ++k;
-          Eigen::Vector3d nrm = pca_normal(cloud->points, idx, k);
+          const NeighborView v =
+              select_neighbors(nl, static_cast<size_t>(i), params.radius, params.max_nn, &scratch);
+          Eigen::Vector3d nrm = pca_normal(cloud->points, v.index, v.count);
           if (nrm.isZero(0.0)) nrm = Eigen::Vector3d(0, 0, 1);
           const Eigen::Vector3d& p = cloud->points[static_cast<size_t>(i)];
           switch (params.orientation) {
@@ -82,7 +85,7 @@ Status estimate_normals(PointCloud* cloud, const NormalParams& params) {
   if (cloud->points.empty())
     return make_error(ErrorCode::kInvalidArgument, "estimate_normals: the point cloud is empty");
   const KdTree3 tree = build_tree(cloud->points);
-  const NeighborLists nl = search_hybrid_all(tree, cloud->points, params.radius, params.max_nn);
+  const NeighborLists nl = search_hybrid_self(tree, params.radius, params.max_nn);
   return estimate_normals(cloud, nl, params);
 }
 

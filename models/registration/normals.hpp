@@ -27,9 +27,9 @@ struct NormalParams {
 
 // Fills cloud->normals. `neighbors` are hybrid lists of the cloud against
 // itself whose radius and max_nn are at least params' (a longer list, such as
-// FPFH's, is trimmed to the first max_nn within radius, which is exactly the
-// smaller search's answer). Errors: kInvalidArgument for an empty cloud or
-// lists of the wrong size.
+// FPFH's, is trimmed to its max_nn nearest within radius, which is exactly
+// the smaller search's answer). Errors: kInvalidArgument for an empty cloud,
+// lists of the wrong size or lists searched with a smaller neighbourhood.
 Status estimate_normals(PointCloud* cloud, const NeighborLists& neighbors,
                         const NormalParams& params);
 

@@ -42,13 +42,13 @@ Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view na
   out.tree = build_tree(out.cloud.points);
   // One search serves both: normals use the prefix within their smaller radius / count.
   const bool shared = np.radius <= fp.radius && np.max_nn <= fp.max_nn;
-  NeighborLists nl = search_hybrid_all(out.tree, out.cloud.points, shared ? fp.radius : np.radius,
-                                       shared ? fp.max_nn : np.max_nn);
+  NeighborLists nl =
+      search_hybrid_self(out.tree, shared ? fp.radius : np.radius, shared ? fp.max_nn : np.max_nn);
   GRASPRT_RETURN_IF_ERROR(estimate_normals(&out.cloud, nl, np));
   times->normals += seconds_since(t0);
 
   t0 = std::chrono::steady_clock::now();
-  if (!shared) nl = search_hybrid_all(out.tree, out.cloud.points, fp.radius, fp.max_nn);
+  if (!shared) nl = search_hybrid_self(out.tree, fp.radius, fp.max_nn);
   GRASPRT_ASSIGN_OR_RETURN(out.features, compute_fpfh(out.cloud, nl, fp));
   times->fpfh += seconds_since(t0);
   return out;

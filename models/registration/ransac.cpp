@@ -6,145 +6,12 @@
 
 #include "engine/rng.hpp"
 #include "engine/threads.hpp"
+#include "models/registration/feature_match.hpp"
 #include "models/registration/kd_tree.hpp"
-
 #include "models/registration/rigid_transform.hpp"
 
 namespace grasprt::registration {
 namespace {
-
-// Nearest neighbours in FPFH space, both directions from one pass over the
-// squared-distance matrix |s|^2 + |t|^2 - 2 s.t, computed in fixed
-// 256 x 1024 float tiles (a small vectorised GEMM; the 33-D kd-tree visits
-// most of its leaves for these features and is several times slower). Ties go
-// to the lower index; the (distance, index) minimum is order-independent
-// and every tile is computed the same way for any thread count, so the
-// result is deterministic.
-struct Best {
-  float d2 = std::numeric_limits<float>::infinity();
-  int idx = -1;
-  void offer(float d, int i) {
-    if (d < d2 || (d == d2 && i < idx)) {
-      d2 = d;
-      idx = i;
-    }
-  }
-};
-
-void mutual_nearest(const FpfhFeatures& src, const FpfhFeatures& tgt, std::vector<int>* s2t,
-                    std::vector<int>* t2s) {
-  constexpr int64_t kRows = 256, kCols = 1024;
-  constexpr int K = kFpfhBins;
-  const int64_t ns = src.num_points, nt = tgt.num_points;
-  const int64_t col_tiles = (nt + kCols - 1) / kCols;
-  // Target features transposed per column tile: tt[tile][k][c] (zero padded).
-  std::vector<float> tt(static_cast<size_t>(col_tiles * K * kCols), 0.0f);
-  std::vector<float> tn(static_cast<size_t>(nt)), sn(static_cast<size_t>(ns));
-  for (int64_t j = 0; j < nt; ++j) {
-    float n2 = 0;
-    for (int k = 0; k < K; ++k) {
-      const float v = static_cast<float>(tgt.values[static_cast<size_t>(j * K + k)]);
-      tt[static_cast<size_t>((j / kCols) * K * kCols + k * kCols + j % kCols)] = v;
-      n2 += v * v;
-    }
-    tn[static_cast<size_t>(j)] = n2;
-  }
-  std::vector<float> sf(static_cast<size_t>(ns * K));
-  for (int64_t i = 0; i < ns; ++i) {
-    float n2 = 0;
-    for (int k = 0; k < K; ++k) {
-      const float v = static_cast<float>(src.values[static_cast<size_t>(i * K + k)]);
-      sf[static_cast<size_t>(i * K + k)] = v;
-      n2 += v * v;
-    }
-    sn[static_cast<size_t>(i)] = n2;
-  }
-  const int64_t row_blocks = (ns + kRows - 1) / kRows;
-  std::vector<Best> row_best(static_cast<size_t>(ns));
-  // Column minima per row block, merged afterwards (order-independent).
-  std::vector<Best> col_best(static_cast<size_t>(row_blocks * nt));
-  parallel_for(row_blocks, [&](int64_t b, int64_t e) {
-    std::vector<float> acc(static_cast<size_t>(4 * kCols)), cbd(static_cast<size_t>(nt));
-    std::vector<int> cbi(static_cast<size_t>(nt));
-    for (int64_t rb = b; rb < e; ++rb) {
-      const int64_t r0 = rb * kRows, r1 = std::min(ns, r0 + kRows);
-      Best* cb = &col_best[static_cast<size_t>(rb * nt)];
-      std::fill(cbd.begin(), cbd.end(), std::numeric_limits<float>::infinity());
-      std::fill(cbi.begin(), cbi.end(), -1);
-      for (int64_t tile = 0; tile < col_tiles; ++tile) {
-        const int64_t c0 = tile * kCols, cn = std::min(kCols, nt - c0);
-        const float* tk = &tt[static_cast<size_t>(tile * K * kCols)];
-        for (int64_t rq = r0; rq < r1; rq += 4) {
-          // Four rows share each load of the target tile (register blocking);
-          // every element still sums k = 0..32 in order, as a single row would.
-          const int64_t rows = std::min<int64_t>(4, r1 - rq);
-          float* a0 = acc.data();
-          float* a1 = a0 + kCols;
-          float* a2 = a1 + kCols;
-          float* a3 = a2 + kCols;
-          std::fill(acc.begin(), acc.end(), 0.0f);
-          const float* s0 = &sf[static_cast<size_t>(rq * K)];
-          const float* s1 = rows > 1 ? s0 + K : s0;
-          const float* s2 = rows > 2 ? s0 + 2 * K : s0;
-          const float* s3 = rows > 3 ? s0 + 3 * K : s0;
-          for (int k = 0; k < K; ++k) {
-            const float v0 = s0[k], v1 = s1[k], v2 = s2[k], v3 = s3[k];
-            const float* t = tk + k * kCols;
-#pragma omp simd
-            for (int64_t c = 0; c < kCols; ++c) {
-              a0[c] += v0 * t[c];
-              a1[c] += v1 * t[c];
-              a2[c] += v2 * t[c];
-              a3[c] += v3 * t[c];
-            }
-          }
-          for (int64_t q = 0; q < rows; ++q) {
-            const int64_t r = rq + q;
-            float* a = acc.data() + q * kCols;
-            // Squared distances, then the row minimum (first index on ties)
-            // and the running column minima (rows ascend, so strict < keeps
-            // the lowest row on ties); all three loops vectorise.
-            const float snr = sn[static_cast<size_t>(r)];
-            const float* tnc = &tn[static_cast<size_t>(c0)];
-            float m = std::numeric_limits<float>::infinity();
-#pragma omp simd reduction(min : m)
-            for (int64_t c = 0; c < cn; ++c) {
-              a[c] = std::max(0.0f, snr + tnc[c] - 2.0f * a[c]);
-              m = std::min(m, a[c]);
-            }
-            int64_t arg = 0;
-            while (a[arg] != m) ++arg;
-            row_best[static_cast<size_t>(r)].offer(m, static_cast<int>(c0 + arg));
-            float* cd = &cbd[static_cast<size_t>(c0)];
-            int* ci = &cbi[static_cast<size_t>(c0)];
-            const int ri = static_cast<int>(r);
-#pragma omp simd
-            for (int64_t c = 0; c < cn; ++c) {
-              const bool better = a[c] < cd[c];
-              cd[c] = better ? a[c] : cd[c];
-              ci[c] = better ? ri : ci[c];
-            }
-          }
-        }
-      }
-      for (int64_t c = 0; c < nt; ++c)
-        cb[c] = Best{cbd[static_cast<size_t>(c)], cbi[static_cast<size_t>(c)]};
-    }
-  });
-  s2t->resize(static_cast<size_t>(ns));
-  for (int64_t i = 0; i < ns; ++i)
-    (*s2t)[static_cast<size_t>(i)] = row_best[static_cast<size_t>(i)].idx;
-  if (!t2s) return;
-  t2s->resize(static_cast<size_t>(nt));
-  for (int64_t j = 0; j < nt; ++j) {
-    Best m;
-    for (int64_t rb = 0; rb < row_blocks; ++rb) {
-      const Best& c = col_best[static_cast<size_t>(rb * nt + j)];
-      m.offer(c.d2, c.idx);
-    }
-    (*t2s)[static_cast<size_t>(j)] = m.idx;
-  }
-}
 
 struct Hypothesis {
   bool valid = false;
@@ -183,7 +50,7 @@ bool score_bounded(const PointCloud& source, const KdTree3& tree, double max_dis
 Correspondences feature_correspondences(const FpfhFeatures& source, const FpfhFeatures& target,
                                         bool mutual_filter, int ransac_n) {
   std::vector<int> s2t, t2s;
-  mutual_nearest(source, target, &s2t, mutual_filter ? &t2s : nullptr);
+  nearest_features(source, target, &s2t, mutual_filter ? &t2s : nullptr);
   Correspondences all;
   all.reserve(static_cast<size_t>(source.num_points));
   for (int64_t i = 0; i < source.num_points; ++i)
@@ -235,10 +102,13 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
 
   const int n = p.ransac_n;
   const double tau = p.max_correspondence_distance;
-  // Fixed batch size (independent of the thread count) keeps results identical for any thread
-  // count.
-  constexpr int kBatch = 256;
-  std::vector<Hypothesis> batch(kBatch);
+  // Batch sizes are fixed (independent of the thread count), so results are identical for any
+  // thread count. They start small and double: the first good hypothesis then bounds (and
+  // cuts short) the validations of the next batches sooner, and the early exit, often after a
+  // few dozen iterations, wastes less of a batch.
+  constexpr int kFirstBatch = 16, kMaxBatch = 256;
+  int batch_size = kFirstBatch;
+  std::vector<Hypothesis> batch(kMaxBatch);
   RegistrationResult best;
   bool have_best = false;
   int64_t est_k = p.max_iteration;
@@ -246,7 +116,8 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
   int64_t it = 0;
   bool stop = false;
   while (!stop && it < p.max_iteration && it < est_k) {
-    const int64_t count = std::min<int64_t>(kBatch, p.max_iteration - it);
+    const int64_t count = std::min<int64_t>(batch_size, p.max_iteration - it);
+    batch_size = std::min(kMaxBatch, 2 * batch_size);
     const int64_t need =
         have_best ? best.num_inliers : 0;  // match count that could still beat the best
     parallel_for(

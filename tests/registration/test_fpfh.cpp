@@ -2,6 +2,7 @@
 // parity with Open3D 0.16 on the same points and normals.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -124,6 +125,62 @@ TEST(Fpfh, BitIdenticalAcrossThreadCounts) {
   set_num_threads(2);
   const FpfhFeatures b = compute_fpfh(pc, FpfhParams{0.025, 100}).value();
   EXPECT_EQ(a.values, b.values);
+}
+
+// The vectorised SPFH (approximate atan2 with exact fallbacks at bin edges)
+// gives exactly the histogram of the scalar pair_features path.
+TEST(Fpfh, VectorisedBinsEqualScalarPairFeatures) {
+  PointCloud pc = testing::gripper_cloud(3000, 5);
+  ASSERT_TRUE(estimate_normals(&pc, NormalParams{0.01, 30}).is_ok());
+  const KdTree3 tree = build_tree(pc.points);
+  const NeighborLists nl = search_hybrid_self(tree, 0.025, 100);
+  const FpfhFeatures got = compute_fpfh(pc, nl, FpfhParams{0.025, 100}).value();
+  // Scalar SPFH, then the same weighting, compared per point.
+  const size_t n = pc.size();
+  std::vector<double> spfh(n * kFpfhBins, 0.0);
+  for (size_t i = 0; i < n; ++i) {
+    const int k = nl.count[i];
+    if (k <= 1) continue;
+    for (int j = 1; j < k; ++j) {
+      const size_t q = static_cast<size_t>(nl.index[i * 100 + static_cast<size_t>(j)]);
+      const Eigen::Vector3d f =
+          pair_features(pc.points[i], pc.normals[i], pc.points[q], pc.normals[q]);
+      const int b0 = std::clamp(
+          static_cast<int>(std::floor(11 * (f(0) + std::numbers::pi) / (2.0 * std::numbers::pi))),
+          0, 10);
+      const int b1 = std::clamp(static_cast<int>(std::floor(11 * (f(1) + 1.0) * 0.5)), 0, 10);
+      const int b2 = std::clamp(static_cast<int>(std::floor(11 * (f(2) + 1.0) * 0.5)), 0, 10);
+      spfh[i * kFpfhBins + static_cast<size_t>(b0)] += 100.0 / (k - 1);
+      spfh[i * kFpfhBins + 11 + static_cast<size_t>(b1)] += 100.0 / (k - 1);
+      spfh[i * kFpfhBins + 22 + static_cast<size_t>(b2)] += 100.0 / (k - 1);
+    }
+  }
+  double worst = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const int k = nl.count[i];
+    std::vector<double> f(kFpfhBins, 0.0);
+    double sum[3] = {0, 0, 0};
+    for (int j = 1; j < k; ++j) {
+      const size_t q = static_cast<size_t>(nl.index[i * 100 + static_cast<size_t>(j)]);
+      const double d2 = nl.dist2[i * 100 + static_cast<size_t>(j)];
+      if (d2 == 0.0) continue;
+      for (int c = 0; c < kFpfhBins; ++c) {
+        f[static_cast<size_t>(c)] += spfh[q * kFpfhBins + static_cast<size_t>(c)] / d2;
+        sum[c / 11] += spfh[q * kFpfhBins + static_cast<size_t>(c)] / d2;
+      }
+    }
+    double num = 0, den = 0;
+    for (int c = 0; c < kFpfhBins; ++c) {
+      const double want =
+          (sum[c / 11] != 0 ? f[static_cast<size_t>(c)] * 100.0 / sum[c / 11] : 0.0) +
+          spfh[i * kFpfhBins + static_cast<size_t>(c)];
+      num += std::pow(got.row(static_cast<int64_t>(i))[c] - want, 2);
+      den += want * want;
+    }
+    worst = std::max(worst, std::sqrt(num / std::max(den, 1e-300)));
+  }
+  // Only summation order differs (a bin change would be >= 1e-3).
+  EXPECT_LE(worst, 1e-13);
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 
 #include "engine/rng.hpp"
+#include "engine/threads.hpp"
 #include "models/registration/kd_tree.hpp"
 #include "models/registration/neighbors.hpp"
 #include "models/registration/normals.hpp"
@@ -101,6 +102,51 @@ TEST(KdTree, HybridAndNearestMatchBruteForce) {
   const KdTree3 empty = build_tree({});
   double d2;
   EXPECT_EQ(empty.nearest(dup[0].data(), INFINITY, &d2), -1);
+}
+
+TEST(KdTree, SelfSearchAndSelectionMatchBruteForce) {
+  Philox rng(10);
+  std::vector<Eigen::Vector3d> pts(2500);
+  for (auto& p : pts)
+    p = Eigen::Vector3d(rng.uniform_f64(), rng.uniform_f64(), rng.uniform_f64() * 0.1);
+  pts[7] = pts[3];  // an exact duplicate
+  const KdTree3 tree = build_tree(pts);
+  const NeighborLists nl = search_hybrid_self(tree, 0.08, 40);
+  NeighborScratch scratch;
+  for (int i = 0; i < 2500; i += 3) {
+    // The brute-force answer: self, then the nearest others by (d2, index).
+    auto expect = [&](double r, int max_nn) {
+      std::vector<std::pair<double, int>> all;
+      for (int j = 0; j < 2500; ++j) {
+        const double d2 = (pts[j] - pts[i]).squaredNorm();
+        if (j != i && d2 < r * r) all.emplace_back(d2, j);
+      }
+      std::sort(all.begin(), all.end());
+      if (static_cast<int>(all.size()) > max_nn - 1) all.resize(max_nn - 1);
+      std::vector<int> ids{i};
+      for (const auto& a : all) ids.push_back(a.second);
+      return ids;
+    };
+    for (const auto& [r, k] : {std::pair{0.08, 40}, std::pair{0.03, 12}, std::pair{0.08, 5}}) {
+      const NeighborView v = select_neighbors(nl, static_cast<size_t>(i), r, k, &scratch);
+      std::vector<int> got(v.index, v.index + v.count);
+      ASSERT_GE(v.count, 1);
+      EXPECT_EQ(got[0], i);
+      for (int j = 0; j < v.count; ++j)
+        EXPECT_NEAR(v.dist2[j], (pts[static_cast<size_t>(v.index[j])] - pts[i]).squaredNorm(),
+                    1e-15);
+      std::sort(got.begin() + 1, got.end());
+      std::vector<int> want = expect(r, k);
+      std::sort(want.begin() + 1, want.end());
+      EXPECT_EQ(got, want) << "point " << i << " radius " << r << " max_nn " << k;
+    }
+  }
+  // Thread count does not change the lists.
+  set_num_threads(1);
+  const NeighborLists one = search_hybrid_self(tree, 0.08, 40);
+  set_num_threads(2);
+  EXPECT_EQ(one.index, nl.index);
+  EXPECT_EQ(one.dist2, nl.dist2);
 }
 
 }  // namespace
