@@ -17,8 +17,11 @@ namespace grasprt::registration {
 namespace {
 
 constexpr int64_t kBlock = 256;
-// Blocks per thread below which a loop stays on one thread (< ~2k points).
-constexpr int64_t kMinBlocks = 4;
+// Blocks per thread below which a loop stays on one thread (< ~8k points):
+// a smaller ICP step takes well under a millisecond, less than what a
+// parallel region costs when other processes share the cores (threads
+// spinning at the barrier for a descheduled peer).
+constexpr int64_t kMinBlocks = 16;
 
 struct Matches {
   std::vector<int> target;  // per source point; -1 = no match
@@ -186,7 +189,7 @@ Result<RegistrationResult> icp_registration(const PointCloud& source, const Poin
           for (int64_t i = b; i < e; ++i)
             src[static_cast<size_t>(i)] = R * src[static_cast<size_t>(i)] + t;
         },
-        1024);
+        kMinBlocks * kBlock);
     const RegistrationResult prev = m.eval;
     match(src, target_tree, p.max_correspondence_distance, &m);
     if (std::fabs(prev.fitness - m.eval.fitness) < p.relative_fitness &&

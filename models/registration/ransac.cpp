@@ -109,6 +109,9 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
   constexpr int kFirstBatch = 16, kMaxBatch = 256;
   int batch_size = kFirstBatch;
   std::vector<Hypothesis> batch(kMaxBatch);
+  // Small clouds validate a batch in about a millisecond: one thread (the
+  // result is the same either way).
+  const int64_t grain = source.size() >= 4096 ? 1 : kMaxBatch;
   RegistrationResult best;
   bool have_best = false;
   int64_t est_k = p.max_iteration;
@@ -159,7 +162,7 @@ Result<RegistrationResult> ransac_registration(const PointCloud& source, const P
             if (!score_bounded(source, target_tree, tau, T, need, &h.result)) h.result.fitness = -1;
           }
         },
-        1);
+        grain);
     // Accept in iteration order, exactly as the serial loop would.
     for (int64_t k = 0; k < count; ++k, ++it) {
       if (it >= est_k) {
