@@ -9,7 +9,6 @@
 namespace grasprt::kernels {
 namespace {
 
-constexpr int64_t kMc = 240, kNc = 1024;
 int64_t round_up(int64_t v, int64_t m) {
   return (v + m - 1) / m * m;
 }
@@ -47,21 +46,28 @@ struct Buffers {
   uint16_t* b;
 };
 
+// gemm_drive_range's loop nest and blocking with bf16 pair panels: the f32
+// PackFn fills `tmp`, which is then rounded into pairs.
 void drive_range(int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
                  const Bf16OperandSource& a, const Bf16OperandSource& b, const GemmOutput& c,
                  const Buffers& buf) {
+  if (m0 >= m1 || n0 >= n1) return;
   constexpr int MR = kBf16Mr, NR = kBf16Nr;
-  for (int64_t jc = n0; jc < n1; jc += kNc) {
-    const int64_t nc = std::min(kNc, n1 - jc);
-    for (int64_t pc = 0; pc < k; pc += kGemmKc) {
-      const int64_t kc = std::min(kGemmKc, k - pc);
+  const GemmBlocking bl = gemm_blocking(MR, NR);
+  const int64_t nc_max = balanced_block(n1 - n0, bl.nc, NR);
+  const int64_t mc_max = balanced_block(m1 - m0, bl.mc, MR);
+  for (int64_t jc = n0; jc < n1; jc += nc_max) {
+    const int64_t nc = std::min(nc_max, n1 - jc);
+    for (int64_t pc = 0; pc < k; pc += bl.kc) {
+      const int64_t kc = std::min(bl.kc, k - pc);
       const int64_t kp = (kc + 1) / 2;
       const uint16_t* bblk = b.prepacked ? prepacked_block(b, jc, pc, kc, NR) : buf.b;
       if (!b.prepacked) pack_block(b, jc, nc, pc, kc, NR, buf.tmp, buf.b);
-      for (int64_t ic = m0; ic < m1; ic += kMc) {
-        const int64_t mc = std::min(kMc, m1 - ic);
+      for (int64_t ic = m0; ic < m1; ic += mc_max) {
+        const int64_t mc = std::min(mc_max, m1 - ic);
         const uint16_t* ablk = a.prepacked ? prepacked_block(a, ic, pc, kc, MR) : buf.a;
         if (!a.prepacked) pack_block(a, ic, mc, pc, kc, MR, buf.tmp, buf.a);
+        // The B micropanel stays in L1 across the A block.
         for (int64_t jr = 0; jr < nc; jr += NR) {
           const int nr = static_cast<int>(std::min<int64_t>(NR, nc - jr));
           for (int64_t ir = 0; ir < mc; ir += MR) {
@@ -87,9 +93,10 @@ struct Sizes {
   size_t per_thread() const { return tmp + a + b; }
 };
 Sizes sizes(int64_t m, int64_t n, int64_t k, bool a_packed, bool b_packed) {
-  const int64_t kc = std::min(kGemmKc, std::max<int64_t>(k, 1));
-  const int64_t mc = std::min(kMc, round_up(std::max<int64_t>(m, 1), kBf16Mr));
-  const int64_t nc = std::min(kNc, round_up(std::max<int64_t>(n, 1), kBf16Nr));
+  const GemmBlocking bl = gemm_blocking(kBf16Mr, kBf16Nr);
+  const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
+  const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), kBf16Mr));
+  const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), kBf16Nr));
   const int64_t kc2 = round_up(kc, 2);
   Sizes s{0, 0, 0};
   s.tmp = align64(sizeof(float) *
@@ -156,36 +163,20 @@ size_t gemm_bf16_scratch_bytes(int64_t m, int64_t n, int64_t k, bool a_packed, b
 void gemm_drive_bf16(int64_t m, int64_t n, int64_t k, const Bf16OperandSource& a,
                      const Bf16OperandSource& b, const GemmOutput& c, std::byte* scratch) {
   if (k == 0) {
-    for (int64_t i = 0; i < m; ++i)
-      for (int64_t j = 0; j < n; ++j)
-        if (!c.accumulate)
-          c.data[i * c.ldc + j] =
-              (c.row_bias ? c.row_bias[i] : 0.0f) + (c.col_bias ? c.col_bias[j] : 0.0f);
+    gemm_fill_bias(0, m, 0, n, c);
     return;
   }
   const Sizes sz = sizes(m, n, k, a.prepacked != nullptr, b.prepacked != nullptr);
-  const int64_t tiles_m = (m + kBf16Mr - 1) / kBf16Mr, tiles_n = (n + kBf16Nr - 1) / kBf16Nr;
-  int threads = num_threads();
-  if (m * n * k < (int64_t{1} << 18)) threads = 1;
-  const bool split_n = tiles_n >= tiles_m || tiles_n >= 4 * threads;
-  const int64_t tiles = split_n ? tiles_n : tiles_m;
-  if (tiles < threads) threads = static_cast<int>(std::max<int64_t>(tiles, 1));
-  auto work = [&](int64_t t0, int64_t t1) {
-    for (int64_t t = t0; t < t1; ++t) {
-      std::byte* mine = scratch + static_cast<size_t>(t) * sz.per_thread();
-      const Buffers buf{reinterpret_cast<float*>(mine), reinterpret_cast<uint16_t*>(mine + sz.tmp),
-                        reinterpret_cast<uint16_t*>(mine + sz.tmp + sz.a)};
-      const Range r = static_chunk(tiles, static_cast<int>(t), threads);
-      if (split_n)
-        drive_range(0, m, r.begin * kBf16Nr, std::min(n, r.end * kBf16Nr), k, a, b, c, buf);
-      else
-        drive_range(r.begin * kBf16Mr, std::min(m, r.end * kBf16Mr), 0, n, k, a, b, c, buf);
-    }
-  };
-  if (threads <= 1)
-    work(0, 1);
-  else
-    parallel_for(threads, work);
+  const GemmThreadSplit split =
+      gemm_thread_split(kBf16Mr, kBf16Nr, m, n, k, a.prepacked != nullptr, b.prepacked != nullptr);
+  gemm_for_each_thread(split, kBf16Mr, kBf16Nr, m, n,
+                       [&](int64_t t, int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
+                         std::byte* mine = scratch + static_cast<size_t>(t) * sz.per_thread();
+                         const Buffers buf{reinterpret_cast<float*>(mine),
+                                           reinterpret_cast<uint16_t*>(mine + sz.tmp),
+                                           reinterpret_cast<uint16_t*>(mine + sz.tmp + sz.a)};
+                         drive_range(m0, m1, n0, n1, k, a, b, c, buf);
+                       });
 }
 
 }  // namespace grasprt::kernels

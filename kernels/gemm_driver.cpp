@@ -54,39 +54,45 @@ void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t k
   }
 }
 
-GemmBlocking gemm_blocking(const GemmUkernel& uk) {
-  return {round_up(240, uk.mr), round_up(1024, uk.nr), kGemmKc};
+GemmBlocking gemm_blocking(int mr, int nr) {
+  return {round_up(240, mr), round_up(1024, nr), kGemmKc};
 }
 
-namespace {
-
-// Splits `total` into equal blocks of at most `max_block` (multiples of
-// `unit`), so the last block is not a sliver (M = 512 with MC = 240 gave
-// 240 + 240 + 32).
 int64_t balanced_block(int64_t total, int64_t max_block, int64_t unit) {
   const int64_t blocks = (total + max_block - 1) / max_block;
   return std::min(max_block, round_up((total + blocks - 1) / blocks, unit));
 }
 
-// Whether threads split N (else M). When exactly one operand is packed on
-// the fly, split its dimension (if that leaves each thread >= 2 tiles), so
-// no thread packs it twice: linear (B = weights, prepacked) splits rows and
-// no longer packs the activations in both threads; conv (A = weights)
-// splits pixels. Otherwise (and for deep-K convs on tiny images, where
-// splitting pixels would make both threads stream all the weights) split
-// the longer side.
-bool split_over_n(const GemmUkernel& uk, int64_t m, int64_t n, bool a_prepacked, bool b_prepacked,
-                  int threads) {
-  const int64_t tiles_m = (m + uk.mr - 1) / uk.mr;
-  const int64_t tiles_n = (n + uk.nr - 1) / uk.nr;
+GemmThreadSplit gemm_thread_split(int mr, int nr, int64_t m, int64_t n, int64_t k, bool a_prepacked,
+                                  bool b_prepacked) {
+  const int64_t tiles_m = (m + mr - 1) / mr;
+  const int64_t tiles_n = (n + nr - 1) / nr;
+  int threads = num_threads();
+  // Below ~0.5 MFLOP the fork/join costs more than it saves.
+  if (m * n * k < (int64_t{1} << 18)) threads = 1;
+  // When exactly one operand is packed on the fly, split its dimension (if
+  // that leaves each thread >= 2 tiles), so no thread packs it twice: linear
+  // (B = weights, prepacked) splits rows and does not pack the activations
+  // in both threads; conv (A = weights) splits pixels. Otherwise (and for
+  // deep-K convs on tiny images, where splitting pixels would make both
+  // threads stream all the weights) split the longer side.
+  bool over_n = tiles_n >= tiles_m || tiles_n >= 4 * threads;
   if (a_prepacked != b_prepacked) {
-    if (!a_prepacked && tiles_m >= 2 * threads) return false;
-    if (!b_prepacked && tiles_n >= 2 * threads) return true;
+    if (!a_prepacked && tiles_m >= 2 * threads) over_n = false;
+    if (!b_prepacked && tiles_n >= 2 * threads) over_n = true;
   }
-  return tiles_n >= tiles_m || tiles_n >= 4 * threads;
+  const int64_t tiles = over_n ? tiles_n : tiles_m;
+  if (tiles < threads) threads = static_cast<int>(std::max<int64_t>(tiles, 1));
+  return {threads, over_n, tiles};
 }
 
-}  // namespace
+void gemm_fill_bias(int64_t m0, int64_t m1, int64_t n0, int64_t n1, const GemmOutput& c) {
+  if (c.accumulate) return;
+  for (int64_t i = m0; i < m1; ++i)
+    for (int64_t j = n0; j < n1; ++j)
+      c.data[i * c.ldc + j] =
+          (c.row_bias ? c.row_bias[i] : 0.0f) + (c.col_bias ? c.col_bias[j] : 0.0f);
+}
 
 size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k,
                                  bool a_packed, bool b_packed, int threads) {
@@ -107,11 +113,7 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
   const GemmBlocking bl = gemm_blocking(uk);
   const int MR = uk.mr, NR = uk.nr;
   if (k == 0) {  // empty reduction: C = bias (or unchanged when accumulating)
-    if (c.accumulate) return;
-    for (int64_t i = m0; i < m1; ++i)
-      for (int64_t j = n0; j < n1; ++j)
-        c.data[i * c.ldc + j] =
-            (c.row_bias ? c.row_bias[i] : 0.0f) + (c.col_bias ? c.col_bias[j] : 0.0f);
+    gemm_fill_bias(m0, m1, n0, n1, c);
     return;
   }
   const int64_t nc_max = balanced_block(n1 - n0, bl.nc, NR);
@@ -164,35 +166,14 @@ void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const Op
   const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
   const size_t a_bytes = a.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(mc * kc));
   const size_t b_bytes = b.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(nc * kc));
-  const int64_t tiles_m = (m + uk.mr - 1) / uk.mr;
-  const int64_t tiles_n = (n + uk.nr - 1) / uk.nr;
-  int threads = num_threads();
-  // Below ~0.5 MFLOP the fork/join costs more than it saves.
-  if (m * n * k < (int64_t{1} << 18)) threads = 1;
-  const bool split_n =
-      split_over_n(uk, m, n, a.prepacked != nullptr, b.prepacked != nullptr, threads);
-  const int64_t tiles = split_n ? tiles_n : tiles_m;
-  if (tiles < threads) threads = static_cast<int>(std::max<int64_t>(tiles, 1));
-  auto work = [&](int64_t t0, int64_t t1) {
-    for (int64_t t = t0; t < t1; ++t) {
-      std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);
-      float* a_buf = reinterpret_cast<float*>(mine);
-      float* b_buf = reinterpret_cast<float*>(mine + a_bytes);
-      const Range r = static_chunk(tiles, static_cast<int>(t), threads);
-      if (split_n) {
-        gemm_drive_range(uk, 0, m, r.begin * uk.nr, std::min(n, r.end * uk.nr), k, a, b, c, a_buf,
-                         b_buf);
-      } else {
-        gemm_drive_range(uk, r.begin * uk.mr, std::min(m, r.end * uk.mr), 0, n, k, a, b, c, a_buf,
-                         b_buf);
-      }
-    }
-  };
-  if (threads <= 1) {
-    work(0, 1);
-  } else {
-    parallel_for(threads, work);
-  }
+  const GemmThreadSplit split =
+      gemm_thread_split(uk.mr, uk.nr, m, n, k, a.prepacked != nullptr, b.prepacked != nullptr);
+  gemm_for_each_thread(
+      split, uk.mr, uk.nr, m, n, [&](int64_t t, int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
+        std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);
+        gemm_drive_range(uk, m0, m1, n0, n1, k, a, b, c, reinterpret_cast<float*>(mine),
+                         reinterpret_cast<float*>(mine + a_bytes));
+      });
 }
 
 }  // namespace grasprt::kernels

@@ -12,6 +12,9 @@
 #include <cstddef>
 #include <cstdint>
 
+#include <algorithm>
+
+#include "engine/threads.hpp"
 #include "kernels/gemm.hpp"
 
 namespace grasprt::kernels {
@@ -46,11 +49,55 @@ inline OperandSource prepacked(const PackedOperand& p) {
   return {p.data(), p.padded_outer(), nullptr, nullptr};
 }
 
-// Blocking for one microkernel.
+// Blocking for an mr x nr microkernel tile (f32 and bf16 drivers alike).
 struct GemmBlocking {
   int64_t mc, nc, kc;
 };
-GemmBlocking gemm_blocking(const GemmUkernel& uk);
+GemmBlocking gemm_blocking(int mr, int nr);
+inline GemmBlocking gemm_blocking(const GemmUkernel& uk) {
+  return gemm_blocking(uk.mr, uk.nr);
+}
+
+// Splits `total` into equal blocks of at most `max_block` (multiples of
+// `unit`) and returns the block size, so the last block is not a sliver.
+int64_t balanced_block(int64_t total, int64_t max_block, int64_t unit);
+
+// How one M x N x K problem with mr x nr tiles is spread over the current
+// threads: `threads` workers each take a static chunk of `tiles` tiles
+// along N (over_n) or M.
+struct GemmThreadSplit {
+  int threads;
+  bool over_n;
+  int64_t tiles;
+};
+GemmThreadSplit gemm_thread_split(int mr, int nr, int64_t m, int64_t n, int64_t k, bool a_prepacked,
+                                  bool b_prepacked);
+
+// C = bias (row and/or column) over rows [m0, m1), columns [n0, n1); no-op
+// when c.accumulate. The K == 0 case of every driver.
+void gemm_fill_bias(int64_t m0, int64_t m1, int64_t n0, int64_t n1, const GemmOutput& c);
+
+// Runs body(t, m0, m1, n0, n1) for each worker t of `split` (in parallel
+// when split.threads > 1) over its C rows [m0, m1) and columns [n0, n1).
+template <class Body>
+void gemm_for_each_thread(const GemmThreadSplit& split, int mr, int nr, int64_t m, int64_t n,
+                          const Body& body) {
+  auto work = [&](int64_t t0, int64_t t1) {
+    for (int64_t t = t0; t < t1; ++t) {
+      const Range r = static_chunk(split.tiles, static_cast<int>(t), split.threads);
+      if (split.over_n) {
+        body(t, int64_t{0}, m, r.begin * nr, std::min(n, r.end * nr));
+      } else {
+        body(t, r.begin * mr, std::min(m, r.end * mr), int64_t{0}, n);
+      }
+    }
+  };
+  if (split.threads <= 1) {
+    work(0, 1);
+  } else {
+    parallel_for(split.threads, work);
+  }
+}
 
 // Scratch bytes for the driver with `threads` workers.
 size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k,
