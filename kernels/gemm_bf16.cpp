@@ -16,8 +16,9 @@ size_t align64(size_t b) {
   return (b + 63) / 64 * 64;
 }
 
-// f32 panels [p][kc][w] -> bf16 pair panels [p][ceil(kc/2)][w][2].
-void to_bf16_pairs(const float* src, int64_t panels, int64_t kc, int w, uint16_t* dst) {
+}  // namespace
+
+void bf16_pack_pairs_scalar(const float* src, int64_t panels, int64_t kc, int w, uint16_t* dst) {
   const int64_t kp = (kc + 1) / 2;
   for (int64_t p = 0; p < panels; ++p) {
     const float* s = src + p * kc * w;
@@ -25,6 +26,16 @@ void to_bf16_pairs(const float* src, int64_t panels, int64_t kc, int w, uint16_t
     for (int64_t k = 0; k < kp * 2; ++k)
       for (int i = 0; i < w; ++i)
         d[(k / 2) * w * 2 + i * 2 + (k % 2)] = k < kc ? f32_to_bf16(s[k * w + i]) : uint16_t{0};
+  }
+}
+
+namespace {
+
+void to_bf16_pairs(const float* src, int64_t panels, int64_t kc, int w, uint16_t* dst) {
+  if (bf16_gemm_available()) {
+    bf16_pack_pairs_avx512(src, panels, kc, w, dst);
+  } else {
+    bf16_pack_pairs_scalar(src, panels, kc, w, dst);
   }
 }
 

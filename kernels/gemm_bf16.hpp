@@ -21,6 +21,12 @@ namespace grasprt::kernels {
 void bf16_gemm_12x32_avx512bf16(int64_t kp, const uint16_t* a, const uint16_t* b, float* c,
                                 int64_t ldc, int mr, int nr, const TileInit& init);
 
+// f32 panels [p][kc][w] -> bf16 pair panels [p][ceil(kc/2)][w][2], each
+// value rounded like f32_to_bf16 (an odd last K pairs with 0). The AVX-512
+// variant (used when bf16_gemm_available()) is bit-identical to the scalar.
+void bf16_pack_pairs_scalar(const float* src, int64_t panels, int64_t kc, int w, uint16_t* dst);
+void bf16_pack_pairs_avx512(const float* src, int64_t panels, int64_t kc, int w, uint16_t* dst);
+
 inline constexpr int kBf16Mr = 12;
 inline constexpr int kBf16Nr = 32;
 

@@ -6,8 +6,13 @@
 // argument errors.
 #include <gtest/gtest.h>
 
+#include <bit>
+#include <cstdint>
+#include <vector>
+
 #include "engine/threads.hpp"
 #include "kernels/gemm.hpp"
+#include "kernels/gemm_bf16.hpp"
 #include "kernels/linear.hpp"
 #include "kernels/matmul.hpp"
 #include "tests/common/op_harness.hpp"
@@ -174,6 +179,34 @@ TEST(Gemm, BitIdenticalAcrossThreadCounts) {
   ASSERT_TRUE(kernels::gemm(av, bv, kernels::GemmOutput{c2.data<float>(), n}).is_ok());
   set_num_threads(before);
   EXPECT_EQ(std::memcmp(c1.raw(), c2.raw(), c1.nbytes()), 0);
+}
+
+// The vectorised bf16 pair packing must round exactly like f32_to_bf16
+// (ties to even, NaN kept quiet, denormals kept) for both panel widths and
+// odd K (last pair padded with 0) or a partial 16-lane chunk (w = 12).
+TEST(Bf16PackPairs, AvxIsBitIdenticalToScalar) {
+  using namespace grasprt::kernels;
+  if (!bf16_gemm_available()) GTEST_SKIP() << "no avx512_bf16 on this CPU";
+  for (const int w : {kBf16Mr, kBf16Nr}) {
+    for (const int64_t kc : {int64_t{1}, int64_t{7}, int64_t{256}}) {
+      const int64_t panels = 3;
+      std::vector<float> src(static_cast<size_t>(panels * kc * w));
+      uint32_t state = 12345u;
+      for (float& v : src) {
+        state = state * 1664525u + 1013904223u;
+        v = std::bit_cast<float>(state);  // every bit pattern: NaN, Inf, denormal, ties
+      }
+      src[0] = std::bit_cast<float>(0x3f808000u);  // tie, even -> down
+      src[1] = std::bit_cast<float>(0x3f818000u);  // tie, odd -> up
+      src[2] = std::bit_cast<float>(0x7f800001u);  // signalling NaN -> quiet
+      src[3] = std::bit_cast<float>(0x00000001u);  // smallest denormal
+      const size_t out = static_cast<size_t>(panels * ((kc + 1) / 2) * w * 2);
+      std::vector<uint16_t> want(out, 0xdead), got(out, 0xbeef);
+      bf16_pack_pairs_scalar(src.data(), panels, kc, w, want.data());
+      bf16_pack_pairs_avx512(src.data(), panels, kc, w, got.data());
+      EXPECT_EQ(want, got) << "w=" << w << " kc=" << kc;
+    }
+  }
 }
 
 TEST(Gemm, RejectsMismatchedInnerDimension) {
