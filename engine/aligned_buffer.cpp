@@ -1,11 +1,19 @@
 #include "engine/aligned_buffer.hpp"
 
+#include <atomic>
 #include <cstdlib>
 #include <cstring>
 #include <new>
 #include <string>
 
 namespace grasprt {
+namespace {
+std::atomic<int64_t> g_allocations{0};
+}  // namespace
+
+int64_t aligned_allocation_count() {
+  return g_allocations.load(std::memory_order_relaxed);
+}
 
 void AlignedFree::operator()(void* p) const noexcept {
   std::free(p);
@@ -22,6 +30,7 @@ Result<AlignedBuffer> AlignedBuffer::allocate(size_t bytes) {
     return make_error(ErrorCode::kOutOfMemory,
                       "cannot allocate " + std::to_string(bytes) + " bytes");
   }
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
   b.data_.reset(static_cast<std::byte*>(p));
   b.size_ = bytes;
   return b;

@@ -17,6 +17,11 @@ struct AlignedFree {
   void operator()(void* p) const noexcept;
 };
 
+// Successful allocate() calls so far in this process (a relaxed atomic
+// statistic, no other state): tests assert that a planned pass allocates
+// nothing after warm-up.
+int64_t aligned_allocation_count();
+
 class AlignedBuffer {
  public:
   AlignedBuffer() = default;

@@ -1,5 +1,7 @@
 #include "kernels/autodiff.hpp"
 
+#include <bit>
+#include <cstdint>
 #include <cstring>
 
 namespace grasprt::kernels::ad {
@@ -85,9 +87,12 @@ Status attention_bwd(BackwardContext& c) {
   }
   const AttentionGrads g{c.wants(0) ? &dq : nullptr, c.wants(1) ? &dk : nullptr,
                          c.wants(2) ? &dv : nullptr};
-  return kernels::attention_vjp(c.saved(0), c.saved(1), c.saved(2), c.saved(3), c.saved(4), p,
-                                c.grad_output(0), Tensor(),
-                                c.node().n_out > 1 ? c.grad_output(1) : Tensor(), g, path_of(c, 0));
+  // params[4]: the forward's scratch arena (bits of the pointer; null: none), reused here.
+  auto* scratch = std::bit_cast<ScratchArena*>(std::bit_cast<uintptr_t>(c.param(4)));
+  if (scratch) scratch->reset();
+  return kernels::attention_vjp(
+      c.saved(0), c.saved(1), c.saved(2), c.saved(3), c.saved(4), p, c.grad_output(0), Tensor(),
+      c.node().n_out > 1 ? c.grad_output(1) : Tensor(), g, path_of(c, 0), scratch);
 }
 
 }  // namespace
@@ -217,7 +222,8 @@ Result<AttentionVars> attention(Tape& tape, const Var& q, const Var& k, const Va
                                                want_probs ? &probs : nullptr, path, scratch));
     return r;
   }
-  n->params = {path_param(path), static_cast<double>(p.heads), p.scale, p.causal ? 1.0 : 0.0};
+  n->params = {path_param(path), static_cast<double>(p.heads), p.scale, p.causal ? 1.0 : 0.0,
+               std::bit_cast<double>(reinterpret_cast<uintptr_t>(scratch))};
   GRASPRT_RETURN_IF_ERROR(tape.save(n, q.value));
   GRASPRT_RETURN_IF_ERROR(tape.save(n, k.value));
   GRASPRT_RETURN_IF_ERROR(tape.save(n, v.value));

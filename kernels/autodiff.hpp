@@ -53,6 +53,8 @@ struct AttentionVars {
 };
 // `probs`: (B, Lq, Lk) buffer for the head-averaged probabilities, or an
 // undefined Tensor() for none. Gradients flow from out and probs.
+// `scratch` (optional) serves the forward and, when recorded, the VJP too
+// (reset there): it must outlive backward().
 Result<AttentionVars> attention(Tape& tape, const Var& q, const Var& k, const Var& v,
                                 const AttentionParams& p, Tensor out, Tensor probs,
                                 KernelPath path = KernelPath::kBest,

@@ -3,15 +3,16 @@
 namespace grasprt::kernels {
 
 Status check_float_tensor(const Tensor& t, const char* op, const char* name, bool allow_f64) {
-  const std::string what = std::string(op) + ": " + name;
+  // Built only on failure: the check runs on every kernel call, which must not allocate.
+  const auto what = [&] { return std::string(op) + ": " + name; };
   if (!t.defined() || (t.raw() == nullptr && t.numel() > 0))
-    return make_error(ErrorCode::kInvalidArgument, what + " is undefined");
+    return make_error(ErrorCode::kInvalidArgument, what() + " is undefined");
   if (t.dtype() != DType::kF32 && !(allow_f64 && t.dtype() == DType::kF64))
     return make_error(ErrorCode::kUnsupported,
-                      what + " has dtype " + std::string(dtype_name(t.dtype())) +
+                      what() + " has dtype " + std::string(dtype_name(t.dtype())) +
                           (allow_f64 ? ", expected f32 or f64" : ", expected f32"));
   if (!t.is_contiguous())
-    return make_error(ErrorCode::kInvalidArgument, what + " must be contiguous");
+    return make_error(ErrorCode::kInvalidArgument, what() + " must be contiguous");
   return Status::ok();
 }
 

@@ -33,11 +33,32 @@ struct GuidanceGrad {
   int cross_layers = 0, self_layers = 0;
 };
 
+// Reusable memory of repeated guided passes: the planned activations of the
+// taped pass and its loss, the tape (saved tensors and gradient plan), the
+// capture list and the gradient. After the first step at a latent size a
+// step allocates only the loss value's small vectors (attention_loss).
+struct GuidanceMemory {
+  UNetMemory unet;
+  Tape tape;
+  AttentionCapture capture;
+  GridAttentionLayers layers;
+  int64_t layers_hw = -1;  // latent size `layers` was derived for
+  int layers_grid = -1;
+  Tensor grad;
+};
+
 // The sample the U-Net sees: [z, cond] on channels (z alone without cond).
 Result<Tensor> unet_sample(const Tensor& z, const Tensor& cond);
 
+// Unplanned: activations allocated per op.
 Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet, Tape& tape,
                                              const Tensor& z, const Tensor& cond, double t,
                                              const Tensor& context, const GuidanceSpec& spec);
+// Planned: bit-identical to the above. The result's grad is memory.grad and
+// its maps are views into memory's plan: valid until the next call.
+Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet,
+                                             GuidanceMemory& memory, const Tensor& z,
+                                             const Tensor& cond, double t, const Tensor& context,
+                                             const GuidanceSpec& spec);
 
 }  // namespace grasprt::diffusion

@@ -122,25 +122,29 @@ Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& 
 
 Result<Var> AutoencoderKL::run_mid(UNetPass& pass, const Mid& mid, const Var& x) const {
   Tape& tape = *pass.tape;
+  ActivationPlan* plan = pass.plan;
   namespace ad = kernels::ad;
   GRASPRT_ASSIGN_OR_RETURN(Var h, mid.r0.forward(pass, x));
   if (mid.attn) {
     const MidAttention& a = *mid.attn;
-    GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(h.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(plan, h.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(
         Var t, ad::group_norm(tape, h, a.gn_w, a.gn_b,
                               kernels::GroupNormParams{config_.norm_num_groups, kEps, false}, nb));
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, t));
-    GRASPRT_ASSIGN_OR_RETURN(Var q, layers::linear(tape, a.q, t));
-    GRASPRT_ASSIGN_OR_RETURN(Var k, layers::linear(tape, a.k, t));
-    GRASPRT_ASSIGN_OR_RETURN(Var v, layers::linear(tape, a.v, t));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor ob, layers::buffer(q.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, plan, t));
+    GRASPRT_ASSIGN_OR_RETURN(Var q, layers::linear(tape, plan, a.q, t));
+    GRASPRT_ASSIGN_OR_RETURN(Var k, layers::linear(tape, plan, a.k, t));
+    GRASPRT_ASSIGN_OR_RETURN(Var v, layers::linear(tape, plan, a.v, t));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor ob, layers::buffer(plan, q.value.shape()));
     kernels::AttentionParams ap;
     ap.heads = 1;
-    GRASPRT_ASSIGN_OR_RETURN(ad::AttentionVars r, ad::attention(tape, q, k, v, ap, ob, Tensor()));
-    GRASPRT_ASSIGN_OR_RETURN(Var o, layers::linear(tape, a.out, r.out));
-    GRASPRT_ASSIGN_OR_RETURN(o, layers::tokens_to_nchw(tape, o, h.value.dim(2), h.value.dim(3)));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor rb, layers::buffer(h.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(ad::AttentionVars r,
+                             ad::attention(tape, q, k, v, ap, ob, Tensor(),
+                                           kernels::KernelPath::kBest, layers::scratch(plan)));
+    GRASPRT_ASSIGN_OR_RETURN(Var o, layers::linear(tape, plan, a.out, r.out));
+    GRASPRT_ASSIGN_OR_RETURN(o,
+                             layers::tokens_to_nchw(tape, plan, o, h.value.dim(2), h.value.dim(3)));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor rb, layers::buffer(plan, h.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(h, ad::binary(tape, kernels::BinaryOp::kAdd, o, h, rb));
   }
   return mid.r1.forward(pass, h);
@@ -161,23 +165,24 @@ Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
   tape.begin();
   UNetPass pass;
   pass.tape = &tape;
-  GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, enc_in_, Var::constant(image)));
+  ActivationPlan* plan = nullptr;
+  GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, plan, enc_in_, Var::constant(image)));
   for (const Stage& s : down_) {
     for (const auto& r : s.resnets) {
       GRASPRT_ASSIGN_OR_RETURN(h, r.forward(pass, h));
     }
     if (s.resample) {
       GRASPRT_ASSIGN_OR_RETURN(Tensor padded, pad_bottom_right(h.value));
-      GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, *s.resample, Var::constant(padded)));
+      GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, *s.resample, Var::constant(padded)));
     }
   }
   GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, enc_mid_, h));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(h.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(plan, h.value.shape()));
   GRASPRT_RETURN_IF_ERROR(
       kernels::group_norm(h.value, enc_norm_w_, enc_norm_b_,
                           kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
-  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, enc_out_, Var::constant(nb)));
-  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, quant_, h));
+  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, enc_out_, Var::constant(nb)));
+  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, quant_, h));
   GRASPRT_ASSIGN_OR_RETURN(Tensor mean, h.value.narrow(1, 0, config_.latent_channels));
   return mean.clone();
 }
@@ -194,26 +199,27 @@ Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
   tape.begin();
   UNetPass pass;
   pass.tape = &tape;
-  GRASPRT_ASSIGN_OR_RETURN(Tensor z, layers::buffer(latent_scaled.shape()));
+  ActivationPlan* plan = nullptr;
+  GRASPRT_ASSIGN_OR_RETURN(Tensor z, layers::buffer(plan, latent_scaled.shape()));
   GRASPRT_ASSIGN_OR_RETURN(Tensor zc, latent_scaled.clone());
   GRASPRT_RETURN_IF_ERROR(kernels::scale(zc, 1.0 / config_.scaling_factor, z));
-  GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, post_quant_, Var::constant(z)));
-  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, dec_in_, h));
+  GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, plan, post_quant_, Var::constant(z)));
+  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, dec_in_, h));
   GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, dec_mid_, h));
   for (const Stage& s : up_) {
     for (const auto& r : s.resnets) {
       GRASPRT_ASSIGN_OR_RETURN(h, r.forward(pass, h));
     }
     if (s.resample) {
-      GRASPRT_ASSIGN_OR_RETURN(h, layers::upsample2x(tape, h));
-      GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, *s.resample, h));
+      GRASPRT_ASSIGN_OR_RETURN(h, layers::upsample2x(tape, plan, h));
+      GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, *s.resample, h));
     }
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(h.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(plan, h.value.shape()));
   GRASPRT_RETURN_IF_ERROR(
       kernels::group_norm(h.value, dec_norm_w_, dec_norm_b_,
                           kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
-  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, dec_out_, Var::constant(nb)));
+  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, dec_out_, Var::constant(nb)));
   return h.value;
 }
 

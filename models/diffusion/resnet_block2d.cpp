@@ -47,30 +47,31 @@ Result<ResnetBlock2D> ResnetBlock2D::create(const ParamSource& p, int cin, int c
 
 Result<Var> ResnetBlock2D::forward(UNetPass& pass, const Var& x) const {
   Tape& tape = *pass.tape;
+  ActivationPlan* plan = pass.plan;
   namespace ad = kernels::ad;
   const kernels::GroupNormParams gn{groups_, eps_, true};
-  GRASPRT_ASSIGN_OR_RETURN(Tensor b1, layers::buffer(x.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor b1, layers::buffer(plan, x.value.shape()));
   GRASPRT_ASSIGN_OR_RETURN(Var h, ad::group_norm(tape, x, norm1_w_, norm1_b_, gn, b1));
-  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, conv1_, h));
+  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, conv1_, h));
   if (has_temb_) {
-    GRASPRT_ASSIGN_OR_RETURN(Var t, layers::linear(tape, temb_proj_, pass.temb_silu));
+    GRASPRT_ASSIGN_OR_RETURN(Var t, layers::linear(tape, plan, temb_proj_, pass.temb_silu));
     GRASPRT_ASSIGN_OR_RETURN(Tensor t4,
                              t.value.reshape(Shape{t.value.dim(0), t.value.dim(1), 1, 1}));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor b2, layers::buffer(h.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor b2, layers::buffer(plan, h.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(h,
                              ad::binary(tape, kernels::BinaryOp::kAdd, h, Var::constant(t4), b2));
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor b3, layers::buffer(h.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor b3, layers::buffer(plan, h.value.shape()));
   GRASPRT_ASSIGN_OR_RETURN(h, ad::group_norm(tape, h, norm2_w_, norm2_b_, gn, b3));
-  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, conv2_, h));
+  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, conv2_, h));
   Var s = x;
   if (has_shortcut_) {
-    GRASPRT_ASSIGN_OR_RETURN(s, layers::conv(tape, shortcut_, x));
+    GRASPRT_ASSIGN_OR_RETURN(s, layers::conv(tape, plan, shortcut_, x));
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor b4, layers::buffer(h.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor b4, layers::buffer(plan, h.value.shape()));
   GRASPRT_ASSIGN_OR_RETURN(Var y, ad::binary(tape, kernels::BinaryOp::kAdd, s, h, b4));
   if (scale_ != 1.0) {
-    GRASPRT_ASSIGN_OR_RETURN(Tensor b5, layers::buffer(y.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor b5, layers::buffer(plan, y.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(y, ad::scale(tape, y, 1.0 / scale_, b5));
   }
   return y;

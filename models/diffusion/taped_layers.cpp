@@ -21,22 +21,34 @@ const T* param_ptr(const BackwardContext& c, int i) {
   return reinterpret_cast<const T*>(std::bit_cast<uintptr_t>(c.param(i)));
 }
 
+// params[1] of conv / linear / concat nodes: the ActivationPlan (or null).
+ScratchArena* node_scratch(const BackwardContext& c) {
+  return scratch(const_cast<ActivationPlan*>(param_ptr<ActivationPlan>(c, 1)));
+}
 Status conv_bwd(BackwardContext& c) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor dx, c.grad_input(0));
-  return param_ptr<kernels::Conv>(c, 0)->vjp_input(c.grad_output(0), dx);
+  return param_ptr<kernels::Conv>(c, 0)->vjp_input(c.grad_output(0), dx, node_scratch(c));
 }
 Status linear_bwd(BackwardContext& c) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor dx, c.grad_input(0));
-  return param_ptr<kernels::Linear>(c, 0)->vjp_input(c.grad_output(0), dx);
+  return param_ptr<kernels::Linear>(c, 0)->vjp_input(c.grad_output(0), dx, node_scratch(c));
 }
-// saved: 0 = a (shape only), 1 = b (shape only)
+// saved: 0 = a (shape only), 1 = b (shape only). An unwanted part's
+// gradient goes to scratch (the plan's arena, or a temporary).
 Status concat_bwd(BackwardContext& c) {
   Tensor parts[2];
+  ScratchArena* arena = node_scratch(c);
   for (int i = 0; i < 2; ++i) {
     if (c.wants(i)) {
       GRASPRT_ASSIGN_OR_RETURN(parts[i], c.grad_input(i));
+    } else if (arena != nullptr) {
+      const Shape& s = c.saved(i).shape();
+      std::byte* p = arena->take(static_cast<size_t>(s.numel()) * sizeof(float));
+      if (p == nullptr)
+        return make_error(ErrorCode::kOutOfMemory, "concat VJP: activation scratch too small");
+      parts[i] = Tensor::borrow(static_cast<void*>(p), s, DType::kF32);
     } else {
-      GRASPRT_ASSIGN_OR_RETURN(parts[i], buffer(c.saved(i).shape()));
+      GRASPRT_ASSIGN_OR_RETURN(parts[i], buffer(nullptr, c.saved(i).shape()));
     }
   }
   return kernels::concat_channels_vjp(c.grad_output(0), parts);
@@ -66,15 +78,15 @@ Status transpose_bwd(BackwardContext& c) {
   return Status::ok();
 }
 
-Result<Var> transpose(Tape& tape, const Var& x, int64_t n, int64_t rows, int64_t cols,
-                      const Shape& out_shape) {
+Result<Var> transpose(Tape& tape, ActivationPlan* plan, const Var& x, int64_t n, int64_t rows,
+                      int64_t cols, const Shape& out_shape) {
   if (!x.value.is_contiguous() || x.value.dtype() != DType::kF32 ||
       x.value.numel() != n * rows * cols) {
     return make_error(ErrorCode::kShapeMismatch,
                       "layout change: expected a contiguous f32 tensor of " +
                           std::to_string(n * rows * cols) + " elements, got " + x.value.describe());
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(out_shape));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(plan, out_shape));
   transpose_planes(x.value.data<float>(), out.data<float>(), n, rows, cols);
   Var y = Var::constant(out);
   if (TapeNode* node = tape.record("transpose", transpose_bwd, {&x}, {&y})) {
@@ -87,75 +99,83 @@ Result<Var> transpose(Tape& tape, const Var& x, int64_t n, int64_t rows, int64_t
 
 }  // namespace
 
-Result<Tensor> buffer(const Shape& shape) {
+Result<Tensor> buffer(ActivationPlan* plan, const Shape& shape) {
+  if (plan) return plan->buffer(shape);
   return Tensor::empty(shape, DType::kF32);
 }
 
-Result<Var> conv(Tape& tape, const kernels::Conv& layer, const Var& x) {
+Result<Var> conv(Tape& tape, ActivationPlan* plan, const kernels::Conv& layer, const Var& x) {
   GRASPRT_ASSIGN_OR_RETURN(Shape os, layer.output_shape(x.value.shape()));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(os));
-  GRASPRT_RETURN_IF_ERROR(layer.forward(x.value, out));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(plan, os));
+  GRASPRT_RETURN_IF_ERROR(layer.forward(x.value, out, scratch(plan)));
   Var y = Var::constant(out);
-  if (TapeNode* n = tape.record("conv", conv_bwd, {&x}, {&y})) n->params[0] = ptr_param(&layer);
+  if (TapeNode* n = tape.record("conv", conv_bwd, {&x}, {&y})) {
+    n->params[0] = ptr_param(&layer);
+    n->params[1] = ptr_param(plan);
+  }
   return y;
 }
 
-Result<Var> linear(Tape& tape, const kernels::Linear& layer, const Var& x) {
+Result<Var> linear(Tape& tape, ActivationPlan* plan, const kernels::Linear& layer, const Var& x) {
   Shape os = x.value.shape();
   if (os.rank() < 1) return make_error(ErrorCode::kShapeMismatch, "linear: scalar input");
   os[os.rank() - 1] = layer.out_features();
-  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(os));
-  GRASPRT_RETURN_IF_ERROR(layer.forward(x.value, out));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(plan, os));
+  GRASPRT_RETURN_IF_ERROR(layer.forward(x.value, out, scratch(plan)));
   Var y = Var::constant(out);
-  if (TapeNode* n = tape.record("linear", linear_bwd, {&x}, {&y})) n->params[0] = ptr_param(&layer);
+  if (TapeNode* n = tape.record("linear", linear_bwd, {&x}, {&y})) {
+    n->params[0] = ptr_param(&layer);
+    n->params[1] = ptr_param(plan);
+  }
   return y;
 }
 
-Result<Var> concat2(Tape& tape, const Var& a, const Var& b) {
+Result<Var> concat2(Tape& tape, ActivationPlan* plan, const Var& a, const Var& b) {
   Shape os = a.value.shape();
   if (os.rank() < 2 || b.value.rank() != os.rank()) {
     return make_error(ErrorCode::kShapeMismatch,
                       "concat: " + a.value.describe() + " and " + b.value.describe());
   }
   os[1] = a.value.dim(1) + b.value.dim(1);
-  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(os));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(plan, os));
   const Tensor xs[2] = {a.value, b.value};
   GRASPRT_RETURN_IF_ERROR(kernels::concat_channels(xs, out));
   Var y = Var::constant(out);
   if (TapeNode* n = tape.record("concat", concat_bwd, {&a, &b}, {&y})) {
+    n->params[1] = ptr_param(plan);
     GRASPRT_RETURN_IF_ERROR(tape.save_borrowed(n, a.value));
     GRASPRT_RETURN_IF_ERROR(tape.save_borrowed(n, b.value));
   }
   return y;
 }
 
-Result<Var> upsample2x(Tape& tape, const Var& x) {
+Result<Var> upsample2x(Tape& tape, ActivationPlan* plan, const Var& x) {
   Shape os = x.value.shape();
   if (os.rank() != 4)
     return make_error(ErrorCode::kShapeMismatch, "upsample: " + x.value.describe());
   os[2] *= 2;
   os[3] *= 2;
-  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(os));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor out, buffer(plan, os));
   GRASPRT_RETURN_IF_ERROR(kernels::upsample_nearest2x(x.value, out));
   Var y = Var::constant(out);
   tape.record("upsample2x", upsample_bwd, {&x}, {&y});
   return y;
 }
 
-Result<Var> nchw_to_tokens(Tape& tape, const Var& x) {
+Result<Var> nchw_to_tokens(Tape& tape, ActivationPlan* plan, const Var& x) {
   if (x.value.rank() != 4) {
     return make_error(ErrorCode::kShapeMismatch, "nchw_to_tokens: " + x.value.describe());
   }
   const int64_t n = x.value.dim(0), c = x.value.dim(1), hw = x.value.dim(2) * x.value.dim(3);
-  return transpose(tape, x, n, c, hw, Shape{n, hw, c});
+  return transpose(tape, plan, x, n, c, hw, Shape{n, hw, c});
 }
 
-Result<Var> tokens_to_nchw(Tape& tape, const Var& x, int64_t h, int64_t w) {
+Result<Var> tokens_to_nchw(Tape& tape, ActivationPlan* plan, const Var& x, int64_t h, int64_t w) {
   if (x.value.rank() != 3 || x.value.dim(1) != h * w) {
     return make_error(ErrorCode::kShapeMismatch, "tokens_to_nchw: " + x.value.describe());
   }
   const int64_t n = x.value.dim(0), c = x.value.dim(2);
-  return transpose(tape, x, n, h * w, c, Shape{n, c, h, w});
+  return transpose(tape, plan, x, n, h * w, c, Shape{n, c, h, w});
 }
 
 }  // namespace grasprt::diffusion::layers

@@ -29,11 +29,12 @@ Result<AttentionLayer> AttentionLayer::create(const ParamSource& p, std::string 
 
 Result<Var> AttentionLayer::forward(UNetPass& pass, const Var& x, const Var* context) const {
   Tape& tape = *pass.tape;
+  ActivationPlan* plan = pass.plan;
   const Var& src = context ? *context : x;
-  GRASPRT_ASSIGN_OR_RETURN(Var q, layers::linear(tape, q_, x));
-  GRASPRT_ASSIGN_OR_RETURN(Var k, layers::linear(tape, k_, src));
-  GRASPRT_ASSIGN_OR_RETURN(Var v, layers::linear(tape, v_, src));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(q.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Var q, layers::linear(tape, plan, q_, x));
+  GRASPRT_ASSIGN_OR_RETURN(Var k, layers::linear(tape, plan, k_, src));
+  GRASPRT_ASSIGN_OR_RETURN(Var v, layers::linear(tape, plan, v_, src));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(plan, q.value.shape()));
   AttentionCapture* cap = pass.capture;
   int slot = -1;
   if (cap) {
@@ -42,19 +43,21 @@ Result<Var> AttentionLayer::forward(UNetPass& pass, const Var& x, const Var* con
   }
   Tensor probs;
   if (slot >= 0) {
-    GRASPRT_ASSIGN_OR_RETURN(probs,
-                             layers::buffer(Shape{q.value.dim(0), q.value.dim(1), k.value.dim(1)}));
+    GRASPRT_ASSIGN_OR_RETURN(
+        probs, layers::buffer(plan, Shape{q.value.dim(0), q.value.dim(1), k.value.dim(1)}));
   }
   kernels::AttentionParams ap;
   ap.heads = heads_;
-  GRASPRT_ASSIGN_OR_RETURN(ad::AttentionVars r, ad::attention(tape, q, k, v, ap, o, probs));
+  GRASPRT_ASSIGN_OR_RETURN(ad::AttentionVars r,
+                           ad::attention(tape, q, k, v, ap, o, probs, kernels::KernelPath::kBest,
+                                         layers::scratch(plan)));
   if (slot >= 0) {
     cap->maps[static_cast<size_t>(slot)] = r.probs;
     cap->heads[static_cast<size_t>(slot)] = heads_;
     if (++cap->found == static_cast<int>(cap->names.size()) && cap->stop_after_last)
       pass.stopped = true;
   }
-  return layers::linear(tape, out_, r.out);
+  return layers::linear(tape, plan, out_, r.out);
 }
 
 Result<Transformer2D> Transformer2D::create(const ParamSource& p, const std::string& name,
@@ -96,56 +99,57 @@ Result<Transformer2D> Transformer2D::create(const ParamSource& p, const std::str
 }
 
 namespace {
-Result<Var> residual(Tape& tape, const Var& a, const Var& b) {
-  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(a.value.shape()));
+Result<Var> residual(Tape& tape, ActivationPlan* plan, const Var& a, const Var& b) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(plan, a.value.shape()));
   return ad::binary(tape, kernels::BinaryOp::kAdd, a, b, o);
 }
-Result<Var> ln(Tape& tape, const Var& x, const Tensor& w, const Tensor& b) {
-  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(x.value.shape()));
+Result<Var> ln(Tape& tape, ActivationPlan* plan, const Var& x, const Tensor& w, const Tensor& b) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor o, layers::buffer(plan, x.value.shape()));
   return ad::layer_norm(tape, x, w, b, 1e-5, o);
 }
 }  // namespace
 
 Result<Var> Transformer2D::forward(UNetPass& pass, const Var& x) const {
   Tape& tape = *pass.tape;
+  ActivationPlan* plan = pass.plan;
   const int64_t h = x.value.dim(2), w = x.value.dim(3);
-  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(x.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(plan, x.value.shape()));
   GRASPRT_ASSIGN_OR_RETURN(Var t,
                            ad::group_norm(tape, x, norm_w_, norm_b_,
                                           kernels::GroupNormParams{groups_, 1e-6, false}, nb));
   if (linear_proj_) {
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, t));
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, proj_in_lin_, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, plan, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, plan, proj_in_lin_, t));
   } else {
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::conv(tape, proj_in_conv_, t));
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::conv(tape, plan, proj_in_conv_, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::nchw_to_tokens(tape, plan, t));
   }
   for (const Block& b : blocks_) {
-    GRASPRT_ASSIGN_OR_RETURN(Var n1, ln(tape, t, b.ln1_w, b.ln1_b));
+    GRASPRT_ASSIGN_OR_RETURN(Var n1, ln(tape, plan, t, b.ln1_w, b.ln1_b));
     GRASPRT_ASSIGN_OR_RETURN(Var a1, b.attn1.forward(pass, n1, nullptr));
     if (pass.stopped) return a1;
-    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, a1, t));
-    GRASPRT_ASSIGN_OR_RETURN(Var n2, ln(tape, t, b.ln2_w, b.ln2_b));
+    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, plan, a1, t));
+    GRASPRT_ASSIGN_OR_RETURN(Var n2, ln(tape, plan, t, b.ln2_w, b.ln2_b));
     GRASPRT_ASSIGN_OR_RETURN(Var a2, b.attn2.forward(pass, n2, &pass.context));
     if (pass.stopped) return a2;
-    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, a2, t));
-    GRASPRT_ASSIGN_OR_RETURN(Var n3, ln(tape, t, b.ln3_w, b.ln3_b));
-    GRASPRT_ASSIGN_OR_RETURN(Var f, layers::linear(tape, b.ff_in, n3));
+    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, plan, a2, t));
+    GRASPRT_ASSIGN_OR_RETURN(Var n3, ln(tape, plan, t, b.ln3_w, b.ln3_b));
+    GRASPRT_ASSIGN_OR_RETURN(Var f, layers::linear(tape, plan, b.ff_in, n3));
     Shape gs = f.value.shape();
     gs[gs.rank() - 1] /= 2;
-    GRASPRT_ASSIGN_OR_RETURN(Tensor gb, layers::buffer(gs));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor gb, layers::buffer(plan, gs));
     GRASPRT_ASSIGN_OR_RETURN(f, ad::geglu(tape, f, gb));
-    GRASPRT_ASSIGN_OR_RETURN(f, layers::linear(tape, b.ff_out, f));
-    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, f, t));
+    GRASPRT_ASSIGN_OR_RETURN(f, layers::linear(tape, plan, b.ff_out, f));
+    GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, plan, f, t));
   }
   if (linear_proj_) {
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, proj_out_lin_, t));
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::tokens_to_nchw(tape, t, h, w));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, plan, proj_out_lin_, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::tokens_to_nchw(tape, plan, t, h, w));
   } else {
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::tokens_to_nchw(tape, t, h, w));
-    GRASPRT_ASSIGN_OR_RETURN(t, layers::conv(tape, proj_out_conv_, t));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::tokens_to_nchw(tape, plan, t, h, w));
+    GRASPRT_ASSIGN_OR_RETURN(t, layers::conv(tape, plan, proj_out_conv_, t));
   }
-  return residual(tape, t, x);
+  return residual(tape, plan, t, x);
 }
 
 }  // namespace grasprt::diffusion

@@ -77,13 +77,46 @@ Result<Tensor> UNet2DConditionModel::forward(const Tensor& sample, double t,
   return y.value;
 }
 
+size_t UNet2DConditionModel::plan_key(const Shape& sample, const Shape& context, int64_t tag,
+                                      PlanKey& key) {
+  size_t n = 0;
+  for (int i = 0; i < sample.rank(); ++i) key[n++] = sample[i];
+  for (int i = 0; i < context.rank(); ++i) key[n++] = context[i];
+  key[n++] = tag;
+  return n;
+}
+
+Status UNet2DConditionModel::forward(const Tensor& sample, double t, const Tensor& context,
+                                     UNetMemory& memory, Tensor& out) const {
+  PlanKey key{};
+  const size_t nk = plan_key(sample.shape(), context.shape(), -1, key);
+  GRASPRT_RETURN_IF_ERROR(memory.plan.begin({key.data(), nk}));
+  memory.tape.set_recording(false);
+  memory.tape.begin();
+  Status st = [&]() -> Status {
+    GRASPRT_ASSIGN_OR_RETURN(
+        Var y, forward(memory.tape, Var::constant(sample), t, context, nullptr, &memory));
+    if (out.shape() != y.value.shape() || out.dtype() != DType::kF32 || !out.is_contiguous()) {
+      return make_error(
+          ErrorCode::kShapeMismatch,
+          "U-Net forward: output tensor is " + out.describe() + ", expected " + y.value.describe());
+    }
+    return out.copy_from(y.value);
+  }();
+  GRASPRT_RETURN_IF_ERROR(st);
+  return memory.plan.end();
+}
+
 Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double t,
-                                          const Tensor& context, AttentionCapture* capture) const {
+                                          const Tensor& context, AttentionCapture* capture,
+                                          UNetMemory* memory) const {
   namespace ad = kernels::ad;
   GRASPRT_RETURN_IF_ERROR(check_inputs(sample.value.shape(), context));
   const int64_t batch = sample.value.dim(0);
   UNetPass pass;
   pass.tape = &tape;
+  ActivationPlan* plan = memory ? &memory->plan : nullptr;
+  pass.plan = plan;
   pass.context = Var::constant(context);
   pass.capture = capture;
   if (capture) {
@@ -93,33 +126,36 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
   }
   // Time embedding (a constant of the pass).
   {
-    GRASPRT_ASSIGN_OR_RETURN(Tensor ts, Tensor::empty(Shape{batch}, DType::kF32));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor ts, layers::buffer(plan, Shape{batch}));
     for (int64_t b = 0; b < batch; ++b) ts.data<float>()[b] = static_cast<float>(t);
     kernels::TimestepEmbeddingParams tp;
     tp.dim = config_.block_out_channels[0];
     tp.flip_sin_to_cos = config_.flip_sin_to_cos;
     tp.downscale_freq_shift = config_.freq_shift;
-    GRASPRT_ASSIGN_OR_RETURN(Tensor emb, layers::buffer(Shape{batch, tp.dim}));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor emb, layers::buffer(plan, Shape{batch, tp.dim}));
     GRASPRT_RETURN_IF_ERROR(kernels::timestep_embedding(ts, tp, emb));
-    GRASPRT_ASSIGN_OR_RETURN(Var h, layers::linear(tape, time_1_, Var::constant(emb)));
+    GRASPRT_ASSIGN_OR_RETURN(Var h, layers::linear(tape, plan, time_1_, Var::constant(emb)));
     GRASPRT_RETURN_IF_ERROR(kernels::activation(kernels::Activation::kSilu, h.value, h.value));
-    GRASPRT_ASSIGN_OR_RETURN(Var temb, layers::linear(tape, time_2_, h));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor ts2, layers::buffer(temb.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(Var temb, layers::linear(tape, plan, time_2_, h));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor ts2, layers::buffer(plan, temb.value.shape()));
     GRASPRT_RETURN_IF_ERROR(kernels::activation(kernels::Activation::kSilu, temb.value, ts2));
     pass.temb_silu = Var::constant(ts2);
   }
   Var x = sample;
   if (config_.center_input_sample) {
-    GRASPRT_ASSIGN_OR_RETURN(Tensor cb, layers::buffer(x.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor cb, layers::buffer(plan, x.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(x, ad::scale(tape, x, 2.0, cb));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor cb2, layers::buffer(x.value.shape()));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor ones, layers::buffer(Shape{1}));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor cb2, layers::buffer(plan, x.value.shape()));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor ones, layers::buffer(plan, Shape{1}));
     ones.data<float>()[0] = -1.0f;
     GRASPRT_ASSIGN_OR_RETURN(
         x, ad::binary(tape, kernels::BinaryOp::kAdd, x, Var::constant(ones), cb2));
   }
-  GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, conv_in_, x));
-  std::vector<Var> skips{h};
+  GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, plan, conv_in_, x));
+  std::vector<Var> local_skips;
+  std::vector<Var>& skips = memory ? memory->skips : local_skips;
+  skips.clear();
+  skips.push_back(h);
   for (const auto& b : down_) {
     GRASPRT_ASSIGN_OR_RETURN(h, b.forward(pass, h, skips));
     if (pass.stopped) return h;
@@ -130,12 +166,12 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
     GRASPRT_ASSIGN_OR_RETURN(h, b.forward(pass, h, skips));
     if (pass.stopped) return h;
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(h.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(plan, h.value.shape()));
   GRASPRT_ASSIGN_OR_RETURN(
       h, ad::group_norm(tape, h, norm_out_w_, norm_out_b_,
                         kernels::GroupNormParams{config_.norm_num_groups, config_.norm_eps, true},
                         nb));
-  return layers::conv(tape, conv_out_, h);
+  return layers::conv(tape, plan, conv_out_, h);
 }
 
 }  // namespace grasprt::diffusion

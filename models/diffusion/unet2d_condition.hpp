@@ -11,6 +11,7 @@
 // mapped by the views) and packed once at load.
 #pragma once
 
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -20,6 +21,16 @@
 #include "weights/reader.hpp"
 
 namespace grasprt::diffusion {
+
+// Reusable memory of repeated U-Net passes (activation_plan.hpp): after the
+// first pass at an input signature, passes allocate nothing. One per kind
+// of pass (e.g. plain forward, guided taped pass): a pass with another
+// signature replans.
+struct UNetMemory {
+  ActivationPlan plan;
+  Tape tape;               // the plain forward's (never records)
+  std::vector<Var> skips;  // the skip stack (capacity kept)
+};
 
 class UNet2DConditionModel {
  public:
@@ -31,13 +42,23 @@ class UNet2DConditionModel {
                                                               const UNetConfig& config);
   const UNetConfig& config() const { return config_; }
 
+  // Unplanned: every activation is a fresh allocation.
   Result<Tensor> forward(const Tensor& sample, double t, const Tensor& context) const;
+  // Planned: writes eps into `out` (caller's contiguous f32 tensor of the
+  // output shape); bit-identical to the unplanned forward.
+  Status forward(const Tensor& sample, double t, const Tensor& context, UNetMemory& memory,
+                 Tensor& out) const;
   // The taped pass: gradients flow from the result (or the captured maps)
   // back to whatever `sample` depends on. With capture->stop_after_last the
   // pass ends after the last captured layer and the returned Var is that
-  // layer's output (only the maps are meaningful then).
+  // layer's output (only the maps are meaningful then). With `memory`, the
+  // caller brackets the pass (and its backward) in memory->plan.begin/end.
   Result<Var> forward(Tape& tape, const Var& sample, double t, const Tensor& context,
-                      AttentionCapture* capture) const;
+                      AttentionCapture* capture, UNetMemory* memory = nullptr) const;
+  // The plan key of a pass: the input shapes and a tag for the kind of
+  // pass (e.g. plain, guided with n captured layers). Returns its length.
+  using PlanKey = std::array<int64_t, 2 * kMaxRank + 1>;
+  static size_t plan_key(const Shape& sample, const Shape& context, int64_t tag, PlanKey& key);
 
  private:
   Status check_inputs(const Shape& sample, const Tensor& context) const;

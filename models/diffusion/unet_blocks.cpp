@@ -99,6 +99,7 @@ Result<UNetLevelBlock> UNetLevelBlock::create_up(const ParamSource& root, const 
 
 Result<Var> UNetLevelBlock::forward(UNetPass& pass, const Var& x, std::vector<Var>& skips) const {
   Tape& tape = *pass.tape;
+  ActivationPlan* plan = pass.plan;
   Var h = x;
   if (kind_ == Kind::kMid) {
     GRASPRT_ASSIGN_OR_RETURN(h, resnets_[0].forward(pass, h));
@@ -109,7 +110,7 @@ Result<Var> UNetLevelBlock::forward(UNetPass& pass, const Var& x, std::vector<Va
   for (size_t i = 0; i < resnets_.size(); ++i) {
     if (kind_ == Kind::kUp) {
       if (skips.empty()) return make_error(ErrorCode::kInternal, "U-Net skip stack underflow");
-      GRASPRT_ASSIGN_OR_RETURN(h, layers::concat2(tape, h, skips.back()));
+      GRASPRT_ASSIGN_OR_RETURN(h, layers::concat2(tape, plan, h, skips.back()));
       skips.pop_back();
     }
     GRASPRT_ASSIGN_OR_RETURN(h, resnets_[i].forward(pass, h));
@@ -121,9 +122,9 @@ Result<Var> UNetLevelBlock::forward(UNetPass& pass, const Var& x, std::vector<Va
   }
   if (resample_conv_) {
     if (kind_ == Kind::kUp) {
-      GRASPRT_ASSIGN_OR_RETURN(h, layers::upsample2x(tape, h));
+      GRASPRT_ASSIGN_OR_RETURN(h, layers::upsample2x(tape, plan, h));
     }
-    GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, *resample_conv_, h));
+    GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, *resample_conv_, h));
     if (kind_ == Kind::kDown) skips.push_back(h);
   }
   return h;

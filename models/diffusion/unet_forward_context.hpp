@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "engine/tape.hpp"
+#include "models/diffusion/activation_plan.hpp"
 
 namespace grasprt::diffusion {
 
@@ -26,8 +27,9 @@ struct AttentionCapture {
 
 struct UNetPass {
   Tape* tape = nullptr;
-  Var context;    // (B, L, cross_attention_dim), constant
-  Var temb_silu;  // (B, time_embed_dim) = silu(time embedding), constant
+  ActivationPlan* plan = nullptr;  // null: activations allocated per op
+  Var context;                     // (B, L, cross_attention_dim), constant
+  Var temb_silu;                   // (B, time_embed_dim) = silu(time embedding), constant
   AttentionCapture* capture = nullptr;
   bool stopped = false;  // set once the capture's last layer has run
 };

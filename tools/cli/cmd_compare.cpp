@@ -34,6 +34,9 @@ constexpr const char* kHelp =
     "                                                  -> final.npy, trajectory.npy, "
     "guidance.json,\n"
     "                                                     grad_stepNN.npy\n"
+    "CFG (ddim, guided-ddim): --guidance-scale S (> 1: classifier-free guidance) --uncond-context "
+    "U\n"
+    "         [--image-guidance-scale G (InstructPix2Pix three-way form with --cond; default 1)]\n"
     "GUIDANCE: --key-tokens 1,3,4,9 --corner-cells 0,37,128,255 [--lambda 0.5] [--worst-token]\n"
     "Options: --prefix P (the model's name prefix in the file: text_encoder / unet / vae)\n"
     "         --scheduler-config FILE.json (else the file's 'scheduler.config.*' metadata)\n";
@@ -179,6 +182,12 @@ Status run(const Args& a) {
     GRASPRT_ASSIGN_OR_RETURN(opt.eta, a.get_double("eta", 0.0));
     GRASPRT_ASSIGN_OR_RETURN(const int64_t seed, a.get_int("seed", 0));
     opt.noise_seed = static_cast<uint64_t>(seed);
+    GRASPRT_ASSIGN_OR_RETURN(const double gs, a.get_double("guidance-scale", 1.0));
+    GRASPRT_ASSIGN_OR_RETURN(const double gi, a.get_double("image-guidance-scale", 1.0));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor uncond, input_f32(a, "uncond-context", false));
+    opt.guidance_scale = static_cast<float>(gs);
+    opt.image_guidance_scale = static_cast<float>(gi);
+    if (uncond.defined() && uncond.numel() > 0) opt.uncond_context = &uncond;
     diffusion::GuidanceSpec g;
     if (what == "guided-ddim") {
       GRASPRT_ASSIGN_OR_RETURN(g, guidance_spec(a));
@@ -216,9 +225,26 @@ Status run(const Args& a) {
 
 int cmd_compare(int argc, char** argv) {
   auto args = Args::parse(argc, argv,
-                          {"weights", "out-dir", "prefix", "ids", "latent", "context", "cond",
-                           "image", "timestep", "steps", "eta", "seed", "key-tokens",
-                           "corner-cells", "lambda", "guided-steps", "scheduler-config"},
+                          {"weights",
+                           "out-dir",
+                           "prefix",
+                           "ids",
+                           "latent",
+                           "context",
+                           "cond",
+                           "image",
+                           "timestep",
+                           "steps",
+                           "eta",
+                           "seed",
+                           "key-tokens",
+                           "corner-cells",
+                           "lambda",
+                           "guided-steps",
+                           "scheduler-config",
+                           "guidance-scale",
+                           "image-guidance-scale",
+                           "uncond-context"},
                           {"worst-token", "help"});
   if (!args) return report_error("compare", args.status());
   if (args->has("help") || args->positional().empty()) {

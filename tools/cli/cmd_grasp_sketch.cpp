@@ -17,6 +17,7 @@
 #include "models/diffusion/clip_pretokenizer.hpp"
 #include "models/diffusion/clip_text_model.hpp"
 #include "models/diffusion/ddim_sampler.hpp"
+#include "models/diffusion/guidance_combine.hpp"
 #include "models/diffusion/instruction_parser.hpp"
 #include "models/diffusion/object_sketch.hpp"
 #include "models/diffusion/random_weights.hpp"
@@ -33,6 +34,8 @@ namespace gd = diffusion;
 constexpr const char* kHelp =
     "usage: grasprt grasp-sketch [IMAGE | --sample] --out-dir DIR [--instruction TEXT]\n"
     "         [--seed N] [--steps N] [--lambda X]\n"
+    "         [--guidance-scale S (> 1: classifier-free guidance on the instruction)]\n"
+    "         [--image-guidance-scale G (InstructPix2Pix three-way form on the sketch)]\n"
     "Writes DIR/object_sketch.png, DIR/grasp_sketch.png, DIR/attention_token_<s>.png,\n"
     "DIR/attention_corner_<h>.png and DIR/summary.json. Runs on seeded random weights\n"
     "(pixel mode, 32x32, no VAE) until a trained model exists.\n";
@@ -170,6 +173,19 @@ Status run(const Args& a) {
   GRASPRT_ASSIGN_OR_RETURN(g.loss.lambda, a.get_double("lambda", g.loss.lambda));
   gd::DdimRunOptions opt;
   opt.guidance = &g;
+  GRASPRT_ASSIGN_OR_RETURN(const double gs, a.get_double("guidance-scale", 1.0));
+  GRASPRT_ASSIGN_OR_RETURN(const double gi, a.get_double("image-guidance-scale", 1.0));
+  opt.guidance_scale = static_cast<float>(gs);
+  opt.image_guidance_scale = static_cast<float>(gi);
+  Tensor uncond;
+  if (gd::text_guidance_active(opt.guidance_scale)) {
+    const gd::PromptTokens ut = tok->encode_unconditional();
+    GRASPRT_ASSIGN_OR_RETURN(
+        Tensor uids, Tensor::empty(Shape{1, static_cast<int64_t>(ut.ids.size())}, DType::kI32));
+    std::copy(ut.ids.begin(), ut.ids.end(), uids.data<int32_t>());
+    GRASPRT_ASSIGN_OR_RETURN(uncond, clip->forward(uids));
+    opt.uncond_context = &uncond;
+  }
   std::vector<gd::GuidedStepRecord> rec;
   GRASPRT_ASSIGN_OR_RETURN(Tensor zf,
                            gd::ddim_run(*unet, sched, z0, cond, ctx, opt, nullptr, &rec));
@@ -217,7 +233,9 @@ Status run(const Args& a) {
 }  // namespace
 
 int cmd_grasp_sketch(int argc, char** argv) {
-  auto args = Args::parse(argc, argv, {"out-dir", "instruction", "seed", "steps", "lambda"},
+  auto args = Args::parse(argc, argv,
+                          {"out-dir", "instruction", "seed", "steps", "lambda", "guidance-scale",
+                           "image-guidance-scale"},
                           {"sample", "help"});
   if (!args) return report_error("grasp-sketch", args.status());
   if (args->has("help")) {

@@ -94,10 +94,33 @@ def averaged_maps(store, selfs, crosses, heads_batch=1):
     return mean_of(crosses), mean_of(selfs)
 
 
+def cfg_eps(unet, z, cond, tt, context, uncond_context, guidance_scale, image_guidance_scale):
+    """Noise prediction with diffusers' classifier-free guidance, batched in
+    the pipelines' order: text CFG [uncond, text] (StableDiffusionPipeline,
+    condition in both branches); InstructPix2Pix [text+image, uncond+image,
+    uncond+zeros] with eps = u + g_t (t - i) + g_i (i - u)
+    (StableDiffusionInstructPix2PixPipeline). g_i == 1 reduces the three-way
+    form to text CFG, which is what runs then."""
+    if guidance_scale <= 1.0:
+        return unet(torch.cat([z, cond], 1), tt, context)
+    if image_guidance_scale == 1.0 or cond is None:
+        x = torch.cat([z] * 2)
+        if cond is not None:
+            x = torch.cat([x, torch.cat([cond] * 2)], 1)
+        u, t = unet(x, tt, torch.cat([uncond_context, context])).chunk(2)
+        return u + guidance_scale * (t - u)
+    x = torch.cat([torch.cat([z] * 3), torch.cat([cond, cond, torch.zeros_like(cond)])], 1)
+    t, i, u = unet(x, tt, torch.cat([context, uncond_context, uncond_context])).chunk(3)
+    return u + guidance_scale * (t - i) + image_guidance_scale * (i - u)
+
+
 def guided_ddim(unet, sched, z, cond, context, key_tokens, corner_cells, lam=0.5, guided_steps=(0, 10, 20),
-                grid=16, worst_token=False, num_steps=50, alpha_scale=20.0, log=None):
-    """Conditional-branch-only guided DDIM (no CFG), as the shared reference
-    computes it. Returns (final latent, {step: grad}, [loss records])."""
+                grid=16, worst_token=False, num_steps=50, alpha_scale=20.0, log=None,
+                uncond_context=None, guidance_scale=1.0, image_guidance_scale=1.0):
+    """Guided DDIM as the shared reference computes it (conditional branch
+    only) or, with guidance_scale > 1, with CFG (cfg_eps); the guided update
+    always uses the text-conditional pass. Returns (final latent, {step:
+    grad}, [loss records])."""
     ts = sched.set_timesteps(num_steps)
     alphas = alpha_schedule(len(ts), alpha_scale)
     selfs, crosses = grid_layers(unet, z.shape[-1], grid)
@@ -118,7 +141,7 @@ def guided_ddim(unet, sched, z, cond, context, key_tokens, corner_cells, lam=0.5
                             "alpha": alphas[i]})
             z = (zg - alphas[i] * g).detach()
         with torch.no_grad():
-            eps = unet(torch.cat([z, cond], 1), tt, context)
+            eps = cfg_eps(unet, z, cond, tt, context, uncond_context, guidance_scale, image_guidance_scale)
             z = sched.step(eps, int(t), z)
     return z, grads, records
 

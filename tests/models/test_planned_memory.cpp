@@ -1,0 +1,226 @@
+// Planned activation memory (models/diffusion/activation_plan.hpp): after
+// warm-up a U-Net forward and a guided step allocate nothing, and planned
+// results are bit-identical to the unplanned (allocate-per-op) path.
+//
+// Allocations are counted two ways: every C++ operator new in this test
+// binary (replaced below; counted only inside a window) and every engine
+// AlignedBuffer (aligned_allocation_count), which is where tensors, kernel
+// scratch and packed operands come from.
+#include <gtest/gtest.h>
+
+#include <execinfo.h>
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+
+#include "engine/aligned_buffer.hpp"
+#include "kernels/concat.hpp"
+#include "models/diffusion/attention_guidance.hpp"
+#include "models/diffusion/unet2d_condition.hpp"
+#include "tests/models/models_test_util.hpp"
+
+namespace {
+std::atomic<bool> g_counting{false};
+std::atomic<int64_t> g_news{0};
+void* counted_alloc(std::size_t n) {
+  if (g_counting.load(std::memory_order_relaxed)) {
+    g_news.fetch_add(1, std::memory_order_relaxed);
+    if (std::getenv("GRASPRT_TRACE_NEW")) {  // debugging aid: where the allocation came from
+      void* b[8];
+      backtrace_symbols_fd(b, backtrace(b, 8), 2);
+    }
+  }
+  void* p = std::malloc(n ? n : 1);
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+void* counted_aligned(std::size_t n, std::align_val_t a) {
+  if (g_counting.load(std::memory_order_relaxed)) g_news.fetch_add(1, std::memory_order_relaxed);
+  const auto al = static_cast<std::size_t>(a);
+  void* p = std::aligned_alloc(al, (n + al - 1) / al * al);
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+}  // namespace
+
+void* operator new(std::size_t n) {
+  return counted_alloc(n);
+}
+void* operator new[](std::size_t n) {
+  return counted_alloc(n);
+}
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept {
+  try {
+    return counted_alloc(n);
+  } catch (...) {
+    return nullptr;
+  }
+}
+void* operator new(std::size_t n, std::align_val_t a) {
+  return counted_aligned(n, a);
+}
+void* operator new[](std::size_t n, std::align_val_t a) {
+  return counted_aligned(n, a);
+}
+void operator delete(void* p) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept {
+  std::free(p);
+}
+
+namespace grasprt::testing {
+namespace {
+
+struct AllocWindow {
+  int64_t news0, aligned0;
+  AllocWindow() : news0(g_news.load()), aligned0(aligned_allocation_count()) { g_counting = true; }
+  // {operator new calls, AlignedBuffer allocations} since construction.
+  std::pair<int64_t, int64_t> stop() {
+    g_counting = false;
+    return {g_news.load() - news0, aligned_allocation_count() - aligned0};
+  }
+};
+
+struct Fixture {
+  weights::WeightsFile file;
+  std::unique_ptr<diffusion::UNet2DConditionModel> unet;
+  Tensor z, cond, ctx, sample;
+  diffusion::GuidanceSpec spec;
+};
+
+Fixture& fixture() {
+  static Fixture f = [] {
+    Fixture x;
+    x.file = weights::WeightsFile::open(reference_unet_grw()).value();
+    auto u = diffusion::UNet2DConditionModel::load(x.file, "unet");
+    EXPECT_TRUE(u.is_ok()) << u.status().to_string();
+    if (u) x.unet = std::move(u).value();
+    x.z = load_npy_f32(kDiffusersRef + "ddim_init_latent.npy");
+    x.cond = load_npy_f32(kDiffusersRef + "fwd_cond.npy");
+    x.ctx = load_npy_f32(kDiffusersRef + "fwd_context.npy");
+    x.sample = diffusion::unet_sample(x.z, x.cond).value();
+    const nlohmann::json meta = load_json(kDiffusersRef + "meta.json");
+    x.spec.key_tokens = meta["key_tokens"].get<std::vector<int>>();
+    x.spec.corner_cells = meta["corner_cells"].get<std::vector<int>>();
+    x.spec.loss.lambda = meta["lam"].get<double>();
+    return x;
+  }();
+  return f;
+}
+
+TEST(PlannedMemory, UNetForwardAllocatesNothingAfterWarmupAndIsBitIdentical) {
+  Fixture& f = fixture();
+  ASSERT_TRUE(f.unet);
+  auto ref = f.unet->forward(f.sample, 981, f.ctx);
+  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  diffusion::UNetMemory mem;
+  Tensor out = Tensor::empty(ref->shape(), DType::kF32).value();
+  ASSERT_TRUE(f.unet->forward(f.sample, 981, f.ctx, mem, out).is_ok());  // warm-up: records
+  EXPECT_FALSE(mem.plan.planned());
+  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  std::memset(out.raw(), 0, out.nbytes());
+  AllocWindow w;
+  const Status st = f.unet->forward(f.sample, 501, f.ctx, mem, out);
+  const auto [news, aligned] = w.stop();
+  ASSERT_TRUE(st.is_ok()) << st.to_string();
+  EXPECT_TRUE(mem.plan.planned());
+  EXPECT_EQ(news, 0);
+  EXPECT_EQ(aligned, 0);
+  auto ref501 = f.unet->forward(f.sample, 501, f.ctx);
+  ASSERT_TRUE(ref501.is_ok());
+  EXPECT_EQ(std::memcmp(out.raw(), ref501->raw(), out.nbytes()), 0);
+  EXPECT_EQ(mem.plan.recordings(), 1);
+  std::printf(
+      "U-Net forward (1x8x16x16): %zu buffer requests, planned activations %zu B + scratch %zu "
+      "B (without reuse %zu B)\n",
+      mem.plan.requests(), mem.plan.activation_bytes(), mem.plan.scratch_bytes(),
+      mem.plan.unshared_bytes());
+  EXPECT_LT(mem.plan.activation_bytes(), mem.plan.unshared_bytes() / 2);
+  // Another batch size replans once, then is planned again.
+  Tensor s2 = Tensor::empty(Shape{2, 8, 16, 16}, DType::kF32).value();
+  Tensor c2 = Tensor::empty(Shape{2, f.ctx.dim(1), f.ctx.dim(2)}, DType::kF32).value();
+  for (int b = 0; b < 2; ++b) {
+    std::memcpy(s2.data<float>() + b * f.sample.numel(), f.sample.raw(), f.sample.nbytes());
+    std::memcpy(c2.data<float>() + b * f.ctx.numel(), f.ctx.raw(), f.ctx.nbytes());
+  }
+  Tensor o2 = Tensor::empty(Shape{2, 4, 16, 16}, DType::kF32).value();
+  ASSERT_TRUE(f.unet->forward(s2, 981, c2, mem, o2).is_ok());
+  EXPECT_EQ(mem.plan.recordings(), 2);
+  // A wrong output tensor is rejected by name.
+  Tensor bad = Tensor::empty(Shape{1, 4, 8, 8}, DType::kF32).value();
+  const Status e = f.unet->forward(f.sample, 981, f.ctx, mem, bad);
+  EXPECT_EQ(e.code(), ErrorCode::kShapeMismatch);
+  EXPECT_NE(e.message().find("output tensor"), std::string::npos) << e.message();
+}
+
+TEST(PlannedMemory, GuidedStepAllocatesOnlySmallVectorsAfterWarmupAndIsBitIdentical) {
+  Fixture& f = fixture();
+  ASSERT_TRUE(f.unet);
+  Tape tape;
+  auto ref = diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
+  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  diffusion::GuidanceMemory mem;
+  auto warm = diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec);
+  ASSERT_TRUE(warm.is_ok()) << warm.status().to_string();
+  EXPECT_EQ(std::memcmp(warm->grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
+  int64_t news = 0, aligned = 0;
+  {
+    AllocWindow w;
+    auto g = diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec);
+    std::tie(news, aligned) = w.stop();
+    ASSERT_TRUE(g.is_ok()) << g.status().to_string();
+    EXPECT_EQ(std::memcmp(g->grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
+    EXPECT_EQ(g->loss.loss, ref->loss.loss);
+    EXPECT_EQ(std::memcmp(g->cross_map.raw(), ref->cross_map.raw(), ref->cross_map.nbytes()), 0);
+  }
+  // What attention_loss alone allocates on the same maps (its std::vectors:
+  // double copies of the maps, per-token maxima, the returned m_s and m_h).
+  std::vector<float> dA(static_cast<size_t>(ref->cross_map.numel()));
+  std::vector<float> dSA(static_cast<size_t>(ref->self_map.numel()));
+  const int n = static_cast<int>(ref->cross_map.dim(2));
+  int64_t loss_news = 0;
+  {
+    AllocWindow w;
+    auto l = diffusion::attention_loss({ref->cross_map.data<float>(), dA.size()}, n,
+                                       {ref->self_map.data<float>(), dSA.size()}, f.spec.key_tokens,
+                                       f.spec.corner_cells, f.spec.loss, dA, dSA);
+    loss_news = w.stop().first;
+    ASSERT_TRUE(l.is_ok());
+  }
+  std::printf(
+      "guided step: %lld operator-new calls (attention_loss alone: %lld), %lld engine buffers; "
+      "planned activations %zu B + scratch %zu B, tape saved %zu B, gradients %zu B\n",
+      static_cast<long long>(news), static_cast<long long>(loss_news),
+      static_cast<long long>(aligned), mem.unet.plan.activation_bytes(),
+      mem.unet.plan.scratch_bytes(), mem.tape.saved_capacity(), mem.tape.grad_workspace_bytes());
+  EXPECT_EQ(aligned, 0);
+  // The stated constant: attention_loss's vectors plus 12 small
+  // std::vector<double> temporaries that VJP kernels called by
+  // Tape::backward make (kernels/, independent of the model size; measured
+  // 12 on the reference U-Net). No tensor or scratch buffer is allocated.
+  EXPECT_LE(news, loss_news + 12);
+  EXPECT_LE(loss_news, 40);
+}
+
+}  // namespace
+}  // namespace grasprt::testing
