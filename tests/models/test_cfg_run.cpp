@@ -1,7 +1,8 @@
 // Classifier-free guidance inside the DDIM run (text CFG and the
 // InstructPix2Pix three-way form, combined with the attention-guided steps)
 // against the PyTorch oracle (tools/reference/guidance.guided_ddim, float64)
-// on the shared diffusers U-Net with the same injected initial latent.
+// on the shared diffusers U-Net with the same injected initial latent. 10
+// DDIM steps (guided at 0 and 5) keep the float64 oracle fast.
 #include <gtest/gtest.h>
 
 #include "models/diffusion/ddim_config.hpp"
@@ -11,22 +12,22 @@
 namespace grasprt::testing {
 namespace {
 
+constexpr int kSteps = 10;
+
 struct CfgCase {
   float scale, image_scale;
   bool guided;
-  const char* baseline;  // the same run without CFG (shared reference)
 };
 
 void run_case(const CfgCase& c) {
   ASSERT_TRUE(have_torch());
-  auto file = weights::WeightsFile::open(reference_unet_grw());
-  ASSERT_TRUE(file.is_ok());
-  auto unet = diffusion::UNet2DConditionModel::load(file.value(), "unet");
+  static weights::WeightsFile file = weights::WeightsFile::open(reference_unet_grw()).value();
+  static auto unet = diffusion::UNet2DConditionModel::load(file, "unet");
   ASSERT_TRUE(unet.is_ok()) << unet.status().to_string();
   const nlohmann::json meta = load_json(kDiffusersRef + "meta.json");
   auto cfg = diffusion::parse_ddim_config(meta["ddim"].dump());
   ASSERT_TRUE(cfg.is_ok());
-  auto sched = diffusion::DdimScheduler::create(cfg.value(), 50);
+  auto sched = diffusion::DdimScheduler::create(cfg.value(), kSteps);
   ASSERT_TRUE(sched.is_ok());
   const Tensor z0 = load_npy_f32(kDiffusersRef + "ddim_init_latent.npy");
   const Tensor cond = load_npy_f32(kDiffusersRef + "fwd_cond.npy");
@@ -35,15 +36,16 @@ void run_case(const CfgCase& c) {
   const std::string dir = temp_dir();
   ASSERT_TRUE(write_npy(dir + "/uncond_context.npy", uncond).is_ok());
   std::string out;
-  const int rc = run_python("tests/models/cfg_run_oracle.py",
-                            {kDiffusersRef, dir, std::to_string(c.scale),
-                             std::to_string(c.image_scale), c.guided ? "1" : "0"},
-                            &out);
+  const int rc =
+      run_python("tests/models/cfg_run_oracle.py",
+                 {kDiffusersRef, dir, std::to_string(c.scale), std::to_string(c.image_scale),
+                  std::to_string(kSteps), c.guided ? "0,5" : "none"},
+                 &out);
   ASSERT_EQ(rc, 0) << out;
   diffusion::GuidanceSpec spec;
   spec.key_tokens = meta["key_tokens"].get<std::vector<int>>();
   spec.corner_cells = meta["corner_cells"].get<std::vector<int>>();
-  spec.steps = meta["guided_steps"].get<std::vector<int>>();
+  spec.steps = {0, 5};
   spec.loss.lambda = meta["lam"].get<double>();
   diffusion::DdimRunOptions opt;
   opt.guidance = c.guided ? &spec : nullptr;
@@ -52,8 +54,12 @@ void run_case(const CfgCase& c) {
   opt.uncond_context = &uncond;
   auto z = diffusion::ddim_run(*unet.value(), sched.value(), z0, cond, ctx, opt);
   ASSERT_TRUE(z.is_ok()) << z.status().to_string();
+  diffusion::DdimRunOptions plain = opt;
+  plain.guidance_scale = 1.0f;
+  auto z_plain = diffusion::ddim_run(*unet.value(), sched.value(), z0, cond, ctx, plain);
+  ASSERT_TRUE(z_plain.is_ok());
   const double err = rel_l2(z.value(), read_npy(dir + "/final.npy").value());
-  const double effect = rel_l2(z.value(), read_npy(kDiffusersRef + c.baseline).value());
+  const double effect = rel_l2(z.value(), z_plain.value());
   std::printf("CFG %.2f / image %.2f%s: rel L2 vs oracle %.3g; vs the run without CFG %.3g\n",
               c.scale, c.image_scale, c.guided ? " + attention guidance" : "", err, effect);
   EXPECT_LE(err, 1e-5);
@@ -61,11 +67,11 @@ void run_case(const CfgCase& c) {
 }
 
 TEST(CfgRun, TextCfgWithAttentionGuidanceMatchesOracle) {
-  run_case({3.0f, 1.0f, true, "guided_final_f64.npy"});
+  run_case({3.0f, 1.0f, true});
 }
 
 TEST(CfgRun, Pix2PixThreeWayMatchesOracle) {
-  run_case({3.0f, 1.5f, false, "ddim_final_f64.npy"});
+  run_case({3.0f, 1.5f, false});
 }
 
 TEST(CfgRun, RejectsMissingUncondContextAndLowImageScale) {
