@@ -96,6 +96,17 @@ void BM_UNetForward(benchmark::State& st) {
 }
 BENCHMARK(BM_UNetForward)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
 
+// The same forward from planned memory (allocation-free after warm-up).
+void BM_UNetForwardPlanned(benchmark::State& st) {
+  Fixture& f = fixture();
+  gd::UNetMemory mem;
+  grasprt::Tensor out = f.unet->forward(f.sample, 333, f.ctx).value();
+  for (auto _ : st) benchmark::DoNotOptimize(f.unet->forward(f.sample, 333, f.ctx, mem, out));
+  st.counters["planned_bytes"] = static_cast<double>(mem.plan.peak_bytes());
+  report_torch(st, "unet_forward_s");
+}
+BENCHMARK(BM_UNetForwardPlanned)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
+
 void BM_GuidedStep(benchmark::State& st) {
   Fixture& f = fixture();
   grasprt::Tape tape;
@@ -106,6 +117,16 @@ void BM_GuidedStep(benchmark::State& st) {
   report_torch(st, "guided_step_s");
 }
 BENCHMARK(BM_GuidedStep)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
+
+void BM_GuidedStepPlanned(benchmark::State& st) {
+  Fixture& f = fixture();
+  gd::GuidanceMemory mem;
+  const gd::GuidanceSpec g = spec();
+  for (auto _ : st)
+    benchmark::DoNotOptimize(gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g));
+  report_torch(st, "guided_step_s");
+}
+BENCHMARK(BM_GuidedStepPlanned)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
 
 void BM_DdimRun(benchmark::State& st) {
   Fixture& f = fixture();

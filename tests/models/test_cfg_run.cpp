@@ -5,6 +5,8 @@
 // DDIM steps (guided at 0 and 5) keep the float64 oracle fast.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "models/diffusion/ddim_config.hpp"
 #include "models/diffusion/ddim_sampler.hpp"
 #include "tests/models/models_test_util.hpp"
@@ -33,7 +35,10 @@ void run_case(const CfgCase& c) {
   const Tensor cond = load_npy_f32(kDiffusersRef + "fwd_cond.npy");
   const Tensor ctx = load_npy_f32(kDiffusersRef + "fwd_context.npy");
   const Tensor uncond = random_tensor(ctx.shape(), 77);
-  const std::string dir = temp_dir();
+  // Not temp_dir(): that would wipe this test's folder, where
+  // reference_unet_grw() may just have written the model.
+  const std::string dir = reference_unet_grw() + ".cfg_" + std::to_string(c.image_scale);
+  std::filesystem::create_directories(dir);
   ASSERT_TRUE(write_npy(dir + "/uncond_context.npy", uncond).is_ok());
   std::string out;
   const int rc =
