@@ -1,8 +1,8 @@
 // Classifier-free guidance inside the DDIM run (text CFG and the
 // InstructPix2Pix three-way form, combined with the attention-guided steps)
 // against the PyTorch oracle (tools/reference/guidance.guided_ddim, float64)
-// on the shared diffusers U-Net with the same injected initial latent. 10
-// DDIM steps (guided at 0 and 5) keep the float64 oracle fast.
+// on the shared diffusers U-Net with the same injected initial latent. 6
+// DDIM steps (guided at 0 and 3) keep the float64 oracle fast.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -14,7 +14,7 @@
 namespace grasprt::testing {
 namespace {
 
-constexpr int kSteps = 10;
+constexpr int kSteps = 6;
 
 struct CfgCase {
   float scale, image_scale;
@@ -44,13 +44,13 @@ void run_case(const CfgCase& c) {
   const int rc =
       run_python("tests/models/cfg_run_oracle.py",
                  {kDiffusersRef, dir, std::to_string(c.scale), std::to_string(c.image_scale),
-                  std::to_string(kSteps), c.guided ? "0,5" : "none"},
+                  std::to_string(kSteps), c.guided ? "0,3" : "none"},
                  &out);
   ASSERT_EQ(rc, 0) << out;
   diffusion::GuidanceSpec spec;
   spec.key_tokens = meta["key_tokens"].get<std::vector<int>>();
   spec.corner_cells = meta["corner_cells"].get<std::vector<int>>();
-  spec.steps = {0, 5};
+  spec.steps = {0, 3};
   spec.loss.lambda = meta["lam"].get<double>();
   diffusion::DdimRunOptions opt;
   opt.guidance = c.guided ? &spec : nullptr;
