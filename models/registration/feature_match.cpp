@@ -31,6 +31,43 @@ struct Best {
   }
 };
 
+// Features in f32 as column panels of `width` points, panels[p][k][c] (zero
+// padded), with their squared norms; padding columns get an infinite norm so
+// they never win a minimum.
+void to_column_panels(const FpfhFeatures& f, int64_t width, std::vector<float>* panels,
+                      std::vector<float>* norms) {
+  constexpr int K = kFpfhBins;
+  const int64_t n = f.num_points, count = (n + width - 1) / width;
+  panels->assign(static_cast<size_t>(count * K * width), 0.0f);
+  norms->assign(static_cast<size_t>(count * width), std::numeric_limits<float>::infinity());
+  for (int64_t j = 0; j < n; ++j) {
+    float n2 = 0;
+    for (int k = 0; k < K; ++k) {
+      const float v = static_cast<float>(f.values[static_cast<size_t>(j * K + k)]);
+      (*panels)[static_cast<size_t>((j / width) * K * width + k * width + j % width)] = v;
+      n2 += v * v;
+    }
+    (*norms)[static_cast<size_t>(j)] = n2;
+  }
+}
+
+// Features in f32, one row a point, with their squared norms.
+void to_rows(const FpfhFeatures& f, std::vector<float>* rows, std::vector<float>* norms) {
+  constexpr int K = kFpfhBins;
+  const int64_t n = f.num_points;
+  rows->resize(static_cast<size_t>(n * K));
+  norms->resize(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) {
+    float n2 = 0;
+    for (int k = 0; k < K; ++k) {
+      const float v = static_cast<float>(f.values[static_cast<size_t>(i * K + k)]);
+      (*rows)[static_cast<size_t>(i * K + k)] = v;
+      n2 += v * v;
+    }
+    (*norms)[static_cast<size_t>(i)] = n2;
+  }
+}
+
 }  // namespace
 
 // Tiles of 256 source rows x 1024 target columns, four rows sharing each
@@ -42,27 +79,9 @@ void nearest_features_portable(const FpfhFeatures& src, const FpfhFeatures& tgt,
   const int64_t ns = src.num_points, nt = tgt.num_points;
   const int64_t col_tiles = (nt + kCols - 1) / kCols;
   // Target features transposed per column tile: tt[tile][k][c] (zero padded).
-  std::vector<float> tt(static_cast<size_t>(col_tiles * K * kCols), 0.0f);
-  std::vector<float> tn(static_cast<size_t>(nt)), sn(static_cast<size_t>(ns));
-  for (int64_t j = 0; j < nt; ++j) {
-    float n2 = 0;
-    for (int k = 0; k < K; ++k) {
-      const float v = static_cast<float>(tgt.values[static_cast<size_t>(j * K + k)]);
-      tt[static_cast<size_t>((j / kCols) * K * kCols + k * kCols + j % kCols)] = v;
-      n2 += v * v;
-    }
-    tn[static_cast<size_t>(j)] = n2;
-  }
-  std::vector<float> sf(static_cast<size_t>(ns * K));
-  for (int64_t i = 0; i < ns; ++i) {
-    float n2 = 0;
-    for (int k = 0; k < K; ++k) {
-      const float v = static_cast<float>(src.values[static_cast<size_t>(i * K + k)]);
-      sf[static_cast<size_t>(i * K + k)] = v;
-      n2 += v * v;
-    }
-    sn[static_cast<size_t>(i)] = n2;
-  }
+  std::vector<float> tt, tn, sf, sn;
+  to_column_panels(tgt, kCols, &tt, &tn);
+  to_rows(src, &sf, &sn);
   const int64_t row_blocks = (ns + kRows - 1) / kRows;
   std::vector<Best> row_best(static_cast<size_t>(ns));
   // Column minima per row block, merged afterwards (order-independent).
@@ -246,30 +265,9 @@ void nearest_features_avx512(const FpfhFeatures& src, const FpfhFeatures& tgt,
                              std::vector<int>* s2t, std::vector<int>* t2s) {
   const int64_t ns = src.num_points, nt = tgt.num_points;
   const int64_t panels = (nt + kLanes - 1) / kLanes;
-  // Target panels tp[p][k][lane] and norms (padding columns: zero features,
-  // infinite norm, so they never win).
-  std::vector<float> tp(static_cast<size_t>(panels * kK * kLanes), 0.0f);
-  std::vector<float> tn(static_cast<size_t>(panels * kLanes),
-                        std::numeric_limits<float>::infinity());
-  for (int64_t j = 0; j < nt; ++j) {
-    float n2 = 0;
-    for (int k = 0; k < kK; ++k) {
-      const float v = static_cast<float>(tgt.values[static_cast<size_t>(j * kK + k)]);
-      tp[static_cast<size_t>((j / kLanes) * kK * kLanes + k * kLanes + j % kLanes)] = v;
-      n2 += v * v;
-    }
-    tn[static_cast<size_t>(j)] = n2;
-  }
-  std::vector<float> sf(static_cast<size_t>(ns * kK)), sn(static_cast<size_t>(ns));
-  for (int64_t i = 0; i < ns; ++i) {
-    float n2 = 0;
-    for (int k = 0; k < kK; ++k) {
-      const float v = static_cast<float>(src.values[static_cast<size_t>(i * kK + k)]);
-      sf[static_cast<size_t>(i * kK + k)] = v;
-      n2 += v * v;
-    }
-    sn[static_cast<size_t>(i)] = n2;
-  }
+  std::vector<float> tp, tn, sf, sn;
+  to_column_panels(tgt, kLanes, &tp, &tn);
+  to_rows(src, &sf, &sn);
   std::vector<Best> row_best(static_cast<size_t>(ns));
   // One column-minimum buffer per chunk; chunks merge by (distance, index),
   // which does not depend on how the rows were split.
