@@ -26,13 +26,16 @@ namespace {
 namespace gd = grasprt::diffusion;
 using grasprt::Tensor;
 
-const std::string kRef = "/work/shared/reference/diffusers/";
-
-// The anchor script next to this file (__FILE__ is absolute under CMake).
-std::string anchor_script() {
-  std::string here = __FILE__;
-  return here.substr(0, here.rfind('/')) + "/anchors/torch_diffusion.py";
+// The bench/ folder of the source tree (__FILE__ is absolute under CMake).
+std::string bench_dir() {
+  const std::string here = __FILE__;
+  return here.substr(0, here.rfind('/'));
 }
+std::string anchor_script() {
+  return bench_dir() + "/anchors/torch_diffusion.py";
+}
+// shared/ lies beside the repository root, as in every checkout of this project.
+const std::string kRef = bench_dir() + "/../../shared/reference/diffusers/";
 
 struct Fixture {
   grasprt::weights::WeightsFile file;

@@ -19,7 +19,7 @@ import guidance  # noqa: E402
 import safetensors_io  # noqa: E402
 import unet as unet_mod  # noqa: E402
 
-REF = "/work/shared/reference/diffusers/"
+REF = os.path.join(ROOT, "..", "shared", "reference", "diffusers", "")
 
 
 def median_time(fn, reps):

@@ -16,7 +16,9 @@
 
 namespace grasprt::testing {
 
-inline const std::string kDiffusersRef = "/work/shared/reference/diffusers/";
+// shared/ lies beside the repository root, as in every checkout of this project.
+inline const std::string kDiffusersRef =
+    std::string(GRASPRT_SOURCE_DIR) + "/../shared/reference/diffusers/";
 
 inline Tensor load_npy_f32(const std::string& path) {
   auto t = read_npy(path);

@@ -31,8 +31,6 @@ def main():
     torch.set_num_threads(1)  # tiny tensors: one thread is fastest and immune to a loaded machine
     here = os.path.dirname(os.path.abspath(__file__))
     ref = sys.argv[1] if len(sys.argv) > 1 else os.path.join(here, "..", "..", "..", "shared", "reference", "diffusers")
-    if not os.path.isdir(ref):
-        ref = "/work/shared/reference/diffusers"
     p = lambda n: os.path.join(ref, n)  # noqa: E731
     load = lambda n: torch.from_numpy(np.load(p(n + ".npy")))  # noqa: E731
     meta = json.load(open(p("meta.json")))
