@@ -12,6 +12,10 @@ Usage (run with /usr/bin/python3, Debian's python3-open3d):
       criteria (100000, 0.999)), then point-to-plane ICP at ICP_DIST.
       OURS.npy is our 4x4 transform; both transforms are scored with
       Open3D's evaluate_registration at ICP_DIST. Writes JSON.
+      Open3D's RANSAC is parallel and not deterministic even with a seed
+      (seen here: 0.946 and 0.953 final fitness on the same clouds in two
+      runs), so the pipeline runs RUNS = 5 times and the median run by final
+      fitness is reported, with every run's fitness beside it.
 """
 import json
 import sys
@@ -20,6 +24,7 @@ import numpy as np
 import open3d as o3d
 
 reg = o3d.pipelines.registration
+RUNS = 5
 
 
 def cloud(points, normals=None):
@@ -48,16 +53,22 @@ def register(args):
         pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * v, max_nn=30))
         feats.append(reg.compute_fpfh_feature(pc, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * v, max_nn=100)))
     d = 1.5 * v
-    ransac = reg.registration_ransac_based_on_feature_matching(
-        src, tgt, feats[0], feats[1], True, d, reg.TransformationEstimationPointToPoint(False), 3,
-        [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(d)],
-        reg.RANSACConvergenceCriteria(100000, 0.999))
-    icp = reg.registration_icp(src, tgt, icp_dist, ransac.transformation, reg.TransformationEstimationPointToPlane())
+    runs = []
+    for _ in range(RUNS):
+        ransac = reg.registration_ransac_based_on_feature_matching(
+            src, tgt, feats[0], feats[1], True, d, reg.TransformationEstimationPointToPoint(False), 3,
+            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(d)],
+            reg.RANSACConvergenceCriteria(100000, 0.999))
+        icp = reg.registration_icp(src, tgt, icp_dist, ransac.transformation, reg.TransformationEstimationPointToPlane())
+        runs.append((icp.fitness, ransac, icp))
+    runs.sort(key=lambda r: r[0])
+    _, ransac, icp = runs[len(runs) // 2]
     mine = reg.evaluate_registration(src, tgt, icp_dist, ours)
     out = {
         "open3d_ransac_fitness": ransac.fitness,
         "open3d_fitness": icp.fitness,
         "open3d_inlier_rmse": icp.inlier_rmse,
+        "open3d_fitness_runs": [r[0] for r in runs],
         "ours_fitness": mine.fitness,
         "ours_inlier_rmse": mine.inlier_rmse,
         "open3d_transform": np.asarray(icp.transformation).tolist(),

@@ -199,7 +199,9 @@ TEST(Registration, IcpPointToPlaneAndPointToPointRefineSmallOffsets) {
 
 TEST(Registration, FitnessAndRmseAtLeastAsGoodAsOpen3d) {
   // Same down-sampled clouds and parameters; both final transforms are scored
-  // by Open3D's evaluate_registration at the same ICP distance.
+  // by Open3D's evaluate_registration at the same ICP distance. Open3D's
+  // parallel RANSAC is not deterministic, so the oracle reports its median of
+  // 5 runs (open3d_oracle.py); ours is deterministic.
   const std::string dir = grasprt::testing::temp_dir();
   PipelineParams p;  // voxel 5 mm, tutorial radii, ICP at 1 v
   Philox rng(99);
