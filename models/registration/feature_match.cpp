@@ -51,6 +51,12 @@ void to_column_panels(const FpfhFeatures& f, int64_t width, std::vector<float>* 
   }
 }
 
+// The matched index of each row (-1 where nothing matched).
+void best_indices(const std::vector<Best>& best, std::vector<int>* out) {
+  out->resize(best.size());
+  for (size_t i = 0; i < best.size(); ++i) (*out)[i] = best[i].idx;
+}
+
 // Features in f32, one row a point, with their squared norms.
 void to_rows(const FpfhFeatures& f, std::vector<float>* rows, std::vector<float>* norms) {
   constexpr int K = kFpfhBins;
@@ -154,9 +160,7 @@ void nearest_features_portable(const FpfhFeatures& src, const FpfhFeatures& tgt,
         cb[c] = Best{cbd[static_cast<size_t>(c)], cbi[static_cast<size_t>(c)]};
     }
   });
-  s2t->resize(static_cast<size_t>(ns));
-  for (int64_t i = 0; i < ns; ++i)
-    (*s2t)[static_cast<size_t>(i)] = row_best[static_cast<size_t>(i)].idx;
+  best_indices(row_best, s2t);
   if (!t2s) return;
   t2s->resize(static_cast<size_t>(nt));
   for (int64_t j = 0; j < nt; ++j) {
@@ -285,9 +289,7 @@ void nearest_features_avx512(const FpfhFeatures& src, const FpfhFeatures& tgt,
                       &col_i[static_cast<size_t>(c) * cols]);
     }
   });
-  s2t->resize(static_cast<size_t>(ns));
-  for (int64_t i = 0; i < ns; ++i)
-    (*s2t)[static_cast<size_t>(i)] = row_best[static_cast<size_t>(i)].idx;
+  best_indices(row_best, s2t);
   if (!t2s) return;
   t2s->resize(static_cast<size_t>(nt));
   for (int64_t j = 0; j < nt; ++j) {
