@@ -58,6 +58,23 @@ Result<AutoencoderKL::Mid> AutoencoderKL::load_mid(const ParamSource& p, const V
   return m;
 }
 
+Result<AutoencoderKL::Stage> AutoencoderKL::load_stage(const ParamSource& p, int cin, int out,
+                                                       int resnets, int groups,
+                                                       const char* resample, int stride, int pad) {
+  Stage s;
+  for (int r = 0; r < resnets; ++r) {
+    GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb,
+                             ResnetBlock2D::create(p.sub("resnets." + std::to_string(r)),
+                                                   r == 0 ? cin : out, out, 0, groups, kEps));
+    s.resnets.push_back(std::move(rb));
+  }
+  if (resample) {
+    GRASPRT_ASSIGN_OR_RETURN(kernels::Conv cv, load_conv(p, resample, out, out, 3, stride, pad));
+    s.resample = std::move(cv);
+  }
+  return s;
+}
+
 Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& p,
                                                              const VaeConfig& c) {
   GRASPRT_RETURN_IF_ERROR(c.validate());
@@ -72,19 +89,9 @@ Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& 
   for (int i = 0; i < levels; ++i) {
     const int cin = out;
     out = boc[static_cast<size_t>(i)];
-    const ParamSource bp = e.sub("down_blocks." + std::to_string(i));
-    Stage s;
-    for (int r = 0; r < c.layers_per_block; ++r) {
-      GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb,
-                               ResnetBlock2D::create(bp.sub("resnets." + std::to_string(r)),
-                                                     r == 0 ? cin : out, out, 0, g, kEps));
-      s.resnets.push_back(std::move(rb));
-    }
-    if (i != levels - 1) {
-      GRASPRT_ASSIGN_OR_RETURN(kernels::Conv cv,
-                               load_conv(bp, "downsamplers.0.conv", out, out, 3, 2, 0));
-      s.resample = std::move(cv);
-    }
+    GRASPRT_ASSIGN_OR_RETURN(
+        Stage s, load_stage(e.sub("down_blocks." + std::to_string(i)), cin, out, c.layers_per_block,
+                            g, i != levels - 1 ? "downsamplers.0.conv" : nullptr, 2, 0));
     m->down_.push_back(std::move(s));
   }
   GRASPRT_ASSIGN_OR_RETURN(m->enc_mid_, load_mid(e.sub("mid_block"), c));
@@ -99,19 +106,10 @@ Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& 
   for (int i = 0; i < levels; ++i) {
     const int cin = out;
     out = boc[static_cast<size_t>(levels - 1 - i)];
-    const ParamSource bp = d.sub("up_blocks." + std::to_string(i));
-    Stage s;
-    for (int r = 0; r < c.layers_per_block + 1; ++r) {
-      GRASPRT_ASSIGN_OR_RETURN(ResnetBlock2D rb,
-                               ResnetBlock2D::create(bp.sub("resnets." + std::to_string(r)),
-                                                     r == 0 ? cin : out, out, 0, g, kEps));
-      s.resnets.push_back(std::move(rb));
-    }
-    if (i != levels - 1) {
-      GRASPRT_ASSIGN_OR_RETURN(kernels::Conv cv,
-                               load_conv(bp, "upsamplers.0.conv", out, out, 3, 1, 1));
-      s.resample = std::move(cv);
-    }
+    GRASPRT_ASSIGN_OR_RETURN(
+        Stage s,
+        load_stage(d.sub("up_blocks." + std::to_string(i)), cin, out, c.layers_per_block + 1, g,
+                   i != levels - 1 ? "upsamplers.0.conv" : nullptr, 1, 1));
     m->up_.push_back(std::move(s));
   }
   GRASPRT_ASSIGN_OR_RETURN(m->dec_norm_w_, d.get("conv_norm_out.weight", Shape{boc[0]}));

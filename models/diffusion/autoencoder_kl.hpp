@@ -45,6 +45,11 @@ class AutoencoderKL {
     std::optional<MidAttention> attn;
   };
   static Result<Mid> load_mid(const ParamSource& p, const VaeConfig& c);
+  // One down or up block of `resnets` ResNet blocks (cin -> out, then
+  // out -> out) and, when `resample` is non-null, the conv it names (3x3 with
+  // the given stride and padding).
+  static Result<Stage> load_stage(const ParamSource& p, int cin, int out, int resnets, int groups,
+                                  const char* resample, int stride, int pad);
   Result<Var> run_mid(UNetPass& pass, const Mid& mid, const Var& x) const;
   VaeConfig config_;
   kernels::Conv enc_in_, enc_out_, quant_, post_quant_, dec_in_, dec_out_;
