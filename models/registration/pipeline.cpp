@@ -1,6 +1,10 @@
 #include "models/registration/pipeline.hpp"
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <array>
 #include <chrono>
+#include <numbers>
 #include <string>
 
 #include "models/registration/voxel_downsample.hpp"
@@ -54,6 +58,48 @@ Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view na
   return out;
 }
 
+namespace {
+
+// Half turns about the source's principal axes through its centroid, in
+// source coordinates, in the order of decreasing variance.
+std::array<Eigen::Matrix4d, 3> principal_half_turns(const PointCloud& cloud) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& q : cloud.points) c += q;
+  c /= static_cast<double>(cloud.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& q : cloud.points) cov += (q - c) * (q - c).transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+  std::array<Eigen::Matrix4d, 3> out;
+  for (int a = 0; a < 3; ++a) {
+    const Eigen::Vector3d axis = es.eigenvectors().col(2 - a);  // eigenvalues ascend
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(std::numbers::pi, axis).toRotationMatrix();
+    out[static_cast<size_t>(a)] = Eigen::Matrix4d::Identity();
+    out[static_cast<size_t>(a)].topLeftCorner<3, 3>() = R;
+    out[static_cast<size_t>(a)].topRightCorner<3, 1>() = c - R * c;
+  }
+  return out;
+}
+
+void refine_half_turns(const PreparedCloud& source, const PreparedCloud& target,
+                       const IcpParams& ip, const PipelineParams& p, PipelineResult* r) {
+  const std::array<Eigen::Matrix4d, 3> turns = principal_half_turns(source.cloud);
+  const Eigen::Matrix4d base = r->refined.transform;
+  for (int a = 0; a < 3; ++a) {
+    const Eigen::Matrix4d init = base * turns[static_cast<size_t>(a)];
+    const RegistrationResult start =
+        evaluate_registration(source.cloud, target.tree, ip.max_correspondence_distance, init);
+    if (start.fitness < p.half_turn_min_fitness_ratio * r->refined.fitness) continue;
+    // A candidate that ICP cannot refine is simply not taken.
+    auto cand = icp_registration(source.cloud, target.cloud, target.tree, init, ip);
+    if (cand.is_ok() && cand.value().better_than(r->refined)) {
+      r->refined = std::move(cand).value();
+      r->half_turn_axis = a;
+    }
+  }
+}
+
+}  // namespace
+
 Result<PipelineResult> register_prepared(const PreparedCloud& source, const PreparedCloud& target,
                                          const PipelineParams& p, StepTimes times) {
   PipelineResult r;
@@ -79,6 +125,7 @@ Result<PipelineResult> register_prepared(const PreparedCloud& source, const Prep
   t0 = std::chrono::steady_clock::now();
   GRASPRT_ASSIGN_OR_RETURN(
       r.refined, icp_registration(source.cloud, target.cloud, target.tree, r.global.transform, ip));
+  if (p.half_turn_candidates) refine_half_turns(source, target, ip, p, &r);
   times.icp += seconds_since(t0);
   r.times = times;
   return r;

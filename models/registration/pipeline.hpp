@@ -4,6 +4,18 @@
 // size v: normals Hybrid(2v, 30), FPFH Hybrid(5v, 100), RANSAC distance
 // 1.5v; ICP distance defaults to 1.0v (the tutorial's 0.4v is tuned for its
 // dense scans; here ICP runs on the down-sampled clouds).
+//
+// Half-turn candidates: a shape with a two-fold symmetry (the two-finger
+// gripper: a half turn about its approach axis maps it onto itself, up to
+// what the crop and the noise break) has two registration basins of almost
+// equal fitness, and RANSAC picks either. A two-fold symmetry axis of a
+// point set is always one of its principal axes, so after ICP the pipeline
+// also tries the refined pose composed with the half turn about each
+// principal axis of the source (through its centroid), refines those whose
+// starting fitness is within `half_turn_min_fitness_ratio` of the refined
+// fitness, and keeps the best (higher fitness, then lower RMSE; ties keep
+// the earlier candidate). Deterministic; it costs one evaluation per axis
+// and an ICP per kept candidate (about 3 % of a 10k-point registration).
 #pragma once
 
 #include <cstdint>
@@ -34,6 +46,8 @@ struct PipelineParams {
   int icp_max_iteration = 60;
   double icp_relative_fitness = 1e-6;
   double icp_relative_rmse = 1e-8;
+  bool half_turn_candidates = true;
+  double half_turn_min_fitness_ratio = 0.8;
   uint64_t seed = 0;
 
   double resolved_normal_radius() const {
@@ -71,7 +85,10 @@ Result<PreparedCloud> prepare_cloud(const PointCloud& input, std::string_view na
 
 struct PipelineResult {
   RegistrationResult global;   // RANSAC
-  RegistrationResult refined;  // ICP, starting from global.transform
+  RegistrationResult refined;  // ICP, from global.transform or one of its half turns
+  // -1: refined from global.transform; 0-2: from its half turn about the
+  // source's principal axis of that rank (0 = largest variance).
+  int half_turn_axis = -1;
   StepTimes times;
   int64_t source_points = 0, target_points = 0;  // after down-sampling
 };

@@ -14,8 +14,10 @@ Usage (run with /usr/bin/python3, Debian's python3-open3d):
       Open3D's evaluate_registration at ICP_DIST. Writes JSON.
       Open3D's RANSAC is parallel and not deterministic even with a seed
       (seen here: 0.946 and 0.953 final fitness on the same clouds in two
-      runs), so the pipeline runs RUNS = 5 times and the median run by final
-      fitness is reported, with every run's fitness beside it.
+      runs: the gripper's two half-turn-symmetric basins), so the pipeline
+      runs RUNS = 5 times and the best run (higher fitness, then lower RMSE,
+      as Open3D ranks results) is reported, with every run's fitness beside
+      it.
 """
 import json
 import sys
@@ -61,8 +63,8 @@ def register(args):
             reg.RANSACConvergenceCriteria(100000, 0.999))
         icp = reg.registration_icp(src, tgt, icp_dist, ransac.transformation, reg.TransformationEstimationPointToPlane())
         runs.append((icp.fitness, ransac, icp))
-    runs.sort(key=lambda r: r[0])
-    _, ransac, icp = runs[len(runs) // 2]
+    runs.sort(key=lambda r: (-r[0], r[2].inlier_rmse))
+    _, ransac, icp = runs[0]
     mine = reg.evaluate_registration(src, tgt, icp_dist, ours)
     out = {
         "open3d_ransac_fitness": ransac.fitness,

@@ -200,8 +200,9 @@ TEST(Registration, IcpPointToPlaneAndPointToPointRefineSmallOffsets) {
 TEST(Registration, FitnessAndRmseAtLeastAsGoodAsOpen3d) {
   // Same down-sampled clouds and parameters; both final transforms are scored
   // by Open3D's evaluate_registration at the same ICP distance. Open3D's
-  // parallel RANSAC is not deterministic, so the oracle reports its median of
-  // 5 runs (open3d_oracle.py); ours is deterministic.
+  // parallel RANSAC is not deterministic (it lands in either of the gripper's
+  // two half-turn basins), so the oracle reports its best of 5 runs
+  // (open3d_oracle.py); ours is deterministic and tries both basins.
   const std::string dir = grasprt::testing::temp_dir();
   PipelineParams p;  // voxel 5 mm, tutorial radii, ICP at 1 v
   Philox rng(99);
@@ -217,24 +218,29 @@ TEST(Registration, FitnessAndRmseAtLeastAsGoodAsOpen3d) {
     PointCloud sp, tp;
     sp.points = s.cloud.points;
     tp.points = g.cloud.points;
-    testing::save_cloud_npy(dir + "/src.npy", sp, false);
-    testing::save_cloud_npy(dir + "/tgt.npy", tp, false);
-    testing::save_matrix_npy(dir + "/ours.npy", ours.refined.transform);
+    const std::string tag = dir + "/case" + std::to_string(k) + "_";
+    testing::save_cloud_npy(tag + "src.npy", sp, false);
+    testing::save_cloud_npy(tag + "tgt.npy", tp, false);
+    testing::save_matrix_npy(tag + "ours.npy", ours.refined.transform);
+    testing::save_matrix_npy(tag + "ours_ransac.npy", ours.global.transform);
+    testing::save_matrix_npy(tag + "truth.npy", truth);
     std::string out;
     const int rc = grasprt::testing::run_python(
         "tests/registration/open3d_oracle.py",
-        {"register", dir + "/src.npy", dir + "/tgt.npy", "0.005", "0.005", std::to_string(k),
-         dir + "/ours.npy", dir + "/o3d.json"},
+        {"register", tag + "src.npy", tag + "tgt.npy", "0.005", "0.005", std::to_string(k),
+         tag + "ours.npy", tag + "o3d.json"},
         &out);
     ASSERT_EQ(rc, 0) << out;
-    std::ifstream in(dir + "/o3d.json");
+    std::ifstream in(tag + "o3d.json");
     const nlohmann::json j = nlohmann::json::parse(in);
     const double of = j["open3d_fitness"], orm = j["open3d_inlier_rmse"];
     const double mf = j["ours_fitness"], mr = j["ours_inlier_rmse"];
-    std::printf("  ransac fitness ours %.4f (%d its) / open3d %.4f; icp its %d converged %d\n",
-                ours.global.fitness, ours.global.iterations,
-                static_cast<double>(j["open3d_ransac_fitness"]), ours.refined.iterations,
-                ours.refined.converged);
+    std::printf(
+        "  ransac fitness ours %.4f (%d its) / open3d %.4f; icp its %d converged %d half turn "
+        "%d; open3d runs %s\n",
+        ours.global.fitness, ours.global.iterations,
+        static_cast<double>(j["open3d_ransac_fitness"]), ours.refined.iterations,
+        ours.refined.converged, ours.half_turn_axis, j["open3d_fitness_runs"].dump().c_str());
     std::printf(
         "case %d: ours fitness %.5f rmse %.6f | Open3D fitness %.5f rmse %.6f (our own eval %.5f "
         "%.6f)\n",
@@ -242,10 +248,10 @@ TEST(Registration, FitnessAndRmseAtLeastAsGoodAsOpen3d) {
     // Our evaluation agrees with Open3D's on our transform.
     EXPECT_NEAR(mf, ours.refined.fitness, 1e-9);
     EXPECT_NEAR(mr, ours.refined.inlier_rmse, 1e-9);
-    // At least as good, up to where the two ICPs stop around the same
-    // optimum: fitness at most 0.2 % (absolute) lower and RMSE at most 1 %
-    // higher; both are usually better (Open3D's RANSAC often settles for a
-    // worse basin: fitness 0.80-0.85 where ours reaches 0.95-0.98).
+    // At least as good as Open3D's best run, up to where the two ICPs stop
+    // around the same optimum: fitness at most 0.2 % (absolute) lower and
+    // RMSE at most 1 % higher. Without the half-turn candidates ours stayed
+    // in the worse basin in case 1 (0.946 against 0.953).
     EXPECT_GE(mf, of - 2e-3);
     EXPECT_LE(mr, orm * 1.01);
   }
