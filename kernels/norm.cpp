@@ -115,6 +115,10 @@ Status run_norm(const char* op, const Layout& l, const Tensor& x, const Tensor& 
   float* o = out.data<float>();
   const float* d = dy ? dy->data<float>() : nullptr;
   const float epsf = static_cast<float>(eps);
+  // Outputs this large leave the caches anyway: write them with streaming
+  // stores rather than read each line for ownership first.
+  constexpr int64_t kStreamBytes = int64_t{16} << 20;
+  const bool stream = out.numel() * static_cast<int64_t>(sizeof(float)) >= kStreamBytes;
   auto body = [&](int64_t r0, int64_t r1) {
     switch (p) {
       case KernelPath::kReference:
@@ -126,15 +130,16 @@ Status run_norm(const char* op, const Layout& l, const Tensor& x, const Tensor& 
         break;
       case KernelPath::kAvx2:
         if (d)
-          x86::avx2::norm_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, epsf, silu);
+          x86::avx2::norm_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream);
         else
-          x86::avx2::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu);
+          x86::avx2::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream);
         break;
       default:
         if (d)
-          x86::avx512::norm_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, epsf, silu);
+          x86::avx512::norm_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, epsf, silu,
+                                     stream);
         else
-          x86::avx512::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu);
+          x86::avx512::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream);
         break;
     }
   };

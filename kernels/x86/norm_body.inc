@@ -73,99 +73,236 @@ inline void row_stats(const float* x, int64_t m, float eps, float* mean, float* 
   *rstd = static_cast<float>(1.0 / std::sqrt(m2 / static_cast<double>(m) + static_cast<double>(eps)));
 }
 
-inline Simd::V silu_v(Simd::V z) { return Simd::mul(z, Simd::sigmoid(z)); }
+// SiLU and its derivative with the divide-free sigmoid (vec_math: a few
+// ulp): the exp + divide per element made GN+SiLU compute-bound.
+inline Simd::V silu_v(Simd::V z) { return Simd::mul(z, Simd::sigmoid_fast(z)); }
 inline Simd::V silu_grad_v(Simd::V z) {
-  const Simd::V s = Simd::sigmoid(z), one = Simd::set1(1.0f);
+  const Simd::V s = Simd::sigmoid_fast(z), one = Simd::set1(1.0f);
   return Simd::mul(s, Simd::fmadd(z, Simd::sub(one, s), one));
 }
 
-// y = x * a + b over n elements with vector a, b (layer norm) or broadcast.
+// y = x * a + b (then SiLU) over n elements with broadcast a, b. `stream`:
+// non-temporal stores for outputs far larger than the caches (no read for
+// ownership of y's lines, which would otherwise cost a third memory pass);
+// only for full vectors at 64-byte-aligned addresses, plain stores elsewhere.
+template <bool kStream>
 inline void affine_span(const float* x, float* y, int64_t n, Simd::V a, Simd::V b, bool silu) {
   constexpr int W = Simd::kW;
-  for (int64_t i = 0; i < n; i += W) {
-    const int64_t left = n - i;
-    Simd::V z = Simd::fmadd(left >= W ? Simd::load(x + i) : Simd::load(x + i, left), a, b);
+  int64_t i = 0;
+  if (kStream)
+    for (; i < n && (reinterpret_cast<uintptr_t>(y + i) % 64) != 0; ++i) {
+      Simd::V z = Simd::fmadd(Simd::load(x + i, 1), a, b);
+      if (silu) z = silu_v(z);
+      Simd::store(y + i, z, 1);
+    }
+  for (; i + W <= n; i += W) {
+    Simd::V z = Simd::fmadd(Simd::load(x + i), a, b);
     if (silu) z = silu_v(z);
-    if (left >= W) Simd::store(y + i, z);
-    else Simd::store(y + i, z, left);
+    if (kStream) Simd::store_stream(y + i, z);
+    else Simd::store(y + i, z);
+  }
+  if (i < n) {
+    Simd::V z = Simd::fmadd(Simd::load(x + i, n - i), a, b);
+    if (silu) z = silu_v(z);
+    Simd::store(y + i, z, n - i);
+  }
+}
+
+// Layer-norm row (s == 1): per-channel gamma/beta vectors.
+inline void affine_channels(const float* x, float* y, const float* gamma, const float* beta, int64_t cg,
+                            float mean, float rstd, bool silu) {
+  constexpr int W = Simd::kW;
+  const Simd::V mv = Simd::set1(mean), rv = Simd::set1(rstd);
+  for (int64_t c = 0; c < cg; c += W) {
+    const int64_t left = std::min<int64_t>(W, cg - c);
+    Simd::V z = Simd::mul(Simd::sub(Simd::load(x + c, left), mv), rv);
+    if (gamma) z = Simd::mul(z, Simd::load(gamma + c, left));
+    if (beta) z = Simd::add(z, Simd::load(beta + c, left));
+    if (silu) z = silu_v(z);
+    Simd::store(y + c, z, left);
   }
 }
 
 }  // namespace
 
+// Rows are done in blocks: the statistics of up to kBlock short rows first
+// (independent reductions the core overlaps, where one row's sum -> mean ->
+// squared deviations -> rstd chain alone would leave it waiting), then their
+// outputs. Long rows (> kBlockElems) one at a time, so the second read of a
+// row still hits L2.
 void norm_rows(const float* x, float* y, const float* gamma, const float* beta, int64_t r0, int64_t r1, int64_t groups, int64_t cg,
-               int64_t s, float eps, bool silu) {
-  constexpr int W = Simd::kW;
+               int64_t s, float eps, bool silu, bool stream) {
+  constexpr int64_t kBlock = 4, kBlockElems = 8192;
   const int64_t m = cg * s;
-  for (int64_t r = r0; r < r1; ++r) {
-    const float* xr = x + r * m;
-    float* yr = y + r * m;
-    const int64_t c0 = (r % groups) * cg;
-    float mean, rstd;
-    row_stats(xr, m, eps, &mean, &rstd);
-    if (s == 1) {  // layer norm: vectorise across channels
-      for (int64_t c = 0; c < cg; c += W) {
-        const int64_t left = std::min<int64_t>(W, cg - c);
-        const Simd::V g = gamma ? Simd::load(gamma + c0 + c, left) : Simd::set1(1.0f);
-        const Simd::V bt = beta ? Simd::load(beta + c0 + c, left) : Simd::zero();
-        const Simd::V a = Simd::mul(g, Simd::set1(rstd));
-        const Simd::V b = Simd::sub(bt, Simd::mul(a, Simd::set1(mean)));
-        Simd::V z = Simd::fmadd(Simd::load(xr + c, left), a, b);
-        if (silu) z = silu_v(z);
-        Simd::store(yr + c, z, left);
+  const int64_t block = m <= kBlockElems ? kBlock : 1;
+  for (int64_t rb = r0; rb < r1; rb += block) {
+    const int64_t nb = std::min(block, r1 - rb);
+    float mean[kBlock], rstd[kBlock];
+    for (int64_t j = 0; j < nb; ++j) row_stats(x + (rb + j) * m, m, eps, &mean[j], &rstd[j]);
+    for (int64_t j = 0; j < nb; ++j) {
+      const int64_t r = rb + j;
+      const float* xr = x + r * m;
+      float* yr = y + r * m;
+      const int64_t c0 = (r % groups) * cg;
+      if (s == 1) {  // layer norm: vectorise across channels
+        affine_channels(xr, yr, gamma ? gamma + c0 : nullptr, beta ? beta + c0 : nullptr, cg, mean[j],
+                        rstd[j], silu);
+        continue;
       }
-    } else {
       for (int64_t c = 0; c < cg; ++c) {
-        const float a = (gamma ? gamma[c0 + c] : 1.0f) * rstd;
-        const float b = (beta ? beta[c0 + c] : 0.0f) - mean * a;
-        affine_span(xr + c * s, yr + c * s, s, Simd::set1(a), Simd::set1(b), silu);
+        const float a = (gamma ? gamma[c0 + c] : 1.0f) * rstd[j];
+        const float b = (beta ? beta[c0 + c] : 0.0f) - mean[j] * a;
+        if (stream)
+          affine_span<true>(xr + c * s, yr + c * s, s, Simd::set1(a), Simd::set1(b), silu);
+        else
+          affine_span<false>(xr + c * s, yr + c * s, s, Simd::set1(a), Simd::set1(b), silu);
       }
     }
   }
+  if (stream) Simd::store_fence();  // streamed lines visible before the threads join
 }
 
+namespace {
+
+// Per-row sums of the plain (no SiLU) VJP, fused with the statistics so
+// x and dy are each read from memory once before the final pass: chunk by
+// chunk (one channel's span, at most kStatChunk elements, L1-resident), the
+// chunk mean mc, M2 = sum (x - mc)^2, A = sum gamma dy and
+// B = sum gamma dy (x - mc); merged in f64 (Chan et al. for the variance,
+// sum gamma dy x = B + mc A for the cross term).
+struct VjpSums {
+  double mean, m2, a, bx;  // bx = sum gamma dy x
+};
+
+inline VjpSums plain_vjp_sums(const float* xr, const float* dyr, const float* gamma, int64_t c0,
+                              int64_t cg, int64_t s) {
+  constexpr int W = Simd::kW;
+  double mu = 0, m2 = 0, a = 0, bx = 0;
+  int64_t seen = 0;
+  const int64_t span = s == 1 ? cg : s, spans = s == 1 ? 1 : cg;
+  for (int64_t c = 0; c < spans; ++c) {
+    const Simd::V gb = Simd::set1(s == 1 || !gamma ? 1.0f : gamma[c0 + c]);
+    for (int64_t k0 = 0; k0 < span; k0 += kStatChunk) {
+      const int64_t len = std::min<int64_t>(kStatChunk, span - k0), off = c * s + k0;
+      const float* xc = xr + off;
+      const float* dc = dyr + off;
+      const float mc = vsum(xc, len) / static_cast<float>(len);
+      const Simd::V mv = Simd::set1(mc);
+      Simd::V q0 = Simd::zero(), q1 = Simd::zero(), sa = Simd::zero(), sb = Simd::zero();
+      for (int64_t i = 0; i < len; i += W) {
+        const int64_t left = std::min<int64_t>(W, len - i);
+        // masked lanes: x loads mc (deviation 0), dy loads 0
+        const Simd::V dv = Simd::sub(Simd::load_fill(xc + i, left, mc), mv);
+        Simd::V g = gb;
+        if (s == 1 && gamma) g = Simd::load(gamma + c0 + k0 + i, left);
+        const Simd::V gd = Simd::mul(g, Simd::load(dc + i, left));
+        if (i & W) q1 = Simd::fmadd(dv, dv, q1);
+        else q0 = Simd::fmadd(dv, dv, q0);
+        sa = Simd::add(sa, gd);
+        sb = Simd::fmadd(gd, dv, sb);
+      }
+      const double m2c = static_cast<double>(Simd::hsum(Simd::add(q0, q1)));
+      const double ac = static_cast<double>(Simd::hsum(sa));
+      const double delta = static_cast<double>(mc) - mu;
+      const double tot = static_cast<double>(seen + len);
+      mu += delta * static_cast<double>(len) / tot;
+      m2 += m2c + delta * delta * static_cast<double>(seen) * static_cast<double>(len) / tot;
+      seen += len;
+      a += ac;
+      bx += static_cast<double>(Simd::hsum(sb)) + static_cast<double>(mc) * ac;
+    }
+  }
+  return {mu, m2, a, bx};
+}
+
+}  // namespace
+
 // dx for rows [r0, r1): with xhat = (x - mean) rstd, z = gamma xhat + beta,
-// g = dy * act'(z) * gamma: dx = rstd (g - mean(g) - xhat mean(g xhat)).
-// Pass 1 writes g into dx and sums; pass 2 finishes dx in place.
+// g = dy * act'(z) * gamma: dx = rstd (g - mean(g) - xhat mean(g xhat)),
+// applied as dx = rstd g + kx x + k0 (kx, k0 per row).
+// Plain: one fused statistics + sums pass (plain_vjp_sums), then the final
+// pass reads x and dy again (3 reads + 1 write of the row in total).
+// SiLU: g needs the statistics first, so: statistics; pass 1 writes g into
+// dx and sums; the final pass turns dx into the result in place.
 void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const float* dy, float* dx, int64_t r0, int64_t r1,
-                   int64_t groups, int64_t cg, int64_t s, float eps, bool silu) {
+                   int64_t groups, int64_t cg, int64_t s, float eps, bool silu, bool stream) {
   constexpr int W = Simd::kW;
   const int64_t m = cg * s;
+  const double inv_m = 1.0 / static_cast<double>(m);
+  const int64_t span = s == 1 ? cg : s;  // elements sharing one gamma (s > 1) or vector of gammas (s == 1)
+  const int64_t spans = s == 1 ? 1 : cg;
   for (int64_t r = r0; r < r1; ++r) {
     const float* xr = x + r * m;
     const float* dyr = dy + r * m;
     float* dxr = dx + r * m;
     const int64_t c0 = (r % groups) * cg;
-    float mean, rstd;
-    row_stats(xr, m, eps, &mean, &rstd);
-    const Simd::V mv = Simd::set1(mean), rv = Simd::set1(rstd);
-    Simd::V sg = Simd::zero(), sgx = Simd::zero();
-    const int64_t span = s == 1 ? cg : s;  // elements sharing one gamma (s > 1) or vector of gammas (s == 1)
-    const int64_t spans = s == 1 ? 1 : cg;
+    double mean_d, rstd_d, mg, mgxh;  // mean(g), mean(g xhat)
+    if (!silu) {
+      const VjpSums t = plain_vjp_sums(xr, dyr, gamma, c0, cg, s);
+      mean_d = t.mean;
+      rstd_d = 1.0 / std::sqrt(t.m2 * inv_m + static_cast<double>(eps));
+      mg = t.a * inv_m;
+      mgxh = (t.bx - t.mean * t.a) * rstd_d * inv_m;
+    } else {
+      float mean, rstd;
+      row_stats(xr, m, eps, &mean, &rstd);
+      const Simd::V mv = Simd::set1(mean), rv = Simd::set1(rstd);
+      Simd::V sg = Simd::zero(), sgx = Simd::zero();
+      for (int64_t c = 0; c < spans; ++c) {
+        const Simd::V gb = Simd::set1(s == 1 ? 1.0f : (gamma ? gamma[c0 + c] : 1.0f));
+        const Simd::V bb = Simd::set1(s == 1 ? 0.0f : (beta ? beta[c0 + c] : 0.0f));
+        for (int64_t i = 0; i < span; i += W) {
+          const int64_t left = std::min<int64_t>(W, span - i);
+          const int64_t off = c * s + i;
+          const Simd::V g = s == 1 ? (gamma ? Simd::load(gamma + c0 + i, left) : Simd::set1(1.0f)) : gb;
+          const Simd::V b = s == 1 ? (beta ? Simd::load(beta + c0 + i, left) : Simd::zero()) : bb;
+          const Simd::V xh = Simd::mul(Simd::sub(Simd::load(xr + off, left), mv), rv);
+          Simd::V d = Simd::mul(Simd::load(dyr + off, left), silu_grad_v(Simd::fmadd(xh, g, b)));
+          d = Simd::mul(d, g);  // lanes past `left` are 0 (masked loads)
+          sg = Simd::add(sg, d);
+          sgx = Simd::fmadd(d, xh, sgx);
+          Simd::store(dxr + off, d, left);
+        }
+      }
+      mean_d = mean;
+      rstd_d = rstd;
+      mg = static_cast<double>(Simd::hsum(sg)) * inv_m;
+      mgxh = static_cast<double>(Simd::hsum(sgx)) * inv_m;
+    }
+    // dx = rstd g + kx (x - mean) + k0; x is centred first: folding the mean
+    // into k0 cancels badly when |mean| >> std (tiny groups, offset inputs).
+    const Simd::V kx = Simd::set1(static_cast<float>(-rstd_d * rstd_d * mgxh));
+    const Simd::V k0 = Simd::set1(static_cast<float>(-rstd_d * mg));
+    const Simd::V mv = Simd::set1(static_cast<float>(mean_d));
+    const float rstd = static_cast<float>(rstd_d);
+    if (silu) {
+      const Simd::V rv = Simd::set1(rstd);
+      for (int64_t i = 0; i < m; i += W) {
+        const int64_t left = std::min<int64_t>(W, m - i);
+        const Simd::V t = Simd::fmadd(Simd::sub(Simd::load(xr + i, left), mv), kx, k0);
+        const Simd::V v = Simd::fmadd(Simd::load(dxr + i, left), rv, t);
+        if (stream && left == W && reinterpret_cast<uintptr_t>(dxr + i) % 64 == 0)
+          Simd::store_stream(dxr + i, v);
+        else
+          Simd::store(dxr + i, v, left);
+      }
+      continue;
+    }
     for (int64_t c = 0; c < spans; ++c) {
-      const Simd::V gb = Simd::set1(s == 1 ? 1.0f : (gamma ? gamma[c0 + c] : 1.0f));
-      const Simd::V bb = Simd::set1(s == 1 ? 0.0f : (beta ? beta[c0 + c] : 0.0f));
+      const Simd::V ab = Simd::set1(rstd * (s == 1 || !gamma ? 1.0f : gamma[c0 + c]));
+      const Simd::V rv = Simd::set1(rstd);
       for (int64_t i = 0; i < span; i += W) {
         const int64_t left = std::min<int64_t>(W, span - i);
         const int64_t off = c * s + i;
-        const Simd::V g = s == 1 ? (gamma ? Simd::load(gamma + c0 + i, left) : Simd::set1(1.0f)) : gb;
-        const Simd::V b = s == 1 ? (beta ? Simd::load(beta + c0 + i, left) : Simd::zero()) : bb;
-        const Simd::V xh = Simd::mul(Simd::sub(Simd::load(xr + off, left), mv), rv);
-        Simd::V d = Simd::load(dyr + off, left);
-        if (silu) d = Simd::mul(d, silu_grad_v(Simd::fmadd(xh, g, b)));
-        d = Simd::mul(d, g);  // lanes past `left` are 0 (masked loads)
-        sg = Simd::add(sg, d);
-        sgx = Simd::fmadd(d, xh, sgx);
-        Simd::store(dxr + off, d, left);
+        const Simd::V a = s == 1 && gamma ? Simd::mul(rv, Simd::load(gamma + c0 + i, left)) : ab;
+        const Simd::V t = Simd::fmadd(Simd::sub(Simd::load(xr + off, left), mv), kx, k0);
+        const Simd::V v = Simd::fmadd(Simd::load(dyr + off, left), a, t);
+        if (stream && left == W && reinterpret_cast<uintptr_t>(dxr + off) % 64 == 0)
+          Simd::store_stream(dxr + off, v);
+        else
+          Simd::store(dxr + off, v, left);
       }
     }
-    const float inv_m = 1.0f / static_cast<float>(m);
-    const Simd::V mg = Simd::set1(Simd::hsum(sg) * inv_m), mgx = Simd::set1(Simd::hsum(sgx) * inv_m);
-    for (int64_t i = 0; i < m; i += W) {
-      const int64_t left = std::min<int64_t>(W, m - i);
-      const Simd::V xh = Simd::mul(Simd::sub(Simd::load(xr + i, left), mv), rv);
-      const Simd::V g = Simd::load(dxr + i, left);
-      Simd::store(dxr + i, Simd::mul(rv, Simd::sub(Simd::sub(g, mg), Simd::mul(xh, mgx))), left);
-    }
   }
+  if (stream) Simd::store_fence();
 }

@@ -1,5 +1,6 @@
 // ISA entry points of the group/layer-norm kernels (kernels/norm.hpp).
 // Rows [r0, r1) of Cg channels x S elements; gamma/beta may be null.
+// stream: write y with non-temporal stores (outputs much larger than L2).
 #pragma once
 
 #include <cstdint>
@@ -7,10 +8,11 @@
 namespace grasprt::kernels::x86 {
 #define GRASPRT_NORM_DECLS                                                                     \
   void norm_rows(const float* x, float* y, const float* gamma, const float* beta, int64_t r0,  \
-                 int64_t r1, int64_t groups, int64_t cg, int64_t s, float eps, bool silu);     \
+                 int64_t r1, int64_t groups, int64_t cg, int64_t s, float eps, bool silu,      \
+                 bool stream);                                                                 \
   void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const float* dy,   \
                      float* dx, int64_t r0, int64_t r1, int64_t groups, int64_t cg, int64_t s, \
-                     float eps, bool silu);
+                     float eps, bool silu, bool stream);
 namespace avx512 {
 GRASPRT_NORM_DECLS
 }

@@ -18,6 +18,10 @@ struct Simd {
   static GRASPRT_AVX2 V load(const float* p, int64_t n) { return _mm256_maskload_ps(p, mask(n)); }
   static GRASPRT_AVX2 void store(float* p, V v) { _mm256_storeu_ps(p, v); }
   static GRASPRT_AVX2 void store(float* p, V v, int64_t n) { _mm256_maskstore_ps(p, mask(n), v); }
+  // Non-temporal store (p aligned to the vector size); store_fence orders
+  // such stores before later ones (call it before other threads read p).
+  static GRASPRT_AVX2 void store_stream(float* p, V v) { _mm256_stream_ps(p, v); }
+  static GRASPRT_AVX2 void store_fence() { _mm_sfence(); }
   static GRASPRT_AVX2 V set1(float x) { return _mm256_set1_ps(x); }
   static GRASPRT_AVX2 V zero() { return _mm256_setzero_ps(); }
   static GRASPRT_AVX2 V add(V a, V b) { return _mm256_add_ps(a, b); }
@@ -31,6 +35,7 @@ struct Simd {
   static GRASPRT_AVX2 float hmax(V v) { return hmax256(v); }
   static GRASPRT_AVX2 V exp(V v) { return exp256(v); }
   static GRASPRT_AVX2 V sigmoid(V v) { return sigmoid256(v); }
+  static GRASPRT_AVX2 V sigmoid_fast(V v) { return sigmoid_rcp256(v); }
   static GRASPRT_AVX2 V erf(V v) { return erf256(v); }
   static GRASPRT_AVX2 V tanh(V v) { return tanh256(v); }
   static GRASPRT_AVX2 V load_fill(const float* p, int64_t n, float fill) {

@@ -22,6 +22,10 @@ struct Simd {
   static GRASPRT_AVX512 void store(float* p, V v, int64_t n) {
     _mm512_mask_storeu_ps(p, mask(n), v);
   }
+  // Non-temporal store (p aligned to the vector size); store_fence orders
+  // such stores before later ones (call it before other threads read p).
+  static GRASPRT_AVX512 void store_stream(float* p, V v) { _mm512_stream_ps(p, v); }
+  static GRASPRT_AVX512 void store_fence() { _mm_sfence(); }
   static GRASPRT_AVX512 V set1(float x) { return _mm512_set1_ps(x); }
   static GRASPRT_AVX512 V zero() { return _mm512_setzero_ps(); }
   static GRASPRT_AVX512 V add(V a, V b) { return _mm512_add_ps(a, b); }
@@ -35,6 +39,7 @@ struct Simd {
   static GRASPRT_AVX512 float hmax(V v) { return hmax512(v); }
   static GRASPRT_AVX512 V exp(V v) { return exp512(v); }
   static GRASPRT_AVX512 V sigmoid(V v) { return sigmoid512(v); }
+  static GRASPRT_AVX512 V sigmoid_fast(V v) { return sigmoid_rcp512(v); }
   static GRASPRT_AVX512 V erf(V v) { return erf512(v); }
   static GRASPRT_AVX512 V tanh(V v) { return tanh512(v); }
   // Lanes past n become `fill` (for max reductions over partial vectors).

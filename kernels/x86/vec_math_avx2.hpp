@@ -35,6 +35,18 @@ GRASPRT_AVX2 __m256 sigmoid256(__m256 x) {
   return _mm256_div_ps(one, _mm256_add_ps(one, exp256(_mm256_sub_ps(_mm256_setzero_ps(), x))));
 }
 
+// sigmoid without a divide (see sigmoid_rcp512): rcp_ps (12 bits) plus one
+// Newton step on 1 + exp(-|x|) in (1, 2], e/(1+e) for negative x.
+GRASPRT_AVX2 __m256 sigmoid_rcp256(__m256 x) {
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256 e = exp256(_mm256_or_ps(x, _mm256_set1_ps(-0.0f)));  // -|x|
+  const __m256 d = _mm256_add_ps(one, e);
+  __m256 r = _mm256_rcp_ps(d);
+  r = _mm256_fmadd_ps(r, _mm256_fnmadd_ps(d, r, one), r);
+  return _mm256_blendv_ps(r, _mm256_mul_ps(r, e),
+                          _mm256_cmp_ps(x, _mm256_setzero_ps(), _CMP_LT_OQ));
+}
+
 GRASPRT_AVX2 __m256 tanh256(__m256 x) {
   const __m256 one = _mm256_set1_ps(1.0f), two = _mm256_set1_ps(2.0f);
   return _mm256_sub_ps(one, _mm256_div_ps(two, _mm256_add_ps(exp256(_mm256_mul_ps(two, x)), one)));

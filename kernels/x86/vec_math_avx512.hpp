@@ -56,6 +56,23 @@ GRASPRT_AVX512 __m512 sigmoid512(__m512 x) {
   return _mm512_div_ps(one, _mm512_add_ps(one, exp512(_mm512_sub_ps(_mm512_setzero_ps(), x))));
 }
 
+// sigmoid without a divide, for the kernels where it is the bottleneck
+// (group norm + SiLU): e = exp(-|x|) in (0, 1], so 1 + e in (1, 2] and its
+// reciprocal is rcp14 plus one Newton step (relative error ~2^-28 before
+// rounding, a few ulp after); sigmoid(x) = 1/(1+e) for x >= 0 and e/(1+e)
+// below. No overflow: x = -Inf gives exactly 0 (as 1/(1+exp(Inf)) does),
+// +Inf gives 1, NaN propagates.
+GRASPRT_AVX512 __m512 sigmoid_rcp512(__m512 x) {
+  const __m512 one = _mm512_set1_ps(1.0f);
+  const __m512 e = exp512(_mm512_castsi512_ps(_mm512_or_si512(
+      _mm512_castps_si512(x), _mm512_set1_epi32(static_cast<int>(0x80000000u)))));  // -|x|
+  const __m512 d = _mm512_add_ps(one, e);
+  __m512 r = _mm512_rcp14_ps(d);
+  r = _mm512_fmadd_ps(r, _mm512_fnmadd_ps(d, r, one), r);
+  const __mmask16 neg = _mm512_cmp_ps_mask(x, _mm512_setzero_ps(), _CMP_LT_OQ);
+  return _mm512_mask_mul_ps(r, neg, r, e);
+}
+
 GRASPRT_AVX512 __m512 tanh512(__m512 x) {
   const __m512 one = _mm512_set1_ps(1.0f), two = _mm512_set1_ps(2.0f);
   return _mm512_sub_ps(one, _mm512_div_ps(two, _mm512_add_ps(exp512(_mm512_mul_ps(two, x)), one)));

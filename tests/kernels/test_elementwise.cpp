@@ -75,8 +75,19 @@ GRASPRT_OP_CASES(softmax_cases) {
   std::vector<OpCase> v;
   uint64_t seed = 5000;
   const std::vector<std::pair<Shape, double>> cs = {
-      {{1}, 1.0},       {{3, 7}, 1.0},      {{4, 16}, 1.0},     {{2, 17}, 1.0},
-      {{256, 77}, 1.0}, {{256, 75}, 100.0}, {{2, 8, 33}, 0.125}};
+      {{1}, 1.0},
+      {{3, 7}, 1.0},
+      {{4, 16}, 1.0},
+      {{2, 17}, 1.0},
+      {{256, 77}, 1.0},
+      {{256, 75}, 100.0},
+      {{2, 8, 33}, 0.125},
+      // register-resident row paths: 15 lanes, odd row counts (pairs + one),
+      // the largest register row (128) and the first streamed one (129)
+      {{5, 15}, 1.0},
+      {{7, 77}, 1.0},
+      {{3, 128}, 1.0},
+      {{3, 129}, 1.0}};
   for (const auto& [s, sc] : cs) {
     OpCase c;
     c.op = "softmax";

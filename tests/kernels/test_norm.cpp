@@ -1,7 +1,12 @@
 // Harness cases for kernels/norm.hpp plus argument-error checks.
 #include <gtest/gtest.h>
 
+#include <cstring>
+#include <vector>
+
+#include "engine/cpu_features.hpp"
 #include "kernels/norm.hpp"
+#include "kernels/x86/norm_x86.hpp"
 #include "tests/common/op_harness.hpp"
 
 namespace grasprt::testing {
@@ -23,9 +28,17 @@ GRASPRT_OP_CASES(group_norm_cases) {
   // odd spatial sizes (7x5, 1x1, 1-D, 3-D), channels per group 1..20, the
   // U-Net's 32 groups of 320 channels, and groups of 4800 elements: past
   // the 4096-element statistics chunk, with a partial last chunk.
-  const std::vector<G> gs = {{{1, 32, 7, 5}, 8}, {{2, 64, 1, 1}, 32},    {{1, 320, 8, 8}, 32},
-                             {{1, 6, 5}, 3},     {{1, 64, 4, 4, 4}, 32}, {{1, 40, 3, 17}, 2},
-                             {{1, 3, 2, 2}, 3},  {{1, 4, 48, 50}, 2}};
+  const std::vector<G> gs = {{{1, 32, 7, 5}, 8},
+                             {{2, 64, 1, 1}, 32},
+                             {{1, 320, 8, 8}, 32},
+                             {{1, 6, 5}, 3},
+                             {{1, 64, 4, 4, 4}, 32},
+                             {{1, 40, 3, 17}, 2},
+                             {{1, 3, 2, 2}, 3},
+                             {{1, 4, 48, 50}, 2},
+                             // one channel's span past the statistics chunk
+                             // (4900 = 4096 + 804): the VJP's fused sums merge chunks
+                             {{1, 2, 70, 70}, 1}};
   std::vector<OpCase> v;
   for (bool silu : {false, true}) {
     // the silu cases keep the seeds they had before the 4800-element case
@@ -81,6 +94,37 @@ GRASPRT_OP_CASES(layer_norm_cases) {
     v.push_back(std::move(c));
   }
   return v;
+}
+
+// The streaming-store variant (used for outputs >= 16 MiB, too large for a
+// harness case) must write exactly what the plain stores write: rows of
+// whole vectors (s = 48) and with partial tails (s = 37), outputs 64-byte
+// aligned (streamed) and 4 bytes off (the unaligned prologue / plain stores).
+TEST(Norm, StreamingStoresWriteTheSameBits) {
+  if (cpu_features().best < Isa::kAvx512) GTEST_SKIP() << "needs AVX-512";
+  namespace x86 = kernels::x86::avx512;
+  const int64_t groups = 3, cg = 2, rows = 2 * groups;
+  for (int64_t s : {37, 48})
+    for (int64_t off : {0, 1})
+      for (bool silu : {false, true}) {
+        const int64_t n = rows * cg * s;
+        Tensor x = case_input({n}, 11, 2.0f), dy = case_input({n}, 12),
+               g = case_input({groups * cg}, 13), b = case_input({groups * cg}, 14);
+        std::vector<Tensor> o;
+        for (int k = 0; k < 4; ++k) o.push_back(case_input({n + 16}, 20 + k));
+        auto at = [&](int k) { return o[k].data<float>() + off; };
+        const float *xp = x.data<float>(), *gp = g.data<float>(), *bp = b.data<float>();
+        x86::norm_rows(xp, at(0), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, false);
+        x86::norm_rows(xp, at(1), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, true);
+        x86::norm_rows_vjp(xp, gp, bp, dy.data<float>(), at(2), 0, rows, groups, cg, s, 1e-5f, silu,
+                           false);
+        x86::norm_rows_vjp(xp, gp, bp, dy.data<float>(), at(3), 0, rows, groups, cg, s, 1e-5f, silu,
+                           true);
+        const std::string what = "s " + std::to_string(s) + " off " + std::to_string(off) +
+                                 " silu " + std::to_string(silu);
+        EXPECT_EQ(0, std::memcmp(at(0), at(1), n * sizeof(float))) << what;
+        EXPECT_EQ(0, std::memcmp(at(2), at(3), n * sizeof(float))) << what;
+      }
 }
 
 TEST(Norm, RejectsGroupsThatDoNotDivideChannels) {
