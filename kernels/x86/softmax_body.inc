@@ -12,7 +12,8 @@ inline void softmax_rows_reg(const float* x, float* y, int64_t r0, int64_t r1, i
   const int64_t tail = n - (NV - 1) * W;  // 1..W lanes in the last vector
   const Simd::V sv = Simd::set1(scale);
   int64_t r = r0;
-  for (; r + 2 <= r1; r += 2) {
+  // pairs only while both rows fit the 32 (AVX-512) / 16 (AVX2) registers
+  for (; NV * Simd::kW <= 128 && NV <= 8 && r + 2 <= r1; r += 2) {
     Simd::V a[NV], b[NV];
     const float* xa = x + r * n;
     const float* xb = xa + n;
@@ -114,7 +115,8 @@ inline void softmax_rows_long(const float* x, float* y, int64_t r0, int64_t r1, 
 
 void softmax_rows(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, float scale) {
   constexpr int W = Simd::kW;
-  // rows of up to 8 vectors (128 floats with AVX-512, 64 with AVX2) in registers
+  // rows of up to 8 vectors (128 floats with AVX-512, 64 with AVX2) in
+  // registers, in pairs
   switch ((n + W - 1) / W) {
     case 1: return softmax_rows_reg<1>(x, y, r0, r1, n, scale);
     case 2: return softmax_rows_reg<2>(x, y, r0, r1, n, scale);
@@ -124,8 +126,21 @@ void softmax_rows(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, f
     case 6: return softmax_rows_reg<6>(x, y, r0, r1, n, scale);
     case 7: return softmax_rows_reg<7>(x, y, r0, r1, n, scale);
     case 8: return softmax_rows_reg<8>(x, y, r0, r1, n, scale);
-    default: return softmax_rows_long(x, y, r0, r1, n, scale);
+    default: break;
   }
+  // single rows of up to 16 vectors (256 floats: SD's 16x16 attention rows)
+  if constexpr (W == 16) switch ((n + W - 1) / W) {
+      case 9: return softmax_rows_reg<9>(x, y, r0, r1, n, scale);
+      case 10: return softmax_rows_reg<10>(x, y, r0, r1, n, scale);
+      case 11: return softmax_rows_reg<11>(x, y, r0, r1, n, scale);
+      case 12: return softmax_rows_reg<12>(x, y, r0, r1, n, scale);
+      case 13: return softmax_rows_reg<13>(x, y, r0, r1, n, scale);
+      case 14: return softmax_rows_reg<14>(x, y, r0, r1, n, scale);
+      case 15: return softmax_rows_reg<15>(x, y, r0, r1, n, scale);
+      case 16: return softmax_rows_reg<16>(x, y, r0, r1, n, scale);
+      default: break;
+    }
+  softmax_rows_long(x, y, r0, r1, n, scale);
 }
 
 void softmax_rows_vjp(const float* y, const float* dy, float* dx, int64_t r0, int64_t r1, int64_t n, float scale) {

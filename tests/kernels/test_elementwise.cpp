@@ -83,11 +83,14 @@ GRASPRT_OP_CASES(softmax_cases) {
       {{256, 75}, 100.0},
       {{2, 8, 33}, 0.125},
       // register-resident row paths: 15 lanes, odd row counts (pairs + one),
-      // the largest register row (128) and the first streamed one (129)
+      // the largest paired register row (128), single register rows (129,
+      // 256) and the first row of the three-pass path (257)
       {{5, 15}, 1.0},
       {{7, 77}, 1.0},
       {{3, 128}, 1.0},
-      {{3, 129}, 1.0}};
+      {{3, 129}, 1.0},
+      {{2, 256}, 1.0},
+      {{2, 257}, 1.0}};
   for (const auto& [s, sc] : cs) {
     OpCase c;
     c.op = "softmax";
