@@ -180,26 +180,34 @@ inline VjpSums plain_vjp_sums(const float* xr, const float* dyr, const float* ga
   double mu = 0, m2 = 0, a = 0, bx = 0;
   int64_t seen = 0;
   const int64_t span = s == 1 ? cg : s, spans = s == 1 ? 1 : cg;
-  for (int64_t c = 0; c < spans; ++c) {
-    const Simd::V gb = Simd::set1(s == 1 || !gamma ? 1.0f : gamma[c0 + c]);
+  // short channels (U-Net 8x8: 64 elements) share a chunk, so the per-chunk
+  // reductions and f64 merge are not paid per channel
+  const int64_t per = s > 1 && s <= kStatChunk ? std::max<int64_t>(1, kStatChunk / s) : 1;
+  for (int64_t c = 0; c < spans; c += per) {
+    const int64_t nc = std::min(per, spans - c);
     for (int64_t k0 = 0; k0 < span; k0 += kStatChunk) {
-      const int64_t len = std::min<int64_t>(kStatChunk, span - k0), off = c * s + k0;
-      const float* xc = xr + off;
-      const float* dc = dyr + off;
-      const float mc = vsum(xc, len) / static_cast<float>(len);
+      const int64_t clen = std::min<int64_t>(kStatChunk, span - k0);  // per channel
+      const int64_t len = nc == 1 ? clen : nc * s;                    // nc > 1: whole channels
+      const int64_t off = c * s + k0;
+      const float mc = vsum(xr + off, len) / static_cast<float>(len);
       const Simd::V mv = Simd::set1(mc);
       Simd::V q0 = Simd::zero(), q1 = Simd::zero(), sa = Simd::zero(), sb = Simd::zero();
-      for (int64_t i = 0; i < len; i += W) {
-        const int64_t left = std::min<int64_t>(W, len - i);
-        // masked lanes: x loads mc (deviation 0), dy loads 0
-        const Simd::V dv = Simd::sub(Simd::load_fill(xc + i, left, mc), mv);
-        Simd::V g = gb;
-        if (s == 1 && gamma) g = Simd::load(gamma + c0 + k0 + i, left);
-        const Simd::V gd = Simd::mul(g, Simd::load(dc + i, left));
-        if (i & W) q1 = Simd::fmadd(dv, dv, q1);
-        else q0 = Simd::fmadd(dv, dv, q0);
-        sa = Simd::add(sa, gd);
-        sb = Simd::fmadd(gd, dv, sb);
+      for (int64_t j = 0; j < nc; ++j) {
+        const float* xc = xr + off + j * s;
+        const float* dc = dyr + off + j * s;
+        const Simd::V gb = Simd::set1(s == 1 || !gamma ? 1.0f : gamma[c0 + c + j]);
+        for (int64_t i = 0; i < clen; i += W) {
+          const int64_t left = std::min<int64_t>(W, clen - i);
+          // masked lanes: x loads mc (deviation 0), dy loads 0
+          const Simd::V dv = Simd::sub(Simd::load_fill(xc + i, left, mc), mv);
+          Simd::V g = gb;
+          if (s == 1 && gamma) g = Simd::load(gamma + c0 + k0 + i, left);
+          const Simd::V gd = Simd::mul(g, Simd::load(dc + i, left));
+          if (i & W) q1 = Simd::fmadd(dv, dv, q1);
+          else q0 = Simd::fmadd(dv, dv, q0);
+          sa = Simd::add(sa, gd);
+          sb = Simd::fmadd(gd, dv, sb);
+        }
       }
       const double m2c = static_cast<double>(Simd::hsum(Simd::add(q0, q1)));
       const double ac = static_cast<double>(Simd::hsum(sa));
