@@ -100,9 +100,12 @@ GRASPRT_OP_CASES(layer_norm_cases) {
 // harness case) must write exactly what the plain stores write: rows of
 // whole vectors (s = 48) and with partial tails (s = 37), outputs 64-byte
 // aligned (streamed) and 4 bytes off (the unaligned prologue / plain stores).
-TEST(Norm, StreamingStoresWriteTheSameBits) {
-  if (cpu_features().best < Isa::kAvx512) GTEST_SKIP() << "needs AVX-512";
-  namespace x86 = kernels::x86::avx512;
+using NormRowsFn = void (*)(const float*, float*, const float*, const float*, int64_t, int64_t,
+                            int64_t, int64_t, int64_t, float, bool, bool);
+using NormRowsVjpFn = void (*)(const float*, const float*, const float*, const float*, float*,
+                               int64_t, int64_t, int64_t, int64_t, int64_t, float, bool, bool);
+
+void expect_streaming_matches(NormRowsFn fwd, NormRowsVjpFn vjp, const char* isa) {
   const int64_t groups = 3, cg = 2, rows = 2 * groups;
   for (int64_t s : {37, 48})
     for (int64_t off : {0, 1})
@@ -114,17 +117,25 @@ TEST(Norm, StreamingStoresWriteTheSameBits) {
         for (int k = 0; k < 4; ++k) o.push_back(case_input({n + 16}, 20 + k));
         auto at = [&](int k) { return o[k].data<float>() + off; };
         const float *xp = x.data<float>(), *gp = g.data<float>(), *bp = b.data<float>();
-        x86::norm_rows(xp, at(0), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, false);
-        x86::norm_rows(xp, at(1), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, true);
-        x86::norm_rows_vjp(xp, gp, bp, dy.data<float>(), at(2), 0, rows, groups, cg, s, 1e-5f, silu,
-                           false);
-        x86::norm_rows_vjp(xp, gp, bp, dy.data<float>(), at(3), 0, rows, groups, cg, s, 1e-5f, silu,
-                           true);
-        const std::string what = "s " + std::to_string(s) + " off " + std::to_string(off) +
-                                 " silu " + std::to_string(silu);
+        fwd(xp, at(0), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, false);
+        fwd(xp, at(1), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, true);
+        vjp(xp, gp, bp, dy.data<float>(), at(2), 0, rows, groups, cg, s, 1e-5f, silu, false);
+        vjp(xp, gp, bp, dy.data<float>(), at(3), 0, rows, groups, cg, s, 1e-5f, silu, true);
+        const std::string what = std::string(isa) + " s " + std::to_string(s) + " off " +
+                                 std::to_string(off) + " silu " + std::to_string(silu);
         EXPECT_EQ(0, std::memcmp(at(0), at(1), n * sizeof(float))) << what;
         EXPECT_EQ(0, std::memcmp(at(2), at(3), n * sizeof(float))) << what;
       }
+}
+
+TEST(Norm, StreamingStoresWriteTheSameBits) {
+  // paths above the GRASPRT_ISA cap (or the CPU) are not run
+  if (cpu_features().best < Isa::kAvx2) GTEST_SKIP() << "ISA capped below AVX2";
+  expect_streaming_matches(kernels::x86::avx2::norm_rows, kernels::x86::avx2::norm_rows_vjp,
+                           "avx2");
+  if (cpu_features().best < Isa::kAvx512) GTEST_SKIP() << "no AVX-512: avx2 path checked only";
+  expect_streaming_matches(kernels::x86::avx512::norm_rows, kernels::x86::avx512::norm_rows_vjp,
+                           "avx512");
 }
 
 TEST(Norm, RejectsGroupsThatDoNotDivideChannels) {
