@@ -200,8 +200,11 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
   if (!backward)
     return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
            static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64;
-  // per thread: packed K and V, plus private dK/dV partials when heads are split
-  return static_cast<size_t>(num_threads()) * static_cast<size_t>((dk + dv) * (lk + k[1])) *
+  // per thread: packed K and V, private dK/dV partials when heads are split,
+  // and a chunk of scaled q / dO rows
+  return static_cast<size_t>(num_threads()) *
+             static_cast<size_t>((dk + dv) * (lk + k[1]) +
+                                 x86::attn_bwd_rows_floats(q[1], dk, dv)) *
              sizeof(float) +
          128;
 }
@@ -269,18 +272,30 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     }
   });
   const int64_t tiles = (d.lq + 3) / 4;
+  auto fwd_tile = [&](int64_t b, int64_t h, int64_t i0, float* pp) {
+    const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
+    if (avx2)
+      x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp);
+    else
+      x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp);
+  };
+  if (probs && d.lk <= x86::attn_whole_row_keys) {
+    // The map is summed from each tile's probabilities as they are made:
+    // whole (batch, query tile) tasks with the heads in order (deterministic).
+    float* pp = probs->data<float>();
+    parallel_for(d.b * tiles, [&](int64_t t0, int64_t t1) {
+      for (int64_t t = t0; t < t1; ++t)
+        for (int64_t h = 0; h < d.h; ++h) fwd_tile(t / tiles, h, (t % tiles) * 4, pp);
+    });
+    return Status::ok();
+  }
   parallel_for(d.b * d.h * tiles, [&](int64_t t0, int64_t t1) {
     for (int64_t t = t0; t < t1; ++t) {
-      const int64_t bh = t / tiles, i0 = (t % tiles) * 4;
-      const int64_t b = bh / d.h, h = bh % d.h;
-      const float* kt = pack.p + bh * d.dk * lkp;
-      if (avx2)
-        x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep);
-      else
-        x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep);
+      const int64_t bh = t / tiles;
+      fwd_tile(bh / d.h, bh % d.h, (t % tiles) * 4, nullptr);
     }
   });
-  if (probs) {
+  if (probs) {  // long key sequences: the map from lse, tile by tile, in a second pass
     float* pp = probs->data<float>();
     // heads in order inside each (batch, query tile): deterministic sums
     parallel_for(
@@ -357,8 +372,9 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   // split each head's queries over the threads, with private dK/dV partial
   // sums added in thread order afterwards (deterministic).
   const bool split = tasks < threads && d.lq >= 8 * threads;
+  const size_t rows_floats = static_cast<size_t>(x86::attn_bwd_rows_floats(d.lq, d.dk, d.dv));
   const size_t per_thread = static_cast<size_t>((d.dk + d.dv) * lkp) +
-                            (split ? static_cast<size_t>((d.dk + d.dv) * d.lk) : 0);
+                            (split ? static_cast<size_t>((d.dk + d.dv) * d.lk) : 0) + rows_floats;
   Scratch buf;
   GRASPRT_RETURN_IF_ERROR(
       buf.take(scratch, static_cast<size_t>(threads) * per_thread * sizeof(float)));
@@ -369,16 +385,17 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
     float* vt = kt + d.dk * lkp;
     float* dkp = partial && dk ? vt + d.dv * lkp : nullptr;
     float* dvp = partial && dv ? vt + d.dv * lkp + d.dk * d.lk : nullptr;
+    float* rows_buf = slot + per_thread - rows_floats;
     if (avx2)
       x86::avx2::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                out.data<float>(), lse.data<float>(), opt<float>(dout),
                                opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                               i1, dkp, dvp);
+                               i1, dkp, dvp, rows_buf);
     else
       x86::avx512::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                  out.data<float>(), lse.data<float>(), opt<float>(dout),
                                  opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                                 i1, dkp, dvp);
+                                 i1, dkp, dvp, rows_buf);
   };
   if (!split) {
     // One chunk per thread so each thread owns one scratch slice.

@@ -10,22 +10,52 @@ constexpr float kNegInf = -__builtin_inff();
 
 // S[r][c] = sum_d qp[r][d] * kt[d][c] for the first NV vectors (NV * W keys)
 // of one packed key block (d x BK); the rest of s is left as it was.
+// Pins a loaded vector in a register: without it GCC folds the load into
+// every FMA that reads it (4 loads per vector instead of 1), and the tiles
+// become load-port bound (perf annotate: 20 loads per 16 FMAs).
+inline Simd::V in_register(Simd::V v) {
+  __asm__("" : "+v"(v));
+  return v;
+}
+
+// With one vector of keys (a partial last block) 4 accumulators cannot hide
+// the FMA latency: even and odd channels then go to two sets, added at the
+// end (NC chains per row).
 template <int NV>
-inline void dot_tile_nv(const float* qp, int64_t d, const float* kt, float* s) {
-  Simd::V acc[4][NV];
-  for (int r = 0; r < 4; ++r)
-    for (int u = 0; u < NV; ++u) acc[r][u] = Simd::zero();
-  for (int64_t c = 0; c < d; ++c) {
+[[gnu::always_inline]] inline void dot_tile_nv(const float* qp, int64_t d, const float* kt,
+                                               float* s) {
+  constexpr int NC = NV == 1 ? 2 : 1;
+  Simd::V acc[NC][4][NV];
+  for (int x = 0; x < NC; ++x)
+    for (int r = 0; r < 4; ++r)
+      for (int u = 0; u < NV; ++u) acc[x][r][u] = Simd::zero();
+  int64_t c = 0;
+  for (; c + NC <= d; c += NC)
+    for (int x = 0; x < NC; ++x) {
+      const float* kr = kt + (c + x) * BK;
+      Simd::V k[NV];
+      for (int u = 0; u < NV; ++u) {
+        k[u] = in_register(Simd::load(kr + u * W));
+      }
+      for (int r = 0; r < 4; ++r) {
+        const Simd::V b = Simd::set1(qp[r * d + c + x]);
+        for (int u = 0; u < NV; ++u) acc[x][r][u] = Simd::fmadd(b, k[u], acc[x][r][u]);
+      }
+    }
+  for (; c < d; ++c) {
     const float* kr = kt + c * BK;
-    Simd::V k[NV];
-    for (int u = 0; u < NV; ++u) k[u] = Simd::load(kr + u * W);
     for (int r = 0; r < 4; ++r) {
       const Simd::V b = Simd::set1(qp[r * d + c]);
-      for (int u = 0; u < NV; ++u) acc[r][u] = Simd::fmadd(b, k[u], acc[r][u]);
+      for (int u = 0; u < NV; ++u)
+        acc[0][r][u] = Simd::fmadd(b, Simd::load(kr + u * W), acc[0][r][u]);
     }
   }
   for (int r = 0; r < 4; ++r)
-    for (int u = 0; u < NV; ++u) Simd::store(s + r * BK + u * W, acc[r][u]);
+    for (int u = 0; u < NV; ++u) {
+      Simd::V t = acc[0][r][u];
+      for (int x = 1; x < NC; ++x) t = Simd::add(t, acc[x][r][u]);
+      Simd::store(s + r * BK + u * W, t);
+    }
 }
 
 // Vectors of a block that hold live keys: a partial last block (the 77
@@ -72,29 +102,52 @@ inline int64_t key_end(const AttnDims& a, int64_t i0, int64_t rows) {
   return a.causal ? std::min(a.lk, i0 + rows) : a.lk;
 }
 
-// acc[r][0..d) += sum_{c < n} p[r][c] * rows_[c][0..d)  (rows_ with stride ld).
+// acc[r][c0..c0+left) += sum_{j < n} p[r][j] * rows_[j][c0..c0+left), NV = ceil(left / W)
+// vectors: only live vectors are computed (head dim 40 = 2.5 vectors).
+template <int NV>
+[[gnu::always_inline]] inline void accumulate_rows_nv(const float* p, int64_t n, const float* rows_,
+                                                      int64_t ld, int64_t c0, int64_t left,
+                                                      float* acc, int64_t acc_ld) {
+  const int64_t last = left - (NV - 1) * W;  // lanes of the last vector
+  Simd::V o[4][NV];
+  for (int r = 0; r < 4; ++r)
+    for (int u = 0; u < NV; ++u)
+      o[r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
+  for (int64_t j = 0; j < n; ++j) {
+    const float* vr = rows_ + j * ld + c0;
+    Simd::V vv[NV];
+    for (int u = 0; u < NV; ++u) {
+      vv[u] = in_register(Simd::load(vr + u * W, u == NV - 1 ? last : W));
+    }
+    for (int r = 0; r < 4; ++r) {
+      const Simd::V pb = Simd::set1(p[r * BK + j]);
+      for (int u = 0; u < NV; ++u) o[r][u] = Simd::fmadd(pb, vv[u], o[r][u]);
+    }
+  }
+  for (int r = 0; r < 4; ++r)
+    for (int u = 0; u < NV; ++u)
+      Simd::store(acc + r * acc_ld + c0 + u * W, o[r][u], u == NV - 1 ? last : W);
+}
+
+// acc[r][0..d) += sum_{j < n} p[r][j] * rows_[j][0..d)  (rows_ with stride ld).
 inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64_t ld, int64_t d,
                             float* acc, int64_t acc_ld) {
   for (int64_t c0 = 0; c0 < d; c0 += 4 * W) {
     const int64_t left = std::min<int64_t>(4 * W, d - c0);
-    Simd::V o[4][4];
-    for (int r = 0; r < 4; ++r)
-      for (int u = 0; u < 4; ++u)
-        o[r][u] =
-            u * W < left ? Simd::load(acc + r * acc_ld + c0 + u * W, left - u * W) : Simd::zero();
-    for (int64_t j = 0; j < n; ++j) {
-      const float* vr = rows_ + j * ld + c0;
-      Simd::V vv[4];
-      for (int u = 0; u < 4; ++u)
-        vv[u] = u * W < left ? Simd::load(vr + u * W, left - u * W) : Simd::zero();
-      for (int r = 0; r < 4; ++r) {
-        const Simd::V pb = Simd::set1(p[r * BK + j]);
-        for (int u = 0; u < 4; ++u) o[r][u] = Simd::fmadd(pb, vv[u], o[r][u]);
-      }
+    switch ((left + W - 1) / W) {
+      case 1:
+        accumulate_rows_nv<1>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        break;
+      case 2:
+        accumulate_rows_nv<2>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        break;
+      case 3:
+        accumulate_rows_nv<3>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        break;
+      default:
+        accumulate_rows_nv<4>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        break;
     }
-    for (int r = 0; r < 4; ++r)
-      for (int u = 0; u < 4; ++u)
-        if (u * W < left) Simd::store(acc + r * acc_ld + c0 + u * W, o[r][u], left - u * W);
   }
 }
 
@@ -102,8 +155,9 @@ inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64
 // j0..j0+KJ-1 and NV vectors of channels from e: KJ x NV accumulators stay
 // in registers across the nr rows (w rows of BK, rows_ of stride d).
 template <int KJ, int NV>
-inline void rank_block(const float* w, int64_t nr, const float* rows_, int64_t d, int64_t j0,
-                       int64_t e, float* dst, int64_t ld) {
+[[gnu::always_inline]] inline void rank_block(const float* w, int64_t nr, const float* rows_,
+                                              int64_t d, int64_t j0, int64_t e, float* dst,
+                                              int64_t ld) {
   const int64_t last = std::min<int64_t>(W, d - e - (NV - 1) * W);  // lanes of the last vector
   Simd::V acc[KJ][NV];
   for (int kk = 0; kk < KJ; ++kk)
@@ -111,8 +165,9 @@ inline void rank_block(const float* w, int64_t nr, const float* rows_, int64_t d
       acc[kk][u] = Simd::load(dst + (j0 + kk) * ld + e + u * W, u == NV - 1 ? last : W);
   for (int64_t i = 0; i < nr; ++i) {
     Simd::V rv[NV];
-    for (int u = 0; u < NV; ++u)
-      rv[u] = Simd::load(rows_ + i * d + e + u * W, u == NV - 1 ? last : W);
+    for (int u = 0; u < NV; ++u) {
+      rv[u] = in_register(Simd::load(rows_ + i * d + e + u * W, u == NV - 1 ? last : W));
+    }
     for (int kk = 0; kk < KJ; ++kk) {
       const Simd::V b = Simd::set1(w[i * BK + j0 + kk]);
       for (int u = 0; u < NV; ++u) acc[kk][u] = Simd::fmadd(b, rv[u], acc[kk][u]);
@@ -173,15 +228,19 @@ void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst)
   }
 }
 
-// Short key sequences (the 77 text tokens, 8x8 / 16x16 self-attention):
-// all scores of the 4-row tile fit in a few KiB, so the softmax is done
-// once per row over the whole row, without the online rescaling and the
-// per-block reductions.
-constexpr int64_t kWholeRowKeys = 256;
+// Key sequences up to kWholeRowKeys (every U-Net / VAE / 3-D U-Net shape:
+// 77 text tokens, 8x8 .. 32x32 self-attention): all scores of the 4-row tile
+// fit in L1 (16 KiB), so the softmax is done once per row over the whole
+// row (two passes, exact), without the online rescaling and the per-block
+// max / sum reductions. Longer sequences take the online path (O(d) state).
+constexpr int64_t kWholeRowKeys = attn_whole_row_keys;
 
 namespace {
+// probs (or nullptr): the (Lq x Lk) map of this batch; head h adds P / H
+// to the tile's rows (head 0 stores), so heads must run in order.
 void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, const float* vb,
-                        int64_t ldv, int64_t rows, int64_t i0, float* acc, float* ob, float* lse_row) {
+                        int64_t ldv, int64_t rows, int64_t i0, int64_t h, float* acc, float* ob,
+                        float* lse_row, float* probs) {
   alignas(64) float s[(kWholeRowKeys / BK + 1) * 4 * BK];
   const int64_t kend = key_end(a, i0, rows);
   const int64_t blocks = (kend + BK - 1) / BK;
@@ -191,31 +250,35 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
     dot_tile(qp, a.dk, kt + jb * a.dk * BK, s + jb * 4 * BK, nv);
     mask_tile(a, i0, j0, s + jb * 4 * BK, nv);
   }
+  // The four rows interleaved: four independent max / sum chains.
+  Simd::V mx[4], sum[4], bv[4];
+  for (int r = 0; r < 4; ++r) mx[r] = Simd::set1(kNegInf);
+  for (int64_t jb = 0; jb < blocks; ++jb) {
+    const int nv = live_vectors(std::min<int64_t>(BK, kend - jb * BK));
+    for (int u = 0; u < nv; ++u)
+      for (int r = 0; r < 4; ++r)
+        mx[r] = Simd::max(mx[r], Simd::load(s + jb * 4 * BK + r * BK + u * W));
+  }
   float l[4];
   float m[4];
   for (int r = 0; r < 4; ++r) {
-    Simd::V mx = Simd::set1(kNegInf);
-    for (int64_t jb = 0; jb < blocks; ++jb) {
-      const float* sr = s + jb * 4 * BK + r * BK;
-      const int nv = live_vectors(std::min<int64_t>(BK, kend - jb * BK));
-      for (int u = 0; u < nv; ++u) mx = Simd::max(mx, Simd::load(sr + u * W));
-    }
     // A NaN score may or may not win the max; either way exp(NaN - m) makes
     // l and the whole row NaN, as in the reference.
-    m[r] = Simd::hmax(mx);
-    const Simd::V bv = Simd::set1(m[r] == kNegInf ? 0.0f : m[r]);
-    Simd::V sum = Simd::zero();
-    for (int64_t jb = 0; jb < blocks; ++jb) {
-      float* sr = s + jb * 4 * BK + r * BK;
-      const int nv = live_vectors(std::min<int64_t>(BK, kend - jb * BK));
-      for (int u = 0; u < nv; ++u) {
-        const Simd::V p = Simd::exp(Simd::sub(Simd::load(sr + u * W), bv));
-        sum = Simd::add(sum, p);
-        Simd::store(sr + u * W, p);
-      }
-    }
-    l[r] = Simd::hsum(sum);
+    m[r] = Simd::hmax(mx[r]);
+    bv[r] = Simd::set1(m[r] == kNegInf ? 0.0f : m[r]);
+    sum[r] = Simd::zero();
   }
+  for (int64_t jb = 0; jb < blocks; ++jb) {
+    const int nv = live_vectors(std::min<int64_t>(BK, kend - jb * BK));
+    for (int u = 0; u < nv; ++u)
+      for (int r = 0; r < 4; ++r) {
+        float* sr = s + jb * 4 * BK + r * BK + u * W;
+        const Simd::V p = Simd::exp(Simd::sub(Simd::load(sr), bv[r]));
+        sum[r] = Simd::add(sum[r], p);
+        Simd::store(sr, p);
+      }
+  }
+  for (int r = 0; r < 4; ++r) l[r] = Simd::hsum(sum[r]);
   std::fill(acc, acc + 4 * a.dv, 0.0f);
   for (int64_t jb = 0; jb < blocks; ++jb) {
     const int64_t j0 = jb * BK;
@@ -229,19 +292,39 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
                   a.dv - c);
     lse_row[r] = m[r] == __builtin_inff() ? m[r] : m[r] + std::log(l[r]);
   }
+  if (!probs) return;
+  const float inv_h = 1.0f / static_cast<float>(a.h);
+  for (int64_t r = 0; r < rows; ++r) {
+    float* pr = probs + (i0 + r) * a.lk;
+    if (!std::isfinite(lse_row[r])) {  // NaN or +Inf scores: the whole row is NaN (as torch)
+      std::fill(pr, pr + a.lk, __builtin_nanf(""));
+      continue;
+    }
+    const Simd::V sc = Simd::set1(inv_h / l[r]);
+    for (int64_t jb = 0; jb < blocks; ++jb) {
+      const int64_t j0 = jb * BK, n = std::min<int64_t>(BK, kend - j0);
+      const float* sr = s + jb * 4 * BK + r * BK;
+      for (int64_t c = 0; c < n; c += W) {
+        const Simd::V p = Simd::mul(sc, Simd::load(sr + c));
+        Simd::store(pr + j0 + c, h == 0 ? p : Simd::add(Simd::load(pr + j0 + c, n - c), p), n - c);
+      }
+    }
+    if (h == 0) std::fill(pr + kend, pr + a.lk, 0.0f);  // causal: keys after the tile
+  }
 }
 }  // namespace
 
 void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
-                   int64_t h, int64_t i0, float* out, float* lse) {
+                   int64_t h, int64_t i0, float* out, float* lse, float* probs) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float acc[4 * kMaxD];
   alignas(64) float s[4 * BK];
   const int64_t ldq = a.h * a.dk, ldv = a.h * a.dv;
   const int64_t rows = load_rows(q + b * a.lq * ldq + h * a.dk, ldq, a.lq, a.dk, i0, a.scale, qp);
   if (a.lk <= kWholeRowKeys) {
-    fwd_tile_whole_row(a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, acc,
-                       out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0);
+    fwd_tile_whole_row(a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
+                       out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
+                       probs ? probs + b * a.lq * a.lk : nullptr);
     return;
   }
   std::fill(acc, acc + 4 * a.dv, 0.0f);
@@ -320,12 +403,11 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
                    const float* out, const float* lse, const float* dout, const float* dlse,
                    const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq,
                    float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,
-                   float* dv_part) {
-  // kRows query rows per rank update of dK/dV: their scaled q and dO rows,
-  // P and dS are kept for the whole group.
-  constexpr int64_t kRows = 16;
-  alignas(64) float qpc[kRows * kMaxD];
-  alignas(64) float gpc[kRows * kMaxD];  // dO rows
+                   float* dv_part, float* rows_buf) {
+  // kRows query rows per rank update of dK/dV (P and dS of the group are
+  // kept), so the dK/dV block accumulators are loaded and stored once per
+  // kRows queries.
+  constexpr int64_t kRows = 64;
   alignas(64) float pc[kRows * BK];
   alignas(64) float dsc[kRows * BK];
   alignas(64) float dqt[4 * kMaxD];  // dQ rows of a partial tile
@@ -352,37 +434,55 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   // Key blocks outermost, query tiles inside: a block's K, V, dK and dV stay
   // in cache while the queries stream past, instead of the whole K, V, dK
   // and dV streaming once per 4 queries (which made large heads memory
-  // bound). The sums keep their order: dK/dV over query tiles, dQ over key
-  // blocks, as before. kChunk query rows per pass bound the row statistics.
-  constexpr int64_t kChunk = 2048;
+  // bound). The sums keep their order: dK/dV over query rows, dQ over key
+  // blocks. kChunk query rows per pass bound the row statistics.
+  constexpr int64_t kChunk = attn_bwd_chunk_rows;
   alignas(64) float lrs[kChunk], dds[kChunk];
   for (int64_t c0 = i_begin; c0 < i_end; c0 += kChunk) {
     const int64_t c1 = std::min(i_end, c0 + kChunk);
+    // The chunk's scaled q rows and dO rows, row-major and zero-padded to
+    // whole tiles: copied once, not once per key block.
+    const int64_t cn = (c1 - c0 + 3) / 4 * 4;
+    float* qpc = rows_buf;
+    float* gpc = rows_buf + cn * a.dk;
     for (int64_t i0 = c0; i0 < c1; i0 += 4) {
-      const int64_t rows = load_rows(qb, ldk, c1, a.dk, i0, a.scale, qpc);
+      load_rows(qb, ldk, c1, a.dk, i0, a.scale, qpc + (i0 - c0) * a.dk);
+      if (gb)
+        load_rows(gb, ldv, c1, a.dv, i0, 1.0f, gpc + (i0 - c0) * a.dv);
+      else
+        std::fill(gpc + (i0 - c0) * a.dv, gpc + (i0 - c0 + 4) * a.dv, 0.0f);
+    }
+    for (int64_t i0 = c0; i0 < c1; i0 += 4) {
+      const int64_t rows = std::min<int64_t>(4, c1 - i0);
       for (int r = 0; r < rows; ++r) {
         lrs[i0 - c0 + r] = lse[(b * a.h + h) * a.lq + i0 + r];
-        double d0 = 0;
-        if (gb)
-          for (int64_t c = 0; c < a.dv; ++c)
-            d0 += static_cast<double>(gb[(i0 + r) * ldv + c]) * ob[(i0 + r) * ldv + c];
+        float d0 = 0;  // <dO_i, O_i>: lanes in f32, one reduction per row
+        if (gb) {
+          Simd::V acc = Simd::zero();
+          for (int64_t c = 0; c < a.dv; c += W)
+            acc = Simd::fmadd(Simd::load(gb + (i0 + r) * ldv + c, a.dv - c),
+                              Simd::load(ob + (i0 + r) * ldv + c, a.dv - c), acc);
+          d0 = Simd::hsum(acc);
+        }
         if (dlse) d0 -= dlse[(b * a.h + h) * a.lq + i0 + r];
-        dds[i0 - c0 + r] = static_cast<float>(d0);
+        dds[i0 - c0 + r] = d0;
       }
       const int64_t kend = key_end(a, i0, rows);
       if (dprobs) {  // D_i += (1/H) sum_j P_ij dA_ij
+        Simd::V pda[4] = {Simd::zero(), Simd::zero(), Simd::zero(), Simd::zero()};
         for (int64_t j0 = 0; j0 < kend; j0 += BK) {
-          dot_tile(qpc, a.dk, kt + (j0 / BK) * a.dk * BK, s);
+          dot_tile(qpc + (i0 - c0) * a.dk, a.dk, kt + (j0 / BK) * a.dk * BK, s);
           mask_tile(a, i0, j0, s);
           const int64_t n = std::min<int64_t>(BK, kend - j0);
           for (int64_t r = 0; r < rows; ++r) {
             const float* da = dprobs + (b * a.lq + i0 + r) * a.lk + j0;
-            double acc = 0;
-            for (int64_t c = 0; c < n; ++c)
-              acc += static_cast<double>(std::exp(s[r * BK + c] - lrs[i0 - c0 + r])) * da[c];
-            dds[i0 - c0 + r] += static_cast<float>(acc) * inv_h;
+            const Simd::V lv = Simd::set1(lrs[i0 - c0 + r]);
+            for (int64_t c = 0; c < n; c += W)  // masked keys: exp(-inf) = 0
+              pda[r] = Simd::fmadd(Simd::exp(Simd::sub(Simd::load(s + r * BK + c), lv)),
+                                   Simd::load(da + c, n - c), pda[r]);
           }
         }
+        for (int64_t r = 0; r < rows; ++r) dds[i0 - c0 + r] += Simd::hsum(pda[r]) * inv_h;
       }
     }
     if (dqb)
@@ -392,26 +492,19 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
       for (int64_t h0 = c0; h0 < c1; h0 += kRows) {
         const int64_t h1 = std::min(c1, h0 + kRows);
         const int64_t nr = (h1 - h0 + 3) / 4 * 4;  // whole tiles, dead rows zero
+        // causal: the tiles whose queries all precede the block form a
+        // prefix of the group; they are left out of the rank updates
+        int64_t first = nr;
         for (int64_t i0 = h0; i0 < h1; i0 += 4) {
           const int64_t t = i0 - h0;
-          float* qp = qpc + t * a.dk;
-          float* gp = gpc + t * a.dv;
-          float* ps = pc + t * BK;
-          float* dps = dsc + t * BK;
           const int64_t rows = std::min<int64_t>(4, c1 - i0);
           const int64_t kend = key_end(a, i0, rows);
-          if (j0 >= kend) {  // causal: the block is after every query of the tile
-            std::fill(qp, qp + 4 * a.dk, 0.0f);
-            std::fill(gp, gp + 4 * a.dv, 0.0f);
-            std::fill(ps, ps + 4 * BK, 0.0f);
-            std::fill(dps, dps + 4 * BK, 0.0f);
-            continue;
-          }
-          load_rows(qb, ldk, c1, a.dk, i0, a.scale, qp);
-          if (gb)
-            load_rows(gb, ldv, c1, a.dv, i0, 1.0f, gp);
-          else
-            std::fill(gp, gp + 4 * a.dv, 0.0f);
+          if (j0 >= kend) continue;  // causal: the block is after every query of the tile
+          first = std::min(first, t);
+          const float* qp = qpc + (i0 - c0) * a.dk;
+          const float* gp = gpc + (i0 - c0) * a.dv;
+          float* ps = pc + t * BK;
+          float* dps = dsc + t * BK;
           const int64_t n = std::min<int64_t>(BK, kend - j0);
           const int nv = live_vectors(n);
           dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, ps, nv);
@@ -452,9 +545,16 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           }
         }
         // dV[j] += sum_i P[i][j] dO[i];  dK[j] += sum_i dS[i][j] qp[i] (qp holds scale * q),
-        // over the kRows queries at once: the accumulators stay in registers.
-        if (dvb) rank_update(pc, nr, nb, gpc, a.dv, dvb + j0 * ldv_out, ldv_out);
-        if (dkb) rank_update(dsc, nr, nb, qpc, a.dk, dkb + j0 * ldk_out, ldk_out);
+        // over the group's live queries at once: the accumulators stay in registers.
+        if (first < nr) {
+          const int64_t g0 = h0 - c0 + first;
+          if (dvb)
+            rank_update(pc + first * BK, nr - first, nb, gpc + g0 * a.dv, a.dv, dvb + j0 * ldv_out,
+                        ldv_out);
+          if (dkb)
+            rank_update(dsc + first * BK, nr - first, nb, qpc + g0 * a.dk, a.dk, dkb + j0 * ldk_out,
+                        ldk_out);
+        }
       }
     }
     if (dqb) {

@@ -8,6 +8,20 @@
 
 namespace grasprt::kernels::x86 {
 
+// Forward: key sequences up to this length take the exact two-pass
+// softmax over whole rows (4 x Lk scores in L1); longer ones the online
+// softmax. attn_fwd_tile can then also export the head-averaged map.
+constexpr int64_t attn_whole_row_keys = 1024;
+
+// The VJP handles a head's queries in chunks of at most this many rows;
+// rows_buf (per call) holds a chunk's scaled q and dO rows:
+// attn_bwd_rows_floats(rows, dk, dv) floats for a call over `rows` queries.
+constexpr int64_t attn_bwd_chunk_rows = 2048;
+inline int64_t attn_bwd_rows_floats(int64_t rows, int64_t dk, int64_t dv) {
+  const int64_t r = rows < attn_bwd_chunk_rows ? rows : attn_bwd_chunk_rows;
+  return (r + 3) / 4 * 4 * (dk + dv);
+}
+
 struct AttnDims {
   int64_t b, h, lq, lk, dk, dv;
   float scale;
@@ -18,14 +32,14 @@ struct AttnDims {
   int64_t attn_block_keys();                                                                     \
   void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);              \
   void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v,         \
-                     int64_t b, int64_t h, int64_t i0, float* out, float* lse);                  \
+                     int64_t b, int64_t h, int64_t i0, float* out, float* lse, float* probs);    \
   void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,     \
                        int64_t b, int64_t h, int64_t i0, float* probs);                          \
   void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,          \
                      const float* out, const float* lse, const float* dout, const float* dlse,   \
                      const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq, \
                      float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,       \
-                     float* dv_part);
+                     float* dv_part, float* rows_buf);
 namespace avx512 {
 GRASPRT_ATTN_DECLS
 }

@@ -1,7 +1,8 @@
 // Harness cases for kernels/attention.hpp: self/cross, causal, sequence
 // lengths around the key block (32 on AVX2, 64 on AVX-512), the guidance
 // layers' shapes (256 queries x 77 keys cross, 256 x 256 self, probability
-// export), and a long sequence for the tiled path; plus argument errors.
+// export), sequences at and past the forward's whole-row threshold (1024
+// keys), head dims 8..512, and a long sequence; plus argument errors.
 #include <gtest/gtest.h>
 
 #include "kernels/attention.hpp"
@@ -61,6 +62,14 @@ GRASPRT_OP_CASES(attention_cases) {
       {1, 256, 256, 8, 40, 40, false, true, "sd_self_256"},
       {1, 1024, 1024, 1, 64, 64, false, false, "long_1024"},
       {1, 64, 64, 1, 512, 512, false, false, "vae_single_head_512"},
+      // around the forward's whole-row threshold (1024 keys): at it the exact
+      // two-pass softmax (and fused map export), one past it the online path
+      {1, 9, 1024, 2, 160, 160, false, true, "keys1024_whole_row_d160"},
+      {1, 9, 1025, 2, 40, 40, false, true, "keys1025_online_probs"},
+      {1, 70, 1025, 1, 80, 80, true, false, "keys1025_online_causal"},
+      // VJP query groups of 64 rows: causal prefixes skipped across groups
+      {1, 200, 200, 1, 8, 8, true, true, "self_200_causal_d8"},
+      {1, 13, 77, 2, 80, 64, false, true, "cross_13x77_d80"},
   };
   std::vector<OpCase> v;
   uint64_t seed = 7000;
