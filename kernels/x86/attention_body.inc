@@ -218,12 +218,13 @@ void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst)
   const int64_t blocks = (len + BK - 1) / BK;
   for (int64_t jb = 0; jb < blocks; ++jb) {
     float* blk = dst + jb * d * BK;
-    for (int64_t c = 0; c < BK; ++c) {
-      const int64_t j = jb * BK + c;
-      if (j < len)
-        for (int64_t e = 0; e < d; ++e) blk[e * BK + c] = src[j * ld + e];
-      else
-        for (int64_t e = 0; e < d; ++e) blk[e * BK + c] = 0.0f;
+    const int64_t n = std::min<int64_t>(BK, len - jb * BK);
+    const float* sb = src + jb * BK * ld;
+    // channel outer: contiguous stores, the block's source rows stay in L1
+    for (int64_t e = 0; e < d; ++e) {
+      float* o = blk + e * BK;
+      for (int64_t c = 0; c < n; ++c) o[c] = sb[c * ld + e];
+      for (int64_t c = n; c < BK; ++c) o[c] = 0.0f;
     }
   }
 }
@@ -471,9 +472,10 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
       if (dprobs) {  // D_i += (1/H) sum_j P_ij dA_ij
         Simd::V pda[4] = {Simd::zero(), Simd::zero(), Simd::zero(), Simd::zero()};
         for (int64_t j0 = 0; j0 < kend; j0 += BK) {
-          dot_tile(qpc + (i0 - c0) * a.dk, a.dk, kt + (j0 / BK) * a.dk * BK, s);
-          mask_tile(a, i0, j0, s);
           const int64_t n = std::min<int64_t>(BK, kend - j0);
+          const int nv = live_vectors(n);
+          dot_tile(qpc + (i0 - c0) * a.dk, a.dk, kt + (j0 / BK) * a.dk * BK, s, nv);
+          mask_tile(a, i0, j0, s, nv);
           for (int64_t r = 0; r < rows; ++r) {
             const float* da = dprobs + (b * a.lq + i0 + r) * a.lk + j0;
             const Simd::V lv = Simd::set1(lrs[i0 - c0 + r]);
