@@ -128,36 +128,47 @@ void softmax(int64_t rows, int64_t n) {
   });
 }
 
-void attention(int64_t lq, int64_t lk, int64_t c, int64_t heads, bool probs) {
-  const Params p = {{"b", 1}, {"lq", lq},       {"lk", lk},
-                    {"c", c}, {"heads", heads}, {"probs", probs ? 1 : 0}};
+// savedp: the forward also saves the per-head probabilities (B, H, Lq, Lk)
+// and the VJP reads them instead of recomputing S = q k^T (what a taped pass
+// with short key sequences does; torch's autograd saves them too).
+void attention(int64_t lq, int64_t lk, int64_t c, int64_t heads, bool probs, bool savedp = false) {
+  Params p = {{"b", 1}, {"lq", lq},       {"lk", lk},
+              {"c", c}, {"heads", heads}, {"probs", probs ? 1 : 0}};
+  if (savedp) p.push_back({"savedp", 1});
   const double qk = 2.0 * static_cast<double>(lq * lk * c);  // over all heads: 2 L L d H
   const k::AttentionParams ap{heads, 0, false};
-  reg("attention", p, 2 * qk + (probs ? qk : 0), 0, [=] {
+  // q k^T and P v; the exported map is an epilogue of the whole-row softmax
+  // (no S recompute) for these key lengths (<= 1024)
+  reg("attention", p, 2 * qk, 0, [=] {
     auto q = rnd({1, lq, c}, 1), kk = rnd({1, lk, c}, 2), v = rnd({1, lk, c}, 3),
          o = rnd({1, lq, c}, 4), l = rnd({1, heads, lq}, 5);
     auto pr = rnd({1, lq, lk}, 6);
+    auto hp = savedp ? rnd({1, heads, lq, lk}, 11) : nullptr;
     auto arena = std::make_shared<grasprt::ScratchArena>(
         k::attention_scratch_bytes(q->shape(), kk->shape(), v->shape(), ap, false));
     return std::function<void()>([=] {
       arena->reset();
       (void)k::attention(*q, *kk, *v, ap, *o, l.get(), probs ? pr.get() : nullptr,
-                         k::KernelPath::kBest, arena.get());
+                         k::KernelPath::kBest, arena.get(), hp.get());
     });
   });
-  // VJP: S recompute, dP, dV, dK, dQ (+ one S pass for the probs cotangent)
-  reg("attention_vjp", p, 5 * qk + (probs ? qk : 0), 0, [=] {
+  // VJP: S recompute, dP, dV, dK, dQ (+ one S pass for the probs cotangent);
+  // with saved probabilities: dP, dV, dK, dQ only
+  reg("attention_vjp", p, savedp ? 4 * qk : 5 * qk + (probs ? qk : 0), 0, [=] {
     auto q = rnd({1, lq, c}, 1), kk = rnd({1, lk, c}, 2), v = rnd({1, lk, c}, 3),
          o = rnd({1, lq, c}, 4), l = rnd({1, heads, lq}, 5);
     auto dout = rnd({1, lq, c}, 6), dpr = rnd({1, lq, lk}, 7), dq = rnd({1, lq, c}, 8),
          dk = rnd({1, lk, c}, 9), dv = rnd({1, lk, c}, 10);
-    (void)k::attention(*q, *kk, *v, ap, *o, l.get(), nullptr);
+    auto hp = savedp ? rnd({1, heads, lq, lk}, 11) : nullptr;
+    (void)k::attention(*q, *kk, *v, ap, *o, l.get(), nullptr, k::KernelPath::kBest, nullptr,
+                       hp.get());
     auto arena = std::make_shared<grasprt::ScratchArena>(
         k::attention_scratch_bytes(q->shape(), kk->shape(), v->shape(), ap, true));
     return std::function<void()>([=] {
       arena->reset();
       (void)k::attention_vjp(*q, *kk, *v, *o, *l, ap, *dout, Tensor(), probs ? *dpr : Tensor(),
-                             {dq.get(), dk.get(), dv.get()}, k::KernelPath::kBest, arena.get());
+                             {dq.get(), dk.get(), dv.get()}, k::KernelPath::kBest, arena.get(),
+                             hp ? *hp : Tensor());
     });
   });
 }
@@ -197,6 +208,14 @@ const bool registered = [] {
   attention(64, 64, 1280, 8, false);     // SD 8x8
   attention(1024, 1024, 512, 1, false);  // VAE mid-block at a 32x32 latent
   attention(512, 512, 128, 4, false);    // 3-D U-Net self-attention at 8^3
+  // the same shapes with per-head probabilities saved by the forward for the VJP
+  attention(1024, 1024, 320, 8, false, true);
+  attention(1024, 77, 320, 8, false, true);
+  attention(256, 256, 640, 8, true, true);
+  attention(256, 77, 640, 8, true, true);
+  attention(64, 64, 1280, 8, false, true);
+  attention(1024, 1024, 512, 1, false, true);
+  attention(512, 512, 128, 4, false, true);
   smoothing(75);
   return true;
 }();

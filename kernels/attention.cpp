@@ -54,7 +54,8 @@ Result<Dims> dims_of(const Tensor& q, const Tensor& k, const Tensor& v, const At
 
 // ---- reference: one probability row at a time, f64 accumulation ----
 template <typename T>
-void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* lse, T* probs) {
+void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* lse, T* probs,
+                 T* head_probs) {
   std::vector<double> s(static_cast<size_t>(d.lk));
   if (probs) std::memset(probs, 0, sizeof(T) * static_cast<size_t>(d.b * d.lq * d.lk));
   for (int64_t b = 0; b < d.b; ++b)
@@ -74,6 +75,11 @@ void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* l
         for (int64_t j = 0; j < kend; ++j) l += std::exp(s[static_cast<size_t>(j)] - m);
         for (int64_t j = 0; j < kend; ++j)
           s[static_cast<size_t>(j)] = std::exp(s[static_cast<size_t>(j)] - m) / l;  // P row
+        if (head_probs) {
+          T* hr = head_probs + ((b * d.h + h) * d.lq + i) * d.lk;
+          for (int64_t j = 0; j < d.lk; ++j)
+            hr[j] = j < kend ? static_cast<T>(s[static_cast<size_t>(j)]) : T(0);
+        }
         T* orow = out + ((b * d.lq + i) * d.h + h) * d.dv;
         for (int64_t c = 0; c < d.dv; ++c) {
           double acc = 0;
@@ -210,7 +216,8 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
 }
 
 Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const AttentionParams& p,
-                 Tensor& out, Tensor* lse, Tensor* probs, KernelPath path, ScratchArena* scratch) {
+                 Tensor& out, Tensor* lse, Tensor* probs, KernelPath path, ScratchArena* scratch,
+                 Tensor* head_probs) {
   GRASPRT_ASSIGN_OR_RETURN(const Dims d, dims_of(q, k, v, p));
   GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "out", out, true));
   GRASPRT_RETURN_IF_ERROR(
@@ -224,7 +231,12 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     GRASPRT_RETURN_IF_ERROR(
         detail::check_shape("attention", "probs", *probs, Shape{d.b, d.lq, d.lk}));
   }
-  for (const Tensor* t : {&out, lse, probs})
+  if (head_probs) {
+    GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "head_probs", *head_probs, true));
+    GRASPRT_RETURN_IF_ERROR(
+        detail::check_shape("attention", "head_probs", *head_probs, Shape{d.b, d.h, d.lq, d.lk}));
+  }
+  for (const Tensor* t : {&out, lse, probs, head_probs})
     if (t && t->dtype() != q.dtype())
       return make_error(ErrorCode::kInvalidArgument, "attention: outputs must have the dtype of q");
   GRASPRT_ASSIGN_OR_RETURN(KernelPath kp, detail::path_for(q.dtype(), path));
@@ -236,16 +248,24 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
                           std::to_string(d.dk) + "/" + std::to_string(d.dv));
   if (q.dtype() == DType::kF64) {
     ref_forward(d, q.data<double>(), k.data<double>(), v.data<double>(), out.data<double>(),
-                lse ? lse->data<double>() : nullptr, probs ? probs->data<double>() : nullptr);
+                lse ? lse->data<double>() : nullptr, probs ? probs->data<double>() : nullptr,
+                head_probs ? head_probs->data<double>() : nullptr);
     return Status::ok();
   }
   if (kp == KernelPath::kReference) {
     ref_forward(d, q.data<float>(), k.data<float>(), v.data<float>(), out.data<float>(),
-                lse ? lse->data<float>() : nullptr, probs ? probs->data<float>() : nullptr);
+                lse ? lse->data<float>() : nullptr, probs ? probs->data<float>() : nullptr,
+                head_probs ? head_probs->data<float>() : nullptr);
     return Status::ok();
   }
+  if (head_probs && d.lk > kAttentionSavedProbsMaxKeys)
+    return make_error(ErrorCode::kUnsupported,
+                      "attention: saved per-head probabilities need Lk <= " +
+                          std::to_string(kAttentionSavedProbsMaxKeys) + " keys, got " +
+                          std::to_string(d.lk));
   const bool avx2 = kp == KernelPath::kAvx2;
   const int64_t bk = block_keys(kp), lkp = padded(d.lk, bk);
+  float* hpp = head_probs ? head_probs->data<float>() : nullptr;
   Scratch pack, lse_own;
   GRASPRT_RETURN_IF_ERROR(
       pack.take(scratch, static_cast<size_t>(d.b * d.h * d.dk * lkp) * sizeof(float)));
@@ -275,9 +295,9 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   auto fwd_tile = [&](int64_t b, int64_t h, int64_t i0, float* pp) {
     const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
     if (avx2)
-      x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp);
+      x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp);
     else
-      x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp);
+      x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp);
   };
   if (probs && d.lk <= x86::attn_whole_row_keys) {
     // The map is summed from each tile's probabilities as they are made:
@@ -324,7 +344,7 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
 Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Tensor& out,
                      const Tensor& lse, const AttentionParams& p, const Tensor& dout,
                      const Tensor& dlse, const Tensor& dprobs, const AttentionGrads& g,
-                     KernelPath path, ScratchArena* scratch) {
+                     KernelPath path, ScratchArena* scratch, const Tensor& head_probs) {
   GRASPRT_ASSIGN_OR_RETURN(const Dims d, dims_of(q, k, v, p));
   GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "out", out));
   GRASPRT_RETURN_IF_ERROR(
@@ -343,6 +363,7 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   GRASPRT_RETURN_IF_ERROR(check_opt(dout, "dout", out.shape()));
   GRASPRT_RETURN_IF_ERROR(check_opt(dlse, "dlse", lse.shape()));
   GRASPRT_RETURN_IF_ERROR(check_opt(dprobs, "dprobs", Shape{d.b, d.lq, d.lk}));
+  GRASPRT_RETURN_IF_ERROR(check_opt(head_probs, "head_probs", Shape{d.b, d.h, d.lq, d.lk}));
   if (g.dq) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "q", q, "dq", *g.dq));
   if (g.dk) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "k", k, "dk", *g.dk));
   if (g.dv) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "v", v, "dv", *g.dv));
@@ -390,12 +411,12 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
       x86::avx2::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                out.data<float>(), lse.data<float>(), opt<float>(dout),
                                opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                               i1, dkp, dvp, rows_buf);
+                               i1, dkp, dvp, rows_buf, opt<float>(head_probs));
     else
       x86::avx512::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                  out.data<float>(), lse.data<float>(), opt<float>(dout),
                                  opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                                 i1, dkp, dvp, rows_buf);
+                                 i1, dkp, dvp, rows_buf, opt<float>(head_probs));
   };
   if (!split) {
     // One chunk per thread so each thread owns one scratch slice.

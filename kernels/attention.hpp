@@ -47,9 +47,16 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
                                const AttentionParams& p, bool backward);
 
 // lse and probs may be nullptr (not produced).
+// head_probs (optional, nullptr: not produced): (B, H, Lq, Lk) per-head
+// probabilities softmax(scale q k^T), saved for attention_vjp so that it
+// reads P instead of recomputing S = q k^T (4 GEMM-like passes instead of
+// 5). Costs B*H*Lq*Lk floats, so callers save it only for short key
+// sequences; the fast path supports it for Lk <= kAttentionSavedProbsMaxKeys
+// (kUnsupported above; the reference path for any Lk).
+constexpr int64_t kAttentionSavedProbsMaxKeys = 1024;
 Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const AttentionParams& p,
                  Tensor& out, Tensor* lse, Tensor* probs, KernelPath path = KernelPath::kBest,
-                 ScratchArena* scratch = nullptr);
+                 ScratchArena* scratch = nullptr, Tensor* head_probs = nullptr);
 
 struct AttentionGrads {
   Tensor* dq = nullptr;  // any may be nullptr (not needed)
@@ -57,10 +64,13 @@ struct AttentionGrads {
   Tensor* dv = nullptr;
 };
 // out and lse are the forward's outputs. dout, dlse, dprobs: cotangents of
-// out, lse and probs (undefined Tensor() for zero).
+// out, lse and probs (undefined Tensor() for zero). head_probs: the
+// forward's saved per-head probabilities (undefined: recomputed from q, k,
+// lse); the gradients agree either way to f32 rounding.
 Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Tensor& out,
                      const Tensor& lse, const AttentionParams& p, const Tensor& dout,
                      const Tensor& dlse, const Tensor& dprobs, const AttentionGrads& grads,
-                     KernelPath path = KernelPath::kBest, ScratchArena* scratch = nullptr);
+                     KernelPath path = KernelPath::kBest, ScratchArena* scratch = nullptr,
+                     const Tensor& head_probs = Tensor());
 
 }  // namespace grasprt::kernels

@@ -239,9 +239,10 @@ constexpr int64_t kWholeRowKeys = attn_whole_row_keys;
 namespace {
 // probs (or nullptr): the (Lq x Lk) map of this batch; head h adds P / H
 // to the tile's rows (head 0 stores), so heads must run in order.
+// hp (or nullptr): this head's (Lq x Lk) probabilities, saved for the VJP.
 void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, const float* vb,
                         int64_t ldv, int64_t rows, int64_t i0, int64_t h, float* acc, float* ob,
-                        float* lse_row, float* probs) {
+                        float* lse_row, float* probs, float* hp) {
   alignas(64) float s[(kWholeRowKeys / BK + 1) * 4 * BK];
   const int64_t kend = key_end(a, i0, rows);
   const int64_t blocks = (kend + BK - 1) / BK;
@@ -293,6 +294,18 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
                   a.dv - c);
     lse_row[r] = m[r] == __builtin_inff() ? m[r] : m[r] + std::log(l[r]);
   }
+  if (hp)
+    for (int64_t r = 0; r < rows; ++r) {
+      float* pr = hp + (i0 + r) * a.lk;
+      const Simd::V sc = Simd::set1(1.0f / l[r]);
+      for (int64_t jb = 0; jb < blocks; ++jb) {
+        const int64_t j0 = jb * BK, n = std::min<int64_t>(BK, kend - j0);
+        const float* sr = s + jb * 4 * BK + r * BK;
+        for (int64_t c = 0; c < n; c += W)
+          Simd::store(pr + j0 + c, Simd::mul(sc, Simd::load(sr + c)), n - c);
+      }
+      std::fill(pr + kend, pr + a.lk, 0.0f);  // causal: keys after the tile
+    }
   if (!probs) return;
   const float inv_h = 1.0f / static_cast<float>(a.h);
   for (int64_t r = 0; r < rows; ++r) {
@@ -316,7 +329,7 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
 }  // namespace
 
 void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
-                   int64_t h, int64_t i0, float* out, float* lse, float* probs) {
+                   int64_t h, int64_t i0, float* out, float* lse, float* probs, float* head_probs) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float acc[4 * kMaxD];
   alignas(64) float s[4 * BK];
@@ -325,7 +338,8 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
   if (a.lk <= kWholeRowKeys) {
     fwd_tile_whole_row(a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
                        out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
-                       probs ? probs + b * a.lq * a.lk : nullptr);
+                       probs ? probs + b * a.lq * a.lk : nullptr,
+                       head_probs ? head_probs + (b * a.h + h) * a.lq * a.lk : nullptr);
     return;
   }
   std::fill(acc, acc + 4 * a.dv, 0.0f);
@@ -404,7 +418,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
                    const float* out, const float* lse, const float* dout, const float* dlse,
                    const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq,
                    float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,
-                   float* dv_part, float* rows_buf) {
+                   float* dv_part, float* rows_buf, const float* head_probs) {
   // kRows query rows per rank update of dK/dV (P and dS of the group are
   // kept), so the dK/dV block accumulators are loaded and stored once per
   // kRows queries.
@@ -419,7 +433,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   const float* vb = v + b * a.lk * ldv + h * a.dv;
   const float* ob = out + b * a.lq * ldv + h * a.dv;
   const float* gb = dout ? dout + b * a.lq * ldv + h * a.dv : nullptr;
-  attn_pack(kb, ldk, a.lk, a.dk, kt);
+  if (!head_probs) attn_pack(kb, ldk, a.lk, a.dk, kt);  // only S = q k^T reads it
   attn_pack(vb, ldv, a.lk, a.dv, vt);
   // dK/dV go to the output rows of this head, or to a private partial sum
   // (lk x d, packed) when the head's queries are split over threads.
@@ -432,6 +446,8 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   }
   const float inv_h = 1.0f / static_cast<float>(a.h);
   float* dqb = dq ? dq + b * a.lq * ldk + h * a.dk : nullptr;
+  // Saved probabilities of this head: P is read, not recomputed from q k^T.
+  const float* hpb = head_probs ? head_probs + (b * a.h + h) * a.lq * a.lk : nullptr;
   // Key blocks outermost, query tiles inside: a block's K, V, dK and dV stay
   // in cache while the queries stream past, instead of the whole K, V, dK
   // and dV streaming once per 4 queries (which made large heads memory
@@ -474,14 +490,19 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
         for (int64_t j0 = 0; j0 < kend; j0 += BK) {
           const int64_t n = std::min<int64_t>(BK, kend - j0);
           const int nv = live_vectors(n);
-          dot_tile(qpc + (i0 - c0) * a.dk, a.dk, kt + (j0 / BK) * a.dk * BK, s, nv);
-          mask_tile(a, i0, j0, s, nv);
+          if (!hpb) {
+            dot_tile(qpc + (i0 - c0) * a.dk, a.dk, kt + (j0 / BK) * a.dk * BK, s, nv);
+            mask_tile(a, i0, j0, s, nv);
+          }
           for (int64_t r = 0; r < rows; ++r) {
             const float* da = dprobs + (b * a.lq + i0 + r) * a.lk + j0;
+            const float* pr = hpb ? hpb + (i0 + r) * a.lk + j0 : nullptr;
             const Simd::V lv = Simd::set1(lrs[i0 - c0 + r]);
-            for (int64_t c = 0; c < n; c += W)  // masked keys: exp(-inf) = 0
-              pda[r] = Simd::fmadd(Simd::exp(Simd::sub(Simd::load(s + r * BK + c), lv)),
-                                   Simd::load(da + c, n - c), pda[r]);
+            for (int64_t c = 0; c < n; c += W) {  // masked keys: exp(-inf) = 0
+              const Simd::V p = pr ? Simd::load(pr + c, n - c)
+                                   : Simd::exp(Simd::sub(Simd::load(s + r * BK + c), lv));
+              pda[r] = Simd::fmadd(p, Simd::load(da + c, n - c), pda[r]);
+            }
           }
         }
         for (int64_t r = 0; r < rows; ++r) dds[i0 - c0 + r] += Simd::hsum(pda[r]) * inv_h;
@@ -509,16 +530,20 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           float* dps = dsc + t * BK;
           const int64_t n = std::min<int64_t>(BK, kend - j0);
           const int nv = live_vectors(n);
-          dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, ps, nv);
-          mask_tile(a, i0, j0, ps, nv);
+          if (!hpb) {
+            dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, ps, nv);
+            mask_tile(a, i0, j0, ps, nv);
+          }
           dot_tile(gp, a.dv, vt + (j0 / BK) * a.dv * BK, dps, nv);
           for (int r = 0; r < 4; ++r) {
             const bool live = r < rows;
             const Simd::V lv = Simd::set1(live ? lrs[i0 - c0 + r] : 0.0f),
                           dv_ = Simd::set1(live ? dds[i0 - c0 + r] : 0.0f);
+            const float* pr = hpb && live ? hpb + (i0 + r) * a.lk + j0 : nullptr;
             for (int u = 0; u < nv; ++u) {
-              const Simd::V p =
-                  live ? Simd::exp(Simd::sub(Simd::load(ps + r * BK + u * W), lv)) : Simd::zero();
+              const Simd::V p = !live ? Simd::zero()
+                                : pr  ? Simd::load(pr + u * W, n - u * W)
+                                      : Simd::exp(Simd::sub(Simd::load(ps + r * BK + u * W), lv));
               Simd::V g = Simd::load(dps + r * BK + u * W);
               if (dprobs && live) {
                 const int64_t cc = u * W;

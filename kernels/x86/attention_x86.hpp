@@ -32,14 +32,15 @@ struct AttnDims {
   int64_t attn_block_keys();                                                                     \
   void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);              \
   void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v,         \
-                     int64_t b, int64_t h, int64_t i0, float* out, float* lse, float* probs);    \
+                     int64_t b, int64_t h, int64_t i0, float* out, float* lse, float* probs,     \
+                     float* head_probs);                                                         \
   void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,     \
                        int64_t b, int64_t h, int64_t i0, float* probs);                          \
   void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,          \
                      const float* out, const float* lse, const float* dout, const float* dlse,   \
                      const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq, \
                      float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,       \
-                     float* dv_part, float* rows_buf);
+                     float* dv_part, float* rows_buf, const float* head_probs);
 namespace avx512 {
 GRASPRT_ATTN_DECLS
 }

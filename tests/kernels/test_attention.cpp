@@ -117,5 +117,83 @@ TEST(Attention, ScratchArenaRunDoesNotAllocateAndMatches) {
   }
 }
 
+// The forward's saved per-head probabilities: their head mean is the
+// exported map, and the VJP that reads them (no S = q k^T recompute) gives
+// the gradients of the VJP that recomputes them, on every fast ISA path.
+TEST(Attention, SavedHeadProbabilitiesMatchAndGiveTheSameGradients) {
+  struct S {
+    int64_t lq, lk, h, dk, dv;
+    bool causal;
+  };
+  const S shapes[] = {{13, 77, 2, 40, 40, false},
+                      {66, 66, 2, 24, 24, true},
+                      {70, 200, 1, 8, 16, true},
+                      {5, 1024, 2, 16, 16, false}};
+  auto f32 = [](const Shape& s) { return Tensor::empty(s, DType::kF32).value(); };
+  uint64_t seed = 9100;
+  for (const S& a : shapes)
+    for (KernelPath path : {KernelPath::kReference, KernelPath::kAvx2, KernelPath::kAvx512}) {
+      if (!kernels::resolve_path(path).is_ok()) continue;
+      SCOPED_TRACE(::testing::Message()
+                   << "lq " << a.lq << " lk " << a.lk << " path " << static_cast<int>(path));
+      Tensor q = case_input({1, a.lq, a.h * a.dk}, seed += 10),
+             k = case_input({1, a.lk, a.h * a.dk}, seed + 1),
+             v = case_input({1, a.lk, a.h * a.dv}, seed + 2),
+             dout = case_input({1, a.lq, a.h * a.dv}, seed + 3),
+             dprobs = case_input({1, a.lq, a.lk}, seed + 4);
+      const AttentionParams p{a.h, 0, a.causal};
+      Tensor o = f32({1, a.lq, a.h * a.dv}), o2 = f32({1, a.lq, a.h * a.dv}),
+             lse = f32({1, a.h, a.lq}), probs = f32({1, a.lq, a.lk}),
+             hp = f32({1, a.h, a.lq, a.lk}), hp_ref = f32({1, a.h, a.lq, a.lk});
+      ASSERT_TRUE(kernels::attention(q, k, v, p, o, &lse, &probs, path, nullptr, &hp).is_ok());
+      ASSERT_TRUE(kernels::attention(q, k, v, p, o2, nullptr, nullptr, path).is_ok());
+      EXPECT_EQ(rel_l2_any(o, o2), 0.0);  // saving P does not change the output
+      ASSERT_TRUE(kernels::attention(q, k, v, p, o2, nullptr, nullptr, KernelPath::kReference,
+                                     nullptr, &hp_ref)
+                      .is_ok());
+      EXPECT_LT(rel_l2_any(hp, hp_ref), 1e-5);
+      Tensor mean = f32({1, a.lq, a.lk});
+      const float* hd = hp.data<float>();
+      float* md = mean.data<float>();
+      for (int64_t i = 0; i < a.lq * a.lk; ++i) {
+        double acc = 0;
+        for (int64_t h = 0; h < a.h; ++h) acc += hd[h * a.lq * a.lk + i];
+        md[i] = static_cast<float>(acc / static_cast<double>(a.h));
+      }
+      EXPECT_LT(rel_l2_any(mean, probs), 1e-6);
+      Tensor g[2][3];
+      for (int w = 0; w < 2; ++w) {
+        g[w][0] = f32(q.shape());
+        g[w][1] = f32(k.shape());
+        g[w][2] = f32(v.shape());
+        ASSERT_TRUE(kernels::attention_vjp(q, k, v, o, lse, p, dout, Tensor(), dprobs,
+                                           {&g[w][0], &g[w][1], &g[w][2]}, path, nullptr,
+                                           w == 1 ? hp : Tensor())
+                        .is_ok());
+      }
+      for (int i = 0; i < 3; ++i) EXPECT_LT(rel_l2_any(g[0][i], g[1][i]), 1e-5) << "grad " << i;
+      Tensor again = f32(q.shape());
+      ASSERT_TRUE(kernels::attention_vjp(q, k, v, o, lse, p, dout, Tensor(), dprobs,
+                                         {&again, nullptr, nullptr}, path, nullptr, hp)
+                      .is_ok());
+      EXPECT_EQ(rel_l2_any(again, g[1][0]), 0.0);  // deterministic
+    }
+}
+
+TEST(Attention, SavedHeadProbabilitiesPastTheKeyBoundAreRejected) {
+  Tensor q = case_input({1, 3, 8}, 1), k = case_input({1, 1025, 8}, 2),
+         v = case_input({1, 1025, 8}, 3), o = case_input({1, 3, 8}, 4),
+         hp = case_input({1, 1, 3, 1025}, 5), bad = case_input({1, 2, 3, 1025}, 6);
+  const KernelPath best = kernels::resolve_path(KernelPath::kBest).value();
+  const Status shape =
+      kernels::attention(q, k, v, {1, 0, false}, o, nullptr, nullptr, best, nullptr, &bad);
+  EXPECT_EQ(shape.code(), ErrorCode::kShapeMismatch) << shape.message();
+  if (best != KernelPath::kAvx2 && best != KernelPath::kAvx512) return;
+  const Status st =
+      kernels::attention(q, k, v, {1, 0, false}, o, nullptr, nullptr, best, nullptr, &hp);
+  EXPECT_EQ(st.code(), ErrorCode::kUnsupported);
+  EXPECT_NE(st.message().find("need Lk <= 1024 keys, got 1025"), std::string::npos) << st.message();
+}
+
 }  // namespace
 }  // namespace grasprt::testing
