@@ -143,7 +143,8 @@ void attention(int64_t lq, int64_t lk, int64_t c, int64_t heads, bool probs, boo
     auto q = rnd({1, lq, c}, 1), kk = rnd({1, lk, c}, 2), v = rnd({1, lk, c}, 3),
          o = rnd({1, lq, c}, 4), l = rnd({1, heads, lq}, 5);
     auto pr = rnd({1, lq, lk}, 6);
-    auto hp = savedp ? rnd({1, heads, lq, lk}, 11) : nullptr;
+    auto hp =
+        savedp ? rnd(k::attention_saved_probs_shape(q->shape(), kk->shape(), ap), 11) : nullptr;
     auto arena = std::make_shared<grasprt::ScratchArena>(
         k::attention_scratch_bytes(q->shape(), kk->shape(), v->shape(), ap, false));
     return std::function<void()>([=] {
@@ -159,7 +160,8 @@ void attention(int64_t lq, int64_t lk, int64_t c, int64_t heads, bool probs, boo
          o = rnd({1, lq, c}, 4), l = rnd({1, heads, lq}, 5);
     auto dout = rnd({1, lq, c}, 6), dpr = rnd({1, lq, lk}, 7), dq = rnd({1, lq, c}, 8),
          dk = rnd({1, lk, c}, 9), dv = rnd({1, lk, c}, 10);
-    auto hp = savedp ? rnd({1, heads, lq, lk}, 11) : nullptr;
+    auto hp =
+        savedp ? rnd(k::attention_saved_probs_shape(q->shape(), kk->shape(), ap), 11) : nullptr;
     (void)k::attention(*q, *kk, *v, ap, *o, l.get(), nullptr, k::KernelPath::kBest, nullptr,
                        hp.get());
     auto arena = std::make_shared<grasprt::ScratchArena>(

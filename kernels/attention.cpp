@@ -76,9 +76,11 @@ void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* l
         for (int64_t j = 0; j < kend; ++j)
           s[static_cast<size_t>(j)] = std::exp(s[static_cast<size_t>(j)] - m) / l;  // P row
         if (head_probs) {
-          T* hr = head_probs + ((b * d.h + h) * d.lq + i) * d.lk;
-          for (int64_t j = 0; j < d.lk; ++j)
-            hr[j] = j < kend ? static_cast<T>(s[static_cast<size_t>(j)]) : T(0);
+          T* hr = head_probs + (b * d.h + h) * x86::attn_saved_head_floats(d.lq, d.lk);
+          const int64_t pad = x86::attn_saved_head_floats(1, d.lk);
+          for (int64_t j = 0; j < pad; ++j)
+            hr[x86::attn_saved_at(d.lq, i, j)] =
+                j < kend ? static_cast<T>(s[static_cast<size_t>(j)]) : T(0);
         }
         T* orow = out + ((b * d.lq + i) * d.h + h) * d.dv;
         for (int64_t c = 0; c < d.dv; ++c) {
@@ -198,6 +200,12 @@ const T* opt(const Tensor& t) {
 
 }  // namespace
 
+Shape attention_saved_probs_shape(const Shape& q, const Shape& k, const AttentionParams& p) {
+  if (q.rank() != 3 || k.rank() != 3) return Shape{};
+  const int64_t blk = x86::attn_saved_block;
+  return Shape{q[0], p.heads, (k[1] + blk - 1) / blk, q[1], blk};
+}
+
 size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
                                const AttentionParams& p, bool backward) {
   if (q.rank() != 3 || k.rank() != 3 || v.rank() != 3 || p.heads <= 0) return 0;
@@ -234,7 +242,8 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   if (head_probs) {
     GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "head_probs", *head_probs, true));
     GRASPRT_RETURN_IF_ERROR(
-        detail::check_shape("attention", "head_probs", *head_probs, Shape{d.b, d.h, d.lq, d.lk}));
+        detail::check_shape("attention", "head_probs", *head_probs,
+                            attention_saved_probs_shape(q.shape(), k.shape(), p)));
   }
   for (const Tensor* t : {&out, lse, probs, head_probs})
     if (t && t->dtype() != q.dtype())
@@ -363,7 +372,8 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   GRASPRT_RETURN_IF_ERROR(check_opt(dout, "dout", out.shape()));
   GRASPRT_RETURN_IF_ERROR(check_opt(dlse, "dlse", lse.shape()));
   GRASPRT_RETURN_IF_ERROR(check_opt(dprobs, "dprobs", Shape{d.b, d.lq, d.lk}));
-  GRASPRT_RETURN_IF_ERROR(check_opt(head_probs, "head_probs", Shape{d.b, d.h, d.lq, d.lk}));
+  GRASPRT_RETURN_IF_ERROR(
+      check_opt(head_probs, "head_probs", attention_saved_probs_shape(q.shape(), k.shape(), p)));
   if (g.dq) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "q", q, "dq", *g.dq));
   if (g.dk) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "k", k, "dk", *g.dk));
   if (g.dv) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "v", v, "dv", *g.dv));

@@ -47,13 +47,17 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
                                const AttentionParams& p, bool backward);
 
 // lse and probs may be nullptr (not produced).
-// head_probs (optional, nullptr: not produced): (B, H, Lq, Lk) per-head
-// probabilities softmax(scale q k^T), saved for attention_vjp so that it
-// reads P instead of recomputing S = q k^T (4 GEMM-like passes instead of
-// 5). Costs B*H*Lq*Lk floats, so callers save it only for short key
+// head_probs (optional, nullptr: not produced): the per-head probabilities
+// softmax(scale q k^T), saved for attention_vjp so that it reads P instead
+// of recomputing S = q k^T (4 GEMM-like passes instead of 5). Shape
+// attention_saved_probs_shape(): (B, H, ceil(Lk / 64), Lq, 64), i.e. per
+// head blocks of 64 keys, P[i][j] at [j / 64][i][j % 64], padding keys 0
+// (the VJP walks key blocks outermost and reads each block contiguously).
+// Costs about B*H*Lq*Lk floats, so callers save it only for short key
 // sequences; the fast path supports it for Lk <= kAttentionSavedProbsMaxKeys
 // (kUnsupported above; the reference path for any Lk).
 constexpr int64_t kAttentionSavedProbsMaxKeys = 1024;
+Shape attention_saved_probs_shape(const Shape& q, const Shape& k, const AttentionParams& p);
 Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const AttentionParams& p,
                  Tensor& out, Tensor* lse, Tensor* probs, KernelPath path = KernelPath::kBest,
                  ScratchArena* scratch = nullptr, Tensor* head_probs = nullptr);

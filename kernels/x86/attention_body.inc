@@ -239,7 +239,8 @@ constexpr int64_t kWholeRowKeys = attn_whole_row_keys;
 namespace {
 // probs (or nullptr): the (Lq x Lk) map of this batch; head h adds P / H
 // to the tile's rows (head 0 stores), so heads must run in order.
-// hp (or nullptr): this head's (Lq x Lk) probabilities, saved for the VJP.
+// hp (or nullptr): this head's probabilities saved for the VJP (64-key
+// blocks, attn_saved_at; BK divides 64).
 void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, const float* vb,
                         int64_t ldv, int64_t rows, int64_t i0, int64_t h, float* acc, float* ob,
                         float* lse_row, float* probs, float* hp) {
@@ -296,15 +297,21 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
   }
   if (hp)
     for (int64_t r = 0; r < rows; ++r) {
-      float* pr = hp + (i0 + r) * a.lk;
       const Simd::V sc = Simd::set1(1.0f / l[r]);
       for (int64_t jb = 0; jb < blocks; ++jb) {
         const int64_t j0 = jb * BK, n = std::min<int64_t>(BK, kend - j0);
         const float* sr = s + jb * 4 * BK + r * BK;
+        float* pr = hp + attn_saved_at(a.lq, i0 + r, j0);
         for (int64_t c = 0; c < n; c += W)
-          Simd::store(pr + j0 + c, Simd::mul(sc, Simd::load(sr + c)), n - c);
+          Simd::store(pr + c, Simd::mul(sc, Simd::load(sr + c)), n - c);
       }
-      std::fill(pr + kend, pr + a.lk, 0.0f);  // causal: keys after the tile
+      // causal keys after the tile, and the padding of the last block: 0
+      const int64_t pad = (a.lk + attn_saved_block - 1) / attn_saved_block * attn_saved_block;
+      for (int64_t j = kend; j < pad;) {
+        const int64_t len = std::min(attn_saved_block - j % attn_saved_block, pad - j);
+        std::fill_n(hp + attn_saved_at(a.lq, i0 + r, j), len, 0.0f);
+        j += len;
+      }
     }
   if (!probs) return;
   const float inv_h = 1.0f / static_cast<float>(a.h);
@@ -336,10 +343,11 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
   const int64_t ldq = a.h * a.dk, ldv = a.h * a.dv;
   const int64_t rows = load_rows(q + b * a.lq * ldq + h * a.dk, ldq, a.lq, a.dk, i0, a.scale, qp);
   if (a.lk <= kWholeRowKeys) {
-    fwd_tile_whole_row(a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
-                       out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
-                       probs ? probs + b * a.lq * a.lk : nullptr,
-                       head_probs ? head_probs + (b * a.h + h) * a.lq * a.lk : nullptr);
+    fwd_tile_whole_row(
+        a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
+        out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
+        probs ? probs + b * a.lq * a.lk : nullptr,
+        head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr);
     return;
   }
   std::fill(acc, acc + 4 * a.dv, 0.0f);
@@ -447,7 +455,8 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   const float inv_h = 1.0f / static_cast<float>(a.h);
   float* dqb = dq ? dq + b * a.lq * ldk + h * a.dk : nullptr;
   // Saved probabilities of this head: P is read, not recomputed from q k^T.
-  const float* hpb = head_probs ? head_probs + (b * a.h + h) * a.lq * a.lk : nullptr;
+  const float* hpb =
+      head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr;
   // Key blocks outermost, query tiles inside: a block's K, V, dK and dV stay
   // in cache while the queries stream past, instead of the whole K, V, dK
   // and dV streaming once per 4 queries (which made large heads memory
@@ -496,7 +505,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           }
           for (int64_t r = 0; r < rows; ++r) {
             const float* da = dprobs + (b * a.lq + i0 + r) * a.lk + j0;
-            const float* pr = hpb ? hpb + (i0 + r) * a.lk + j0 : nullptr;
+            const float* pr = hpb ? hpb + attn_saved_at(a.lq, i0 + r, j0) : nullptr;
             const Simd::V lv = Simd::set1(lrs[i0 - c0 + r]);
             for (int64_t c = 0; c < n; c += W) {  // masked keys: exp(-inf) = 0
               const Simd::V p = pr ? Simd::load(pr + c, n - c)
@@ -539,7 +548,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
             const bool live = r < rows;
             const Simd::V lv = Simd::set1(live ? lrs[i0 - c0 + r] : 0.0f),
                           dv_ = Simd::set1(live ? dds[i0 - c0 + r] : 0.0f);
-            const float* pr = hpb && live ? hpb + (i0 + r) * a.lk + j0 : nullptr;
+            const float* pr = hpb && live ? hpb + attn_saved_at(a.lq, i0 + r, j0) : nullptr;
             for (int u = 0; u < nv; ++u) {
               const Simd::V p = !live ? Simd::zero()
                                 : pr  ? Simd::load(pr + u * W, n - u * W)

@@ -13,6 +13,17 @@ namespace grasprt::kernels::x86 {
 // softmax. attn_fwd_tile can then also export the head-averaged map.
 constexpr int64_t attn_whole_row_keys = 1024;
 
+// Saved per-head probabilities (kernels/attention.hpp): per (batch, head),
+// blocks of 64 keys, element (i, j) at ((j / 64) * Lq + i) * 64 + j % 64, so
+// the VJP's key-block-outer loop reads them contiguously.
+constexpr int64_t attn_saved_block = 64;
+inline int64_t attn_saved_at(int64_t lq, int64_t i, int64_t j) {
+  return ((j / attn_saved_block) * lq + i) * attn_saved_block + j % attn_saved_block;
+}
+inline int64_t attn_saved_head_floats(int64_t lq, int64_t lk) {
+  return (lk + attn_saved_block - 1) / attn_saved_block * lq * attn_saved_block;
+}
+
 // The VJP handles a head's queries in chunks of at most this many rows;
 // rows_buf (per call) holds a chunk's scaled q and dO rows:
 // attn_bwd_rows_floats(rows, dk, dv) floats for a call over `rows` queries.

@@ -144,7 +144,8 @@ TEST(Attention, SavedHeadProbabilitiesMatchAndGiveTheSameGradients) {
       const AttentionParams p{a.h, 0, a.causal};
       Tensor o = f32({1, a.lq, a.h * a.dv}), o2 = f32({1, a.lq, a.h * a.dv}),
              lse = f32({1, a.h, a.lq}), probs = f32({1, a.lq, a.lk}),
-             hp = f32({1, a.h, a.lq, a.lk}), hp_ref = f32({1, a.h, a.lq, a.lk});
+             hp = f32(kernels::attention_saved_probs_shape(q.shape(), k.shape(), p)),
+             hp_ref = f32(hp.shape());
       ASSERT_TRUE(kernels::attention(q, k, v, p, o, &lse, &probs, path, nullptr, &hp).is_ok());
       ASSERT_TRUE(kernels::attention(q, k, v, p, o2, nullptr, nullptr, path).is_ok());
       EXPECT_EQ(rel_l2_any(o, o2), 0.0);  // saving P does not change the output
@@ -155,11 +156,14 @@ TEST(Attention, SavedHeadProbabilitiesMatchAndGiveTheSameGradients) {
       Tensor mean = f32({1, a.lq, a.lk});
       const float* hd = hp.data<float>();
       float* md = mean.data<float>();
-      for (int64_t i = 0; i < a.lq * a.lk; ++i) {
-        double acc = 0;
-        for (int64_t h = 0; h < a.h; ++h) acc += hd[h * a.lq * a.lk + i];
-        md[i] = static_cast<float>(acc / static_cast<double>(a.h));
-      }
+      const int64_t per_head = hp.numel() / a.h;  // 64-key blocks: [j / 64][i][j % 64]
+      for (int64_t i = 0; i < a.lq; ++i)
+        for (int64_t j = 0; j < a.lk; ++j) {
+          double acc = 0;
+          for (int64_t h = 0; h < a.h; ++h)
+            acc += hd[h * per_head + ((j / 64) * a.lq + i) * 64 + j % 64];
+          md[i * a.lk + j] = static_cast<float>(acc / static_cast<double>(a.h));
+        }
       EXPECT_LT(rel_l2_any(mean, probs), 1e-6);
       Tensor g[2][3];
       for (int w = 0; w < 2; ++w) {
@@ -183,7 +187,7 @@ TEST(Attention, SavedHeadProbabilitiesMatchAndGiveTheSameGradients) {
 TEST(Attention, SavedHeadProbabilitiesPastTheKeyBoundAreRejected) {
   Tensor q = case_input({1, 3, 8}, 1), k = case_input({1, 1025, 8}, 2),
          v = case_input({1, 1025, 8}, 3), o = case_input({1, 3, 8}, 4),
-         hp = case_input({1, 1, 3, 1025}, 5), bad = case_input({1, 2, 3, 1025}, 6);
+         hp = case_input({1, 1, 17, 3, 64}, 5), bad = case_input({1, 1, 3, 1025}, 6);
   const KernelPath best = kernels::resolve_path(KernelPath::kBest).value();
   const Status shape =
       kernels::attention(q, k, v, {1, 0, false}, o, nullptr, nullptr, best, nullptr, &bad);
