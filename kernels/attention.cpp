@@ -54,7 +54,8 @@ Result<Dims> dims_of(const Tensor& q, const Tensor& k, const Tensor& v, const At
 
 // ---- reference: one probability row at a time, f64 accumulation ----
 template <typename T>
-void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* lse, T* probs) {
+void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* lse, T* probs,
+                 T* head_probs) {
   std::vector<double> s(static_cast<size_t>(d.lk));
   if (probs) std::memset(probs, 0, sizeof(T) * static_cast<size_t>(d.b * d.lq * d.lk));
   for (int64_t b = 0; b < d.b; ++b)
@@ -74,6 +75,13 @@ void ref_forward(const Dims& d, const T* q, const T* k, const T* v, T* out, T* l
         for (int64_t j = 0; j < kend; ++j) l += std::exp(s[static_cast<size_t>(j)] - m);
         for (int64_t j = 0; j < kend; ++j)
           s[static_cast<size_t>(j)] = std::exp(s[static_cast<size_t>(j)] - m) / l;  // P row
+        if (head_probs) {
+          T* hr = head_probs + (b * d.h + h) * x86::attn_saved_head_floats(d.lq, d.lk);
+          const int64_t pad = x86::attn_saved_head_floats(1, d.lk);
+          for (int64_t j = 0; j < pad; ++j)
+            hr[x86::attn_saved_at(d.lq, i, j)] =
+                j < kend ? static_cast<T>(s[static_cast<size_t>(j)]) : T(0);
+        }
         T* orow = out + ((b * d.lq + i) * d.h + h) * d.dv;
         for (int64_t c = 0; c < d.dv; ++c) {
           double acc = 0;
@@ -192,6 +200,12 @@ const T* opt(const Tensor& t) {
 
 }  // namespace
 
+Shape attention_saved_probs_shape(const Shape& q, const Shape& k, const AttentionParams& p) {
+  if (q.rank() != 3 || k.rank() != 3) return Shape{};
+  const int64_t blk = x86::attn_saved_block;
+  return Shape{q[0], p.heads, (k[1] + blk - 1) / blk, q[1], blk};
+}
+
 size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
                                const AttentionParams& p, bool backward) {
   if (q.rank() != 3 || k.rank() != 3 || v.rank() != 3 || p.heads <= 0) return 0;
@@ -200,14 +214,18 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
   if (!backward)
     return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
            static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64;
-  // per thread: packed K and V, plus private dK/dV partials when heads are split
-  return static_cast<size_t>(num_threads()) * static_cast<size_t>((dk + dv) * (lk + k[1])) *
+  // per thread: packed K and V, private dK/dV partials when heads are split,
+  // and a chunk of scaled q / dO rows
+  return static_cast<size_t>(num_threads()) *
+             static_cast<size_t>((dk + dv) * (lk + k[1]) +
+                                 x86::attn_bwd_rows_floats(q[1], dk, dv)) *
              sizeof(float) +
          128;
 }
 
 Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const AttentionParams& p,
-                 Tensor& out, Tensor* lse, Tensor* probs, KernelPath path, ScratchArena* scratch) {
+                 Tensor& out, Tensor* lse, Tensor* probs, KernelPath path, ScratchArena* scratch,
+                 Tensor* head_probs) {
   GRASPRT_ASSIGN_OR_RETURN(const Dims d, dims_of(q, k, v, p));
   GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "out", out, true));
   GRASPRT_RETURN_IF_ERROR(
@@ -221,7 +239,13 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     GRASPRT_RETURN_IF_ERROR(
         detail::check_shape("attention", "probs", *probs, Shape{d.b, d.lq, d.lk}));
   }
-  for (const Tensor* t : {&out, lse, probs})
+  if (head_probs) {
+    GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "head_probs", *head_probs, true));
+    GRASPRT_RETURN_IF_ERROR(
+        detail::check_shape("attention", "head_probs", *head_probs,
+                            attention_saved_probs_shape(q.shape(), k.shape(), p)));
+  }
+  for (const Tensor* t : {&out, lse, probs, head_probs})
     if (t && t->dtype() != q.dtype())
       return make_error(ErrorCode::kInvalidArgument, "attention: outputs must have the dtype of q");
   GRASPRT_ASSIGN_OR_RETURN(KernelPath kp, detail::path_for(q.dtype(), path));
@@ -233,16 +257,24 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
                           std::to_string(d.dk) + "/" + std::to_string(d.dv));
   if (q.dtype() == DType::kF64) {
     ref_forward(d, q.data<double>(), k.data<double>(), v.data<double>(), out.data<double>(),
-                lse ? lse->data<double>() : nullptr, probs ? probs->data<double>() : nullptr);
+                lse ? lse->data<double>() : nullptr, probs ? probs->data<double>() : nullptr,
+                head_probs ? head_probs->data<double>() : nullptr);
     return Status::ok();
   }
   if (kp == KernelPath::kReference) {
     ref_forward(d, q.data<float>(), k.data<float>(), v.data<float>(), out.data<float>(),
-                lse ? lse->data<float>() : nullptr, probs ? probs->data<float>() : nullptr);
+                lse ? lse->data<float>() : nullptr, probs ? probs->data<float>() : nullptr,
+                head_probs ? head_probs->data<float>() : nullptr);
     return Status::ok();
   }
+  if (head_probs && d.lk > kAttentionSavedProbsMaxKeys)
+    return make_error(ErrorCode::kUnsupported,
+                      "attention: saved per-head probabilities need Lk <= " +
+                          std::to_string(kAttentionSavedProbsMaxKeys) + " keys, got " +
+                          std::to_string(d.lk));
   const bool avx2 = kp == KernelPath::kAvx2;
   const int64_t bk = block_keys(kp), lkp = padded(d.lk, bk);
+  float* hpp = head_probs ? head_probs->data<float>() : nullptr;
   Scratch pack, lse_own;
   GRASPRT_RETURN_IF_ERROR(
       pack.take(scratch, static_cast<size_t>(d.b * d.h * d.dk * lkp) * sizeof(float)));
@@ -269,18 +301,30 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     }
   });
   const int64_t tiles = (d.lq + 3) / 4;
+  auto fwd_tile = [&](int64_t b, int64_t h, int64_t i0, float* pp) {
+    const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
+    if (avx2)
+      x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp);
+    else
+      x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp);
+  };
+  if (probs && d.lk <= x86::attn_whole_row_keys) {
+    // The map is summed from each tile's probabilities as they are made:
+    // whole (batch, query tile) tasks with the heads in order (deterministic).
+    float* pp = probs->data<float>();
+    parallel_for(d.b * tiles, [&](int64_t t0, int64_t t1) {
+      for (int64_t t = t0; t < t1; ++t)
+        for (int64_t h = 0; h < d.h; ++h) fwd_tile(t / tiles, h, (t % tiles) * 4, pp);
+    });
+    return Status::ok();
+  }
   parallel_for(d.b * d.h * tiles, [&](int64_t t0, int64_t t1) {
     for (int64_t t = t0; t < t1; ++t) {
-      const int64_t bh = t / tiles, i0 = (t % tiles) * 4;
-      const int64_t b = bh / d.h, h = bh % d.h;
-      const float* kt = pack.p + bh * d.dk * lkp;
-      if (avx2)
-        x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep);
-      else
-        x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep);
+      const int64_t bh = t / tiles;
+      fwd_tile(bh / d.h, bh % d.h, (t % tiles) * 4, nullptr);
     }
   });
-  if (probs) {
+  if (probs) {  // long key sequences: the map from lse, tile by tile, in a second pass
     float* pp = probs->data<float>();
     // heads in order inside each (batch, query tile): deterministic sums
     parallel_for(
@@ -309,7 +353,7 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
 Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Tensor& out,
                      const Tensor& lse, const AttentionParams& p, const Tensor& dout,
                      const Tensor& dlse, const Tensor& dprobs, const AttentionGrads& g,
-                     KernelPath path, ScratchArena* scratch) {
+                     KernelPath path, ScratchArena* scratch, const Tensor& head_probs) {
   GRASPRT_ASSIGN_OR_RETURN(const Dims d, dims_of(q, k, v, p));
   GRASPRT_RETURN_IF_ERROR(detail::check_float("attention", "out", out));
   GRASPRT_RETURN_IF_ERROR(
@@ -328,6 +372,8 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   GRASPRT_RETURN_IF_ERROR(check_opt(dout, "dout", out.shape()));
   GRASPRT_RETURN_IF_ERROR(check_opt(dlse, "dlse", lse.shape()));
   GRASPRT_RETURN_IF_ERROR(check_opt(dprobs, "dprobs", Shape{d.b, d.lq, d.lk}));
+  GRASPRT_RETURN_IF_ERROR(
+      check_opt(head_probs, "head_probs", attention_saved_probs_shape(q.shape(), k.shape(), p)));
   if (g.dq) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "q", q, "dq", *g.dq));
   if (g.dk) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "k", k, "dk", *g.dk));
   if (g.dv) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("attention", "v", v, "dv", *g.dv));
@@ -357,8 +403,9 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   // split each head's queries over the threads, with private dK/dV partial
   // sums added in thread order afterwards (deterministic).
   const bool split = tasks < threads && d.lq >= 8 * threads;
+  const size_t rows_floats = static_cast<size_t>(x86::attn_bwd_rows_floats(d.lq, d.dk, d.dv));
   const size_t per_thread = static_cast<size_t>((d.dk + d.dv) * lkp) +
-                            (split ? static_cast<size_t>((d.dk + d.dv) * d.lk) : 0);
+                            (split ? static_cast<size_t>((d.dk + d.dv) * d.lk) : 0) + rows_floats;
   Scratch buf;
   GRASPRT_RETURN_IF_ERROR(
       buf.take(scratch, static_cast<size_t>(threads) * per_thread * sizeof(float)));
@@ -369,16 +416,17 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
     float* vt = kt + d.dk * lkp;
     float* dkp = partial && dk ? vt + d.dv * lkp : nullptr;
     float* dvp = partial && dv ? vt + d.dv * lkp + d.dk * d.lk : nullptr;
+    float* rows_buf = slot + per_thread - rows_floats;
     if (avx2)
       x86::avx2::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                out.data<float>(), lse.data<float>(), opt<float>(dout),
                                opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                               i1, dkp, dvp);
+                               i1, dkp, dvp, rows_buf, opt<float>(head_probs));
     else
       x86::avx512::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                  out.data<float>(), lse.data<float>(), opt<float>(dout),
                                  opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                                 i1, dkp, dvp);
+                                 i1, dkp, dvp, rows_buf, opt<float>(head_probs));
   };
   if (!split) {
     // One chunk per thread so each thread owns one scratch slice.
