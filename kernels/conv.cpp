@@ -98,13 +98,17 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
       cv.use_bf16_ = true;
     }
     const bool pointwise = k == cv.cin_ && params.stride == 1 && params.padding == 0;
-    if (cv.spatial_ == 3 && p == KernelPath::kAvx512 && !pointwise &&
+    // 2-D convs take the direct kernel for Cin >= 16: with fewer input
+    // channels (the VAE's 4-channel conv_in) the im2col GEMM is faster
+    // (4 -> 512 @32x32: 0.115 vs 0.152 ms).
+    const bool d2 = cv.cin_ >= 16;
+    if ((cv.spatial_ == 3 || d2) && p == KernelPath::kAvx512 && !pointwise &&
         Conv3dDirect::supports(cv.kd_, cv.kh_, cv.kw_, params.stride, params.padding)) {
       GRASPRT_ASSIGN_OR_RETURN(
           cv.direct_, Conv3dDirect::create(weight.data<float>(), cv.cout_, cv.cin_, cv.kd_, cv.kh_,
                                            cv.kw_, cv.use_bf16_));
       cv.use_direct_ = true;
-      if (with_vjp && params.stride == 2) {
+      if (with_vjp && params.stride == 2 && cv.spatial_ == 3) {
         GRASPRT_ASSIGN_OR_RETURN(
             cv.vjp_s2_, Conv3dStridedVjp::create(weight.data<float>(), cv.cout_, cv.cin_, cv.kd_,
                                                  cv.kh_, cv.kw_, params.padding));
@@ -213,25 +217,43 @@ ConvGeometry flipped(const ConvGeometry& g) {
 
 }  // namespace
 
+bool Conv::direct_on(const ConvGeometry& g) const {
+  // Measured (docs/kernels-conv2d.md): 2-D outputs at most 8 wide leave
+  // half of the kernel's 16 lanes idle, and the im2col GEMM wins there
+  // (1280 -> 1280 @8x8: 7.1 vs 10.2 ms; stride 2 640 @16x16: 1.6 vs 2.8 ms).
+  return spatial_ == 3 || g.ow > 8;
+}
+
+bool Conv::runs_direct(const Shape& input) const {
+  auto out = output_shape(input);
+  return use_direct_ && out.is_ok() &&
+         direct_on(geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_));
+}
+
 size_t Conv::scratch_bytes(const Shape& input) const {
   if (path_ == KernelPath::kReference) return 0;
   auto out = output_shape(input);
   if (!out.is_ok()) return 0;
   const ConvGeometry g = geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_);
+  size_t fwd = 0;
+  if (use_direct_ && direct_on(g))
+    fwd = direct_.scratch_bytes(g);
+  else if (use_bf16_)
+    fwd = gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads());
+  else
+    fwd = forward_scratch(w_.ukernel(), g);
   size_t vjp = 0;
-  if (with_vjp_)
-    vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), flipped(g)) : vjp_scratch(w_.ukernel(), g);
-  if (use_direct_) {
-    const size_t v = !with_vjp_     ? 0
-                     : vjp_direct_  ? direct_vjp_.scratch_bytes(flipped(g))
-                     : vjp_strided_ ? vjp_s2_.scratch_bytes(g)
-                                    : vjp_scratch(w_.ukernel(), g);
-    return std::max(direct_.scratch_bytes(g), v);
+  if (with_vjp_) {
+    const ConvGeometry f = flipped(g);
+    if (vjp_strided_)
+      vjp = vjp_s2_.scratch_bytes(g);
+    else if (vjp_direct_ && direct_on(f))
+      vjp = direct_vjp_.scratch_bytes(f);
+    else
+      vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), f) : vjp_scratch(w_.ukernel(), g);
   }
-  const size_t fwd = use_bf16_
-                         ? gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads())
-                         : forward_scratch(w_.ukernel(), g);
-  return std::max(fwd, vjp);
+  // The arena hands out 64-byte multiples.
+  return align64(std::max(fwd, vjp));
 }
 
 Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
@@ -255,7 +277,7 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
     return Status::ok();
   }
   AlignedBuffer own;
-  if (use_direct_) {
+  if (use_direct_ && direct_on(g)) {
     GRASPRT_ASSIGN_OR_RETURN(std::byte * dbuf,
                              scratch_ptr(direct_.scratch_bytes(g), scratch, &own));
     direct_.run(x.data<float>(), has_bias ? bias_.data<float>() : nullptr, y.data<float>(), n, g,
@@ -324,7 +346,7 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
     vjp_s2_.run(dy.data<float>(), dx.data<float>(), n, g, sbuf);
     return Status::ok();
   }
-  if (vjp_direct_) {
+  if (vjp_direct_ && direct_on(flipped(g))) {
     const ConvGeometry f = flipped(g);
     GRASPRT_ASSIGN_OR_RETURN(std::byte * vbuf,
                              scratch_ptr(direct_vjp_.scratch_bytes(f), scratch, &own));

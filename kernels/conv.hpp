@@ -18,8 +18,10 @@
 // otherwise dcol = W^T dY in column blocks scattered back (col2im) with
 // threads owning input channels.
 //
-// 3-D convs other than pointwise ones run a direct kernel on AVX-512
-// (kernels/conv3d_direct.hpp), the stride-1 VJP too.
+// Non-pointwise convs run a direct kernel on AVX-512
+// (kernels/conv3d_direct.hpp; 2-D ones as depth 1, when Cin >= 16 and the
+// output is wider than 8 pixels, see docs/kernels-conv2d.md), the stride-1
+// VJP too.
 //
 // Weights may be kept in bf16 (WeightPrecision, see gemm.hpp): forward
 // then uses vdpbf16ps where the CPU has it; the VJP stays f32 with the
@@ -52,9 +54,14 @@ class Conv {
                              WeightPrecision precision = WeightPrecision::kF32);
   // True when forward() runs the vdpbf16ps path.
   bool uses_bf16() const { return use_bf16_; }
-  // True when forward() / vjp_input() run the direct conv3d kernel.
+  // True when the direct kernel (conv3d_direct.hpp) is prepared for
+  // forward() / vjp_input(): non-pointwise convs on AVX-512. 2-D convs run
+  // it when the output (for the VJP: the input) is wider than 8 pixels,
+  // see runs_direct().
   bool uses_direct() const { return use_direct_; }
   bool vjp_uses_direct() const { return vjp_direct_ || vjp_strided_; }
+  // True when forward() on `input` runs the direct kernel.
+  bool runs_direct(const Shape& input) const;
 
   int spatial_rank() const { return spatial_; }  // 2 or 3
   KernelPath path() const { return path_; }
@@ -67,6 +74,7 @@ class Conv {
   Status vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch = nullptr) const;
 
  private:
+  bool direct_on(const ConvGeometry& g) const;
   KernelPath path_ = KernelPath::kReference;
   int spatial_ = 2;
   ConvParams params_;

@@ -103,6 +103,8 @@ void Conv3dDirect::pack(const float* xb, const ConvGeometry& g, Conv3dRows rows,
 void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float* bias, float* yb,
                               const ConvGeometry& g) const {
   const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
+  const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+  const int64_t chunk = cob_chunk(g);
   const Conv3dDirectJob job{&g,
                             xp,
                             w_.data(),
@@ -110,17 +112,28 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             yb,
                             steps,
                             tiles(g),
+                            chunk,
                             rows.wp,
                             steps * rows.wp,
                             g.ih * steps * rows.wp,
                             rows.halo,
                             xp + 4 * packed_elems(g, steps, rows)};
-  parallel_for(g.od * job.tiles, [&](int64_t i0, int64_t i1) {
+  parallel_for((ncob + chunk - 1) / chunk * g.od * job.tiles, [&](int64_t i0, int64_t i1) {
     if (bf16_)
       bf16_conv3d_direct_avx512bf16(job, i0, i1);
     else
       f32_conv3d_direct_avx512(job, i0, i1);
   });
+}
+
+int64_t Conv3dDirect::cob_chunk(const ConvGeometry& g) {
+  const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+  // Few tiles (2-D convs on small images, where the weights outweigh the
+  // image): one output-channel block per item, tiles fastest, so that the
+  // block's weights are reused from L2 by every tile and both threads get
+  // work (1280 -> 1280 @8x8 has 3 tiles). Otherwise a tile runs every block
+  // while its input rows stay in cache (the conv3d and larger 2-D shapes).
+  return g.od * tiles(g) >= 32 ? ncob : 1;
 }
 
 int64_t Conv3dDirect::tiles(const ConvGeometry& g) {

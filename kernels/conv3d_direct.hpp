@@ -38,7 +38,7 @@ namespace grasprt::kernels {
 inline constexpr int kConv3dCb = 8;
 inline constexpr int kConv3dNv = 3;
 
-// What the ISA files run: items [i0, i1) of the (image, plane, tile) split.
+// What the ISA files run: items [i0, i1) of the (cob chunk, plane, tile) split.
 struct Conv3dDirectJob {
   const ConvGeometry* g;
   const void* x;      // f32 [N][Cin][D][H][W], or bf16 pairs [N][ceil(Cin/2)][D][H][W][2]
@@ -47,6 +47,10 @@ struct Conv3dDirectJob {
   float* y;           // [N][Cout][OD][OH][OW]
   int64_t cin_steps;  // Cin (f32) or ceil(Cin/2) (bf16)
   int64_t tiles;      // tiles per output plane (see conv3d_tiles)
+  // Output-channel blocks per work item: items are (chunk, plane, tile) with
+  // the tile fastest, so a chunk's weights stay in cache across the tiles
+  // (2-D convs on small images, where the weights outweigh the image).
+  int64_t cob_chunk;
   // The repacked image: element strides between input channels, rows (h)
   // and planes (d) of [D][H][Cin][Wp], the left halo, and a block of zero
   // rows ([Cin][Wp]) that stands in for rows outside H.
@@ -102,6 +106,7 @@ class Conv3dDirect {
 
  private:
   static int64_t tiles(const ConvGeometry& g);
+  static int64_t cob_chunk(const ConvGeometry& g);
   AlignedBuffer w_;
   int64_t cout_ = 0, cin_ = 0, taps_ = 0;
   bool bf16_ = false;

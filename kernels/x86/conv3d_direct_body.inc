@@ -24,7 +24,7 @@ GRASPRT_CONV3D_TARGET inline __mmask16 lane_mask(int64_t i0, int64_t n) {
 // enough for L1: kD x (NV + kH - 1) rows of 16 + halo pixels per channel.
 template <class P, int S, int NV>
 GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_t od, int64_t oh0,
-                                     int64_t ow0_) {
+                                     int64_t ow0_, int64_t cob0, int64_t cob1) {
   using T = typename P::T;
   const ConvGeometry& g = *j.g;
   const int64_t taps = g.kd * g.kh * g.kw;
@@ -59,8 +59,7 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
       }
   }
   const __m512i even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
-  const int64_t ncob = (g.cout + kCb - 1) / kCb;
-  for (int64_t cob = 0; cob < ncob; ++cob) {
+  for (int64_t cob = cob0; cob < cob1; ++cob) {
     const int64_t co0 = cob * kCb;
     const int cv = static_cast<int>(std::min<int64_t>(kCb, g.cout - co0));
     float* yc = j.y + ((b * g.cout + co0) * g.od + od) * out_plane;
@@ -114,10 +113,13 @@ GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int
   const ConvGeometry& g = *j.g;
   const int64_t vr = (g.ow + 15) / 16;  // vector columns per output row
   const int64_t groups = j.tiles / vr;  // groups of kNv rows
+  const int64_t ncob = (g.cout + kCb - 1) / kCb;
+  const int64_t per_chunk = g.od * j.tiles;
   for (int64_t i = i0; i < i1; ++i) {
     const int64_t t = i % j.tiles;
-    const int64_t bd = i / j.tiles;
-    const int64_t od = bd % g.od, b = bd / g.od;
+    const int64_t od = (i % per_chunk) / j.tiles, b = 0;
+    const int64_t cob0 = i / per_chunk * j.cob_chunk;
+    const int64_t cob1 = std::min(ncob, cob0 + j.cob_chunk);
     const int64_t grp = t / vr, col = t % vr;
     int64_t oh0 = grp * kNv;
     int64_t nv = std::min<int64_t>(kNv, g.oh - oh0);
@@ -127,13 +129,13 @@ GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int
     }
     switch (nv) {
       case 3:
-        conv_tile<P, S, 3>(j, b, od, oh0, col * 16);
+        conv_tile<P, S, 3>(j, b, od, oh0, col * 16, cob0, cob1);
         break;
       case 2:
-        conv_tile<P, S, 2>(j, b, od, oh0, col * 16);
+        conv_tile<P, S, 2>(j, b, od, oh0, col * 16, cob0, cob1);
         break;
       default:
-        conv_tile<P, S, 1>(j, b, od, oh0, col * 16);
+        conv_tile<P, S, 1>(j, b, od, oh0, col * 16, cob0, cob1);
         break;
     }
   }

@@ -110,7 +110,7 @@ TEST(Conv3dDirect, TakenForNonPointwise3dConvsOnAvx512) {
   auto pw = kernels::Conv::create(w1, Tensor(), {1, 0}).value();
   EXPECT_FALSE(pw.uses_direct());  // pointwise: the GEMM reads x directly
   auto two_d = kernels::Conv::create(case_input({8, 16, 3, 3}, 3), Tensor(), {1, 1}).value();
-  EXPECT_FALSE(two_d.uses_direct());
+  EXPECT_EQ(two_d.uses_direct(), avx512());  // 2-D: the same kernel with depth 1
   auto ref = kernels::Conv::create(w3, Tensor(), {1, 1}, KernelPath::kReference).value();
   EXPECT_FALSE(ref.uses_direct());
 }

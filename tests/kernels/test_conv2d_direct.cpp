@@ -1,0 +1,164 @@
+// Harness cases for the direct kernel on 2-D convs (kernels/conv3d_direct.hpp
+// with depth 1; see docs/kernels-conv2d.md), which kernels::Conv runs for
+// 3x3-class 2-D convs on AVX-512: shapes around its tile (3 rows x 16 output
+// pixels x 8 output channels): W below, at and above 16 and 32, 7x5 and 1x1
+// images (these dispatch to im2col: outputs <= 8 wide), Cin/Cout not
+// multiples of 8/16, stride 2 with odd H/W, padding 0
+// and 1 (the stride-1 VJP then runs the kernel with padding 2 and 1), bias on
+// and off, batch 2, small images (few tiles: items split over output-channel
+// chunks) and larger ones; bf16 variants. Plus: the path is really taken, and
+// results are bit-identical across thread counts.
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "engine/cpu_features.hpp"
+#include "engine/threads.hpp"
+#include "kernels/conv.hpp"
+#include "tests/common/op_harness.hpp"
+
+namespace grasprt::testing {
+namespace {
+
+using kernels::KernelPath;
+
+struct Case2 {
+  int64_t n, cin, cout, h, w;
+  int k, stride, pad;
+  bool bias;
+};
+
+std::vector<OpCase> cases2(const std::vector<Case2>& table, uint64_t seed, bool bf16) {
+  std::vector<OpCase> v;
+  for (const Case2& cc : table) {
+    OpCase c;
+    c.op = "conv";
+    c.label = std::string(bf16 ? "direct2d_bf16_" : "direct2d_") + "n" + std::to_string(cc.n) +
+              "_ci" + std::to_string(cc.cin) + "_co" + std::to_string(cc.cout) + "_" +
+              std::to_string(cc.h) + "x" + std::to_string(cc.w) + "_k" + std::to_string(cc.k) +
+              "s" + std::to_string(cc.stride) + "p" + std::to_string(cc.pad) +
+              (cc.bias ? "" : "_nobias");
+    c.attrs = {{"stride", cc.stride}, {"padding", cc.pad}};
+    c.inputs = {case_input({cc.n, cc.cin, cc.h, cc.w}, ++seed),
+                case_input({cc.cout, cc.cin, cc.k, cc.k}, ++seed, 0.2f)};
+    if (cc.bias) c.inputs.push_back(case_input({cc.cout}, ++seed));
+    c.differentiable = std::vector<bool>(c.inputs.size(), false);
+    c.differentiable[0] = true;
+    auto o = [&](int64_t s) { return (s + 2 * cc.pad - cc.k) / cc.stride + 1; };
+    c.output_shapes = {Shape{cc.n, cc.cout, o(cc.h), o(cc.w)}};
+    c.seed = seed;
+    // Finite differences (slow in f64) on the smaller cases; autograd on all.
+    c.finite_diff = cc.cin * cc.cout * cc.h * cc.w <= 40000;
+    const kernels::ConvParams params{cc.stride, cc.pad};
+    const auto prec = bf16 ? kernels::WeightPrecision::kBf16 : kernels::WeightPrecision::kF32;
+    c.forward = [params, prec](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+      GRASPRT_ASSIGN_OR_RETURN(
+          auto conv,
+          kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p, false, prec));
+      return conv.forward(in[0], out[0]);
+    };
+    if (bf16) {
+      c.tol = bf16_tolerance(cc.cin * cc.k * cc.k);
+    } else {
+      c.vjp = [params](std::span<const Tensor> in, std::span<const Tensor>,
+                       std::span<const Tensor> cot, std::span<Tensor> g, KernelPath p) {
+        GRASPRT_ASSIGN_OR_RETURN(
+            auto conv, kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p));
+        return conv.vjp_input(cot[0], g[0]);
+      };
+    }
+    v.push_back(std::move(c));
+  }
+  return v;
+}
+
+const std::vector<Case2>& table() {
+  static const std::vector<Case2> t = {
+      {1, 16, 13, 7, 5, 3, 1, 1, true},     // 7x5 image: OW <= 8 dispatches to im2col
+      {1, 16, 13, 7, 9, 3, 1, 1, true},     // 7x9 image: 3 + 2 + 2 rows, Cout 8 + 5
+      {2, 17, 9, 9, 17, 3, 2, 1, true},     // stride 2, odd H/W, batch 2, OW 9
+      {1, 19, 11, 5, 19, 3, 1, 1, false},   // W 19: full + partial vector; VJP Cout' 19
+      {1, 16, 24, 11, 33, 3, 1, 0, true},   // no padding (VJP: padding 2), OW 31
+      {1, 21, 17, 1, 1, 3, 1, 1, true},     // 1x1 image: only the centre tap
+      {1, 24, 10, 13, 40, 3, 2, 1, false},  // stride 2, OW 20: second half-load masked
+      {1, 32, 40, 8, 12, 3, 1, 1, true},    // 8x12: 3 tiles, items over Cout chunks
+      {1, 20, 30, 16, 16, 3, 1, 1, true},   // W 16: 6 tiles, Cout chunks
+      {1, 18, 12, 34, 36, 3, 1, 1, true},   // larger image: tiles x all Cout blocks
+      {1, 16, 8, 4, 10, 3, 1, 2, true},     // padding 2 (> k/2): rows of padding only
+  };
+  return t;
+}
+
+GRASPRT_OP_CASES(conv2d_direct_cases) {
+  return cases2(table(), 9500, false);
+}
+
+GRASPRT_OP_CASES(conv2d_direct_bf16_cases) {
+  return cases2({table()[1], table()[2], table()[3], table()[7], table()[9]}, 9700, true);
+}
+
+bool avx512() {
+  return cpu_features().best == Isa::kAvx512;
+}
+
+TEST(Conv2dDirect, TakenFor3x3ConvsOnAvx512) {
+  const Tensor w3 = case_input({8, 16, 3, 3}, 1, 0.2f), w1 = case_input({8, 16, 1, 1}, 2);
+  auto k3 = kernels::Conv::create(w3, Tensor(), {1, 1}).value();
+  EXPECT_EQ(k3.uses_direct(), avx512());
+  EXPECT_EQ(k3.vjp_uses_direct(), avx512());
+  auto s2 = kernels::Conv::create(w3, Tensor(), {2, 1}).value();
+  EXPECT_EQ(s2.uses_direct(), avx512());
+  auto pw = kernels::Conv::create(w1, Tensor(), {1, 0}).value();
+  EXPECT_FALSE(pw.uses_direct());  // pointwise: the GEMM reads x directly
+  auto ref = kernels::Conv::create(w3, Tensor(), {1, 1}, KernelPath::kReference).value();
+  EXPECT_FALSE(ref.uses_direct());
+  // Measured dispatch: outputs at most 8 wide and Cin < 16 keep im2col.
+  EXPECT_EQ(k3.runs_direct(Shape{1, 16, 5, 9}), avx512());
+  EXPECT_FALSE(k3.runs_direct(Shape{1, 16, 9, 8}));
+  EXPECT_FALSE(s2.runs_direct(Shape{1, 16, 16, 16}));  // output 8x8
+  EXPECT_EQ(s2.runs_direct(Shape{1, 16, 18, 18}), avx512());
+  auto few = kernels::Conv::create(case_input({8, 4, 3, 3}, 3), Tensor(), {1, 1}).value();
+  EXPECT_FALSE(few.uses_direct());
+}
+
+// One conv per item regime: few tiles (8x12, items over output-channel
+// chunks) and many tiles (all output-channel blocks per item).
+void expect_bit_identical(int64_t h, int64_t w, int stride) {
+  const Tensor wt = case_input({44, 20, 3, 3}, 4, 0.2f), b = case_input({44}, 5);
+  const Tensor x = case_input({1, 20, h, w}, 6);
+  auto conv = kernels::Conv::create(wt, b, {stride, 1}).value();
+  const Shape os = conv.output_shape(x.shape()).value();
+  Tensor y1 = Tensor::empty(os, DType::kF32).value(), y2 = Tensor::empty(os, DType::kF32).value();
+  Tensor d1 = Tensor::empty(x.shape(), DType::kF32).value(),
+         d2 = Tensor::empty(x.shape(), DType::kF32).value();
+  const int saved = num_threads();
+  set_num_threads(1);
+  ASSERT_TRUE(conv.forward(x, y1).is_ok());
+  ASSERT_TRUE(conv.vjp_input(y1, d1).is_ok());
+  set_num_threads(2);
+  ASSERT_TRUE(conv.forward(x, y2).is_ok());
+  ASSERT_TRUE(conv.vjp_input(y1, d2).is_ok());
+  set_num_threads(saved);
+  EXPECT_EQ(std::memcmp(y1.raw(), y2.raw(), sizeof(float) * static_cast<size_t>(y1.numel())), 0);
+  EXPECT_EQ(std::memcmp(d1.raw(), d2.raw(), sizeof(float) * static_cast<size_t>(d1.numel())), 0);
+}
+
+TEST(Conv2dDirect, BitIdenticalAcrossThreadCounts) {
+  expect_bit_identical(8, 12, 1);
+  expect_bit_identical(30, 37, 1);
+  expect_bit_identical(17, 23, 2);
+}
+
+// The arena hands out 64-byte multiples: scratch_bytes() must cover that
+// for sizes whose repack is not one (4 channels x 34-float rows).
+TEST(Conv2dDirect, ExactScratchArenaSuffices) {
+  const Tensor w = case_input({24, 4, 3, 3}, 7, 0.2f), x = case_input({1, 4, 9, 30}, 8);
+  auto conv = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kBest, false).value();
+  ScratchArena arena(conv.scratch_bytes(x.shape()));
+  Tensor y = Tensor::empty(conv.output_shape(x.shape()).value(), DType::kF32).value();
+  const Status st = conv.forward(x, y, &arena);
+  EXPECT_TRUE(st.is_ok()) << st.message();
+}
+
+}  // namespace
+}  // namespace grasprt::testing
