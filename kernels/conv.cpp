@@ -217,17 +217,18 @@ ConvGeometry flipped(const ConvGeometry& g) {
 
 }  // namespace
 
-bool Conv::direct_on(const ConvGeometry& g) const {
-  // Measured (docs/kernels-conv2d.md): 2-D outputs at most 8 wide leave
-  // half of the kernel's 16 lanes idle, and the im2col GEMM wins there
-  // (1280 -> 1280 @8x8: 7.1 vs 10.2 ms; stride 2 640 @16x16: 1.6 vs 2.8 ms).
-  return spatial_ == 3 || g.ow > 8;
+bool Conv::direct_on(const ConvGeometry& g, bool bf16) const {
+  // 2-D outputs at most 8 wide run the kernel's lane-rows mode (several
+  // output rows per vector), which has no bf16 variant: measured
+  // (docs/kernels-conv2d.md), the kernel with half its lanes idle loses to
+  // the im2col GEMM there (1280 -> 1280 @8x8: 10.2 vs 7.1 ms).
+  return spatial_ == 3 || g.ow > 8 || !bf16;
 }
 
 bool Conv::runs_direct(const Shape& input) const {
   auto out = output_shape(input);
   return use_direct_ && out.is_ok() &&
-         direct_on(geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_));
+         direct_on(geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_), use_bf16_);
 }
 
 size_t Conv::scratch_bytes(const Shape& input) const {
@@ -236,7 +237,7 @@ size_t Conv::scratch_bytes(const Shape& input) const {
   if (!out.is_ok()) return 0;
   const ConvGeometry g = geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_);
   size_t fwd = 0;
-  if (use_direct_ && direct_on(g))
+  if (use_direct_ && direct_on(g, use_bf16_))
     fwd = direct_.scratch_bytes(g);
   else if (use_bf16_)
     fwd = gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads());
@@ -247,7 +248,7 @@ size_t Conv::scratch_bytes(const Shape& input) const {
     const ConvGeometry f = flipped(g);
     if (vjp_strided_)
       vjp = vjp_s2_.scratch_bytes(g);
-    else if (vjp_direct_ && direct_on(f))
+    else if (vjp_direct_ && direct_on(f, false))
       vjp = direct_vjp_.scratch_bytes(f);
     else
       vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), f) : vjp_scratch(w_.ukernel(), g);
@@ -277,7 +278,7 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
     return Status::ok();
   }
   AlignedBuffer own;
-  if (use_direct_ && direct_on(g)) {
+  if (use_direct_ && direct_on(g, use_bf16_)) {
     GRASPRT_ASSIGN_OR_RETURN(std::byte * dbuf,
                              scratch_ptr(direct_.scratch_bytes(g), scratch, &own));
     direct_.run(x.data<float>(), has_bias ? bias_.data<float>() : nullptr, y.data<float>(), n, g,
@@ -346,7 +347,7 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
     vjp_s2_.run(dy.data<float>(), dx.data<float>(), n, g, sbuf);
     return Status::ok();
   }
-  if (vjp_direct_ && direct_on(flipped(g))) {
+  if (vjp_direct_ && direct_on(flipped(g), false)) {
     const ConvGeometry f = flipped(g);
     GRASPRT_ASSIGN_OR_RETURN(std::byte * vbuf,
                              scratch_ptr(direct_vjp_.scratch_bytes(f), scratch, &own));

@@ -19,9 +19,8 @@
 // threads owning input channels.
 //
 // Non-pointwise convs run a direct kernel on AVX-512
-// (kernels/conv3d_direct.hpp; 2-D ones as depth 1, when Cin >= 16 and the
-// output is wider than 8 pixels, see docs/kernels-conv2d.md), the stride-1
-// VJP too.
+// (kernels/conv3d_direct.hpp; 2-D ones as depth 1 when Cin >= 16, see
+// docs/kernels-conv2d.md), the stride-1 VJP too.
 //
 // Weights may be kept in bf16 (WeightPrecision, see gemm.hpp): forward
 // then uses vdpbf16ps where the CPU has it; the VJP stays f32 with the
@@ -55,9 +54,9 @@ class Conv {
   // True when forward() runs the vdpbf16ps path.
   bool uses_bf16() const { return use_bf16_; }
   // True when the direct kernel (conv3d_direct.hpp) is prepared for
-  // forward() / vjp_input(): non-pointwise convs on AVX-512. 2-D convs run
-  // it when the output (for the VJP: the input) is wider than 8 pixels,
-  // see runs_direct().
+  // forward() / vjp_input(): non-pointwise convs on AVX-512 (2-D: Cin >=
+  // 16). With bf16 weights, 2-D outputs at most 8 wide keep the GEMM, see
+  // runs_direct().
   bool uses_direct() const { return use_direct_; }
   bool vjp_uses_direct() const { return vjp_direct_ || vjp_strided_; }
   // True when forward() on `input` runs the direct kernel.
@@ -74,7 +73,7 @@ class Conv {
   Status vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch = nullptr) const;
 
  private:
-  bool direct_on(const ConvGeometry& g) const;
+  bool direct_on(const ConvGeometry& g, bool bf16) const;
   KernelPath path_ = KernelPath::kReference;
   int spatial_ = 2;
   ConvParams params_;

@@ -74,7 +74,16 @@ int64_t zero_elems(int64_t steps, Conv3dRows rows) {
 }
 }  // namespace
 
+int64_t Conv3dDirect::lane_rows(const ConvGeometry& g) const {
+  const bool two_d = g.kd == 1 && g.id == 1 && g.od == 1;
+  return two_d && !bf16_ && g.ow <= 8 && g.kh * g.kw <= kMaxTaps ? 16 / g.ow : 0;
+}
+
 size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g) const {
+  if (const int64_t r = lane_rows(g)) {
+    const int64_t nvec = (g.oh + r - 1) / r;
+    return sizeof(float) * static_cast<size_t>(g.kh * g.kw * nvec * g.cin * 16);
+  }
   return scratch_bytes(g, conv3d_rows(g));
 }
 
@@ -113,6 +122,8 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             steps,
                             tiles(g),
                             chunk,
+                            0,
+                            0,
                             rows.wp,
                             steps * rows.wp,
                             g.ih * steps * rows.wp,
@@ -142,6 +153,24 @@ int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
 
 void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
                        const ConvGeometry& g, std::byte* scratch) const {
+  if (const int64_t r = lane_rows(g)) {
+    const int64_t nvec = (g.oh + r - 1) / r, taps = g.kh * g.kw;
+    const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+    float* xp = reinterpret_cast<float*>(scratch);
+    const int64_t tiles = conv3d_tiles(nvec);
+    Conv3dDirectJob job{&g, xp,   w_.data(), bias, nullptr, g.cin, tiles,  tiles >= 32 ? ncob : 1,
+                        r,  nvec, 16,        0,    0,       0,     nullptr};
+    for (int64_t b = 0; b < n; ++b) {
+      const float* xb = x + b * g.cin * g.in_plane();
+      parallel_for(taps * nvec, [&](int64_t i0, int64_t i1) {
+        f32_pack_lane_rows_avx512(xb, g, r, nvec, i0, i1, xp);
+      });
+      job.y = y + b * g.cout * g.p();
+      parallel_for((ncob + job.cob_chunk - 1) / job.cob_chunk * job.tiles,
+                   [&](int64_t i0, int64_t i1) { f32_conv3d_direct_avx512(job, i0, i1); });
+    }
+    return;
+  }
   const Conv3dRows rows = conv3d_rows(g);
   for (int64_t b = 0; b < n; ++b) {
     pack(x + b * g.cin * g.in_plane(), g, rows, scratch);

@@ -51,6 +51,10 @@ struct Conv3dDirectJob {
   // the tile fastest, so a chunk's weights stay in cache across the tiles
   // (2-D convs on small images, where the weights outweigh the image).
   int64_t cob_chunk;
+  // Lane-rows mode (2-D outputs at most 8 wide, f32): x is the lane-rows
+  // pack [taps][nvec][Cin][16] (see f32_pack_lane_rows_avx512), each vector
+  // holding lane_rows whole output rows; 0 otherwise.
+  int64_t lane_rows, nvec;
   // The repacked image: element strides between input channels, rows (h)
   // and planes (d) of [D][H][Cin][Wp], the left halo, and a block of zero
   // rows ([Cin][Wp]) that stands in for rows outside H.
@@ -73,6 +77,12 @@ inline int64_t conv3d_tiles(int64_t rows) {
   return (rows + kConv3dNv - 1) / kConv3dNv;
 }
 void f32_conv3d_direct_avx512(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
+// Lane-rows pack of one image x [Cin][H][W] for a 2-D geometry g (OW <= 8,
+// stride 1 or 2): dst[(t * nvec + q)][ci][l] = x[ci] at output pixel
+// (q * r + l / OW, l % OW) shifted by tap t = (b, c), zero outside the image
+// and for lanes past r * OW or past the last row. Items [i0, i1) of t * nvec + q.
+void f32_pack_lane_rows_avx512(const float* x, const ConvGeometry& g, int64_t r, int64_t nvec,
+                               int64_t i0, int64_t i1, float* dst);
 void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
 // Repacks an image [Cin][D][H][W] into [D][H][Cin][Wp] rows (zero halo, see
 // Conv3dRows) for input planes [d0, d1): f32, or bf16 pairs of channels 2c,
@@ -107,6 +117,8 @@ class Conv3dDirect {
  private:
   static int64_t tiles(const ConvGeometry& g);
   static int64_t cob_chunk(const ConvGeometry& g);
+  // Output rows per vector in lane-rows mode, or 0 (see Conv3dDirectJob).
+  int64_t lane_rows(const ConvGeometry& g) const;
   AlignedBuffer w_;
   int64_t cout_ = 0, cin_ = 0, taps_ = 0;
   bool bf16_ = false;

@@ -39,13 +39,23 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
     oh[v] = oh0 + v;
     ow0[v] = ow0_;
     sm[v] = lane_mask(0, g.ow - ow0[v]);
+    if (j.lane_rows) {  // vector oh0 + v: lane_rows whole output rows from row oh[v]
+      oh[v] = (oh0 + v) * j.lane_rows;
+      sm[v] = lane_mask(0, std::min<int64_t>(j.lane_rows, g.oh - oh[v]) * g.ow);
+    }
   }
   // The taps inside the volume along D, with each vector's first input
   // element (in the zero rows for rows outside H; the halo covers W).
   const T* base[kMaxTaps][NV];
   int64_t wtap[kMaxTaps];
   int nt = 0;
-  for (int64_t a = 0; a < g.kd; ++a) {
+  if (j.lane_rows) {  // the pack already holds every tap's pixels (zeros outside)
+    for (; nt < g.kh * g.kw; ++nt) {
+      wtap[nt] = nt;
+      for (int v = 0; v < NV; ++v) base[nt][v] = xb + (nt * j.nvec + oh0 + v) * steps * 16;
+    }
+  }
+  for (int64_t a = 0; a < g.kd && !j.lane_rows; ++a) {
     const int64_t id = od * S + a - g.pd;
     if (id < 0 || id >= g.id) continue;
     for (int64_t bb = 0; bb < g.kh; ++bb)
@@ -121,10 +131,11 @@ GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int
     const int64_t cob0 = i / per_chunk * j.cob_chunk;
     const int64_t cob1 = std::min(ncob, cob0 + j.cob_chunk);
     const int64_t grp = t / vr, col = t % vr;
+    const int64_t rows = j.lane_rows ? j.nvec : g.oh;  // vector rows of the plane
     int64_t oh0 = grp * kNv;
-    int64_t nv = std::min<int64_t>(kNv, g.oh - oh0);
-    if (g.oh % kNv == 1 && g.oh > kNv && grp >= groups - 2) {  // 3+1 rows -> 2+2
-      oh0 = g.oh - 4 + (grp - (groups - 2)) * 2;
+    int64_t nv = std::min<int64_t>(kNv, rows - oh0);
+    if (rows % kNv == 1 && rows > kNv && grp >= groups - 2) {  // 3+1 rows -> 2+2
+      oh0 = rows - 4 + (grp - (groups - 2)) * 2;
       nv = 2;
     }
     switch (nv) {
@@ -143,7 +154,7 @@ GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int
 
 template <class P>
 GRASPRT_CONV3D_TARGET void run_items(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
-  if (j.g->sw == 2)
+  if (j.g->sw == 2 && !j.lane_rows)  // the lane-rows pack has the stride applied
     run_items_s<P, 2>(j, i0, i1);
   else
     run_items_s<P, 1>(j, i0, i1);
