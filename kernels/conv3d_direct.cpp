@@ -74,7 +74,16 @@ int64_t zero_elems(int64_t steps, Conv3dRows rows) {
 }
 }  // namespace
 
+int64_t Conv3dDirect::lane_rows(const ConvGeometry& g) const {
+  const bool two_d = g.kd == 1 && g.id == 1 && g.od == 1;
+  return two_d && !bf16_ && g.ow <= 8 && g.kh * g.kw <= kMaxTaps ? 16 / g.ow : 0;
+}
+
 size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g) const {
+  if (const int64_t r = lane_rows(g)) {
+    const int64_t nvec = (g.oh + r - 1) / r;
+    return sizeof(float) * static_cast<size_t>(g.kh * g.kw * nvec * g.cin * 16);
+  }
   return scratch_bytes(g, conv3d_rows(g));
 }
 
@@ -103,6 +112,8 @@ void Conv3dDirect::pack(const float* xb, const ConvGeometry& g, Conv3dRows rows,
 void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float* bias, float* yb,
                               const ConvGeometry& g) const {
   const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
+  const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+  const int64_t chunk = cob_chunk(g);
   const Conv3dDirectJob job{&g,
                             xp,
                             w_.data(),
@@ -110,17 +121,30 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             yb,
                             steps,
                             tiles(g),
+                            chunk,
+                            0,
+                            0,
                             rows.wp,
                             steps * rows.wp,
                             g.ih * steps * rows.wp,
                             rows.halo,
                             xp + 4 * packed_elems(g, steps, rows)};
-  parallel_for(g.od * job.tiles, [&](int64_t i0, int64_t i1) {
+  parallel_for((ncob + chunk - 1) / chunk * g.od * job.tiles, [&](int64_t i0, int64_t i1) {
     if (bf16_)
       bf16_conv3d_direct_avx512bf16(job, i0, i1);
     else
       f32_conv3d_direct_avx512(job, i0, i1);
   });
+}
+
+int64_t Conv3dDirect::cob_chunk(const ConvGeometry& g) {
+  const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+  // Few tiles (2-D convs on small images, where the weights outweigh the
+  // image): one output-channel block per item, tiles fastest, so that the
+  // block's weights are reused from L2 by every tile and both threads get
+  // work (1280 -> 1280 @8x8 has 3 tiles). Otherwise a tile runs every block
+  // while its input rows stay in cache (the conv3d and larger 2-D shapes).
+  return g.od * tiles(g) >= 32 ? ncob : 1;
 }
 
 int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
@@ -129,6 +153,24 @@ int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
 
 void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
                        const ConvGeometry& g, std::byte* scratch) const {
+  if (const int64_t r = lane_rows(g)) {
+    const int64_t nvec = (g.oh + r - 1) / r, taps = g.kh * g.kw;
+    const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+    float* xp = reinterpret_cast<float*>(scratch);
+    const int64_t tiles = conv3d_tiles(nvec);
+    Conv3dDirectJob job{&g, xp,   w_.data(), bias, nullptr, g.cin, tiles,  tiles >= 32 ? ncob : 1,
+                        r,  nvec, 16,        0,    0,       0,     nullptr};
+    for (int64_t b = 0; b < n; ++b) {
+      const float* xb = x + b * g.cin * g.in_plane();
+      parallel_for(taps * nvec, [&](int64_t i0, int64_t i1) {
+        f32_pack_lane_rows_avx512(xb, g, r, nvec, i0, i1, xp);
+      });
+      job.y = y + b * g.cout * g.p();
+      parallel_for((ncob + job.cob_chunk - 1) / job.cob_chunk * job.tiles,
+                   [&](int64_t i0, int64_t i1) { f32_conv3d_direct_avx512(job, i0, i1); });
+    }
+    return;
+  }
   const Conv3dRows rows = conv3d_rows(g);
   for (int64_t b = 0; b < n; ++b) {
     pack(x + b * g.cin * g.in_plane(), g, rows, scratch);
