@@ -1,5 +1,6 @@
 #include "weights/reader.hpp"
 
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -30,6 +31,7 @@ struct WeightsFile::State {
   std::vector<TensorInfo> tensors;
   std::map<std::string, size_t, std::less<>> index;
   std::unique_ptr<std::atomic<uint8_t>[]> crc_state;  // CrcState per tensor
+  bool file_mapped = false;                           // open(): data is a read-only file mapping
 };
 
 namespace {
@@ -341,16 +343,17 @@ Status parse_tensors(const std::byte* d, uint64_t size, const Preamble& p,
 Result<WeightsFile> WeightsFile::from_memory(std::shared_ptr<const void> owner, const void* data,
                                              size_t size, const OpenOptions& options,
                                              std::string source_name) {
-  GRASPRT_ASSIGN_OR_RETURN(WeightsFile f,
-                           parse(std::move(owner), data, size, options, std::move(source_name)));
+  GRASPRT_ASSIGN_OR_RETURN(
+      WeightsFile f, parse(std::move(owner), data, size, options, std::move(source_name), false));
   if (options.verify == Verify::kOnLoad) GRASPRT_RETURN_IF_ERROR(f.verify_all());
   return f;
 }
 
 Result<WeightsFile> WeightsFile::parse(std::shared_ptr<const void> owner, const void* data,
                                        size_t size, const OpenOptions& options,
-                                       std::string source_name) {
+                                       std::string source_name, bool file_mapped) {
   auto st = std::make_shared<State>();
+  st->file_mapped = file_mapped;
   st->owner = std::move(owner);
   st->data = static_cast<const std::byte*>(data);
   st->size = size;
@@ -415,7 +418,7 @@ Result<WeightsFile> WeightsFile::open(const std::string& path, const OpenOptions
                            MappedFile::open(path, false, on_load ? &fd : nullptr));
   const std::byte* data = m->data();
   const auto size = static_cast<size_t>(m->size());
-  Result<WeightsFile> f = parse(std::move(m), data, size, options, path);
+  Result<WeightsFile> f = parse(std::move(m), data, size, options, path, true);
   if (f && on_load) f->check_crcs_by_reading(fd);
   if (fd >= 0) ::close(fd);
   if (f && on_load) GRASPRT_RETURN_IF_ERROR(f->verify_all());
@@ -527,6 +530,29 @@ Result<Tensor> WeightsFile::require(std::string_view name, const Shape& shape, D
                           std::string(dtype_name(dtype)));
   }
   return get(name);
+}
+
+}  // namespace grasprt::weights
+
+namespace grasprt::weights {
+
+void WeightsFile::release_resident_pages() const {
+  if (!state_ || !state_->file_mapped || state_->size == 0) return;
+  // The mapping starts on a page boundary (mmap), so its whole length can go.
+  ::madvise(const_cast<std::byte*>(state_->data), static_cast<size_t>(state_->size), MADV_DONTNEED);
+}
+
+void WeightsFile::release_resident_pages(std::span<const std::byte> bytes) const {
+  if (!state_ || !state_->file_mapped || bytes.empty()) return;
+  const auto base = reinterpret_cast<uintptr_t>(state_->data);
+  const uintptr_t end = base + state_->size;
+  uintptr_t lo = reinterpret_cast<uintptr_t>(bytes.data());
+  uintptr_t hi = lo + bytes.size();
+  if (lo < base || hi > end) return;
+  const auto page = static_cast<uintptr_t>(::sysconf(_SC_PAGESIZE));
+  lo = lo / page * page;  // >= base: the mapping is page aligned
+  hi = std::min(end, (hi + page - 1) / page * page);
+  ::madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_DONTNEED);
 }
 
 }  // namespace grasprt::weights

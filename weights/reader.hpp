@@ -85,11 +85,24 @@ class WeightsFile {
   Status verify_all() const;
   CrcState crc_state(size_t index) const;
 
+  // Drops this process's resident copy of the mapped file's pages
+  // (madvise MADV_DONTNEED). Models pack their conv / linear weights at load
+  // and their fast paths never read the file's copy again, so without this
+  // the weights stay resident twice. Views stay valid: a page read later
+  // faults back in from the file (page cache). No effect on from_memory()
+  // files (their bytes are the caller's).
+  void release_resident_pages() const;
+  // The same for the pages overlapping `bytes` (e.g. one tensor's view once
+  // it is packed, so a load never holds the whole file resident). Bytes
+  // outside the mapping are ignored.
+  void release_resident_pages(std::span<const std::byte> bytes) const;
+
  private:
   struct State;
   // The header checks of from_memory(), without the on-load verification.
   static Result<WeightsFile> parse(std::shared_ptr<const void> owner, const void* data, size_t size,
-                                   const OpenOptions& options, std::string source_name);
+                                   const OpenOptions& options, std::string source_name,
+                                   bool file_mapped);
   // Fills the CRC cache of every tensor by reading `fd` (Verify::kOnLoad).
   void check_crcs_by_reading(int fd) const;
   Status verify_on_access(size_t index) const;

@@ -1,5 +1,6 @@
 #include "models/diffusion/autoencoder_kl.hpp"
 
+#include <array>
 #include <cstring>
 
 #include "kernels/attention.hpp"
@@ -75,8 +76,9 @@ Result<AutoencoderKL::Stage> AutoencoderKL::load_stage(const ParamSource& p, int
   return s;
 }
 
-Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& p,
+Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& root,
                                                              const VaeConfig& c) {
+  const ParamSource p = root.inference_only();  // never differentiated: no VJP operands
   GRASPRT_RETURN_IF_ERROR(c.validate());
   auto m = std::make_unique<AutoencoderKL>();
   m->config_ = c;
@@ -186,21 +188,44 @@ Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
 }
 
 Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
+  Tape tape;
+  tape.set_recording(false);
+  tape.begin();
+  GRASPRT_ASSIGN_OR_RETURN(Var y, decode_pass(tape, nullptr, latent_scaled));
+  return y.value;
+}
+
+Status AutoencoderKL::decode(const Tensor& latent_scaled, VaeMemory& memory, Tensor& out) const {
+  const std::array<int64_t, 4> key{latent_scaled.rank() == 4 ? latent_scaled.dim(0) : -1,
+                                   latent_scaled.rank() == 4 ? latent_scaled.dim(1) : -1,
+                                   latent_scaled.rank() == 4 ? latent_scaled.dim(2) : -1,
+                                   latent_scaled.rank() == 4 ? latent_scaled.dim(3) : -1};
+  GRASPRT_RETURN_IF_ERROR(memory.plan.begin(key));
+  memory.tape.set_recording(false);
+  memory.tape.begin();
+  GRASPRT_ASSIGN_OR_RETURN(Var y, decode_pass(memory.tape, &memory.plan, latent_scaled));
+  if (out.shape() != y.value.shape() || out.dtype() != DType::kF32 || !out.is_contiguous()) {
+    return make_error(ErrorCode::kShapeMismatch, "VAE decoder: output tensor is " + out.describe() +
+                                                     ", expected " + y.value.describe());
+  }
+  GRASPRT_RETURN_IF_ERROR(out.copy_from(y.value));
+  return memory.plan.end();
+}
+
+Result<Var> AutoencoderKL::decode_pass(Tape& tape, ActivationPlan* plan,
+                                       const Tensor& latent_scaled) const {
   if (latent_scaled.rank() != 4 || latent_scaled.dim(1) != config_.latent_channels ||
+      latent_scaled.dim(2) < 1 || latent_scaled.dim(3) < 1 ||
       latent_scaled.dtype() != DType::kF32) {
     return make_error(ErrorCode::kShapeMismatch, "VAE decoder: latent must be f32 (B, " +
                                                      std::to_string(config_.latent_channels) +
                                                      ", h, w); got " + latent_scaled.describe());
   }
-  Tape tape;
-  tape.set_recording(false);
-  tape.begin();
   UNetPass pass;
   pass.tape = &tape;
-  ActivationPlan* plan = nullptr;
+  pass.plan = plan;
   GRASPRT_ASSIGN_OR_RETURN(Tensor z, layers::buffer(plan, latent_scaled.shape()));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor zc, latent_scaled.clone());
-  GRASPRT_RETURN_IF_ERROR(kernels::scale(zc, 1.0 / config_.scaling_factor, z));
+  GRASPRT_RETURN_IF_ERROR(kernels::scale(latent_scaled, 1.0 / config_.scaling_factor, z));
   GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, plan, post_quant_, Var::constant(z)));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, dec_in_, h));
   GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, dec_mid_, h));
@@ -217,8 +242,7 @@ Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
   GRASPRT_RETURN_IF_ERROR(
       kernels::group_norm(h.value, dec_norm_w_, dec_norm_b_,
                           kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
-  GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, dec_out_, Var::constant(nb)));
-  return h.value;
+  return layers::conv(tape, plan, dec_out_, Var::constant(nb));
 }
 
 }  // namespace grasprt::diffusion

@@ -21,6 +21,13 @@
 
 namespace grasprt::diffusion {
 
+// Reusable memory of repeated VAE decodes (activation_plan.hpp): after the
+// first decode at a latent shape, decodes allocate nothing.
+struct VaeMemory {
+  ActivationPlan plan;
+  Tape tape;  // never records
+};
+
 class AutoencoderKL {
  public:
   static Result<std::unique_ptr<AutoencoderKL>> load(const weights::WeightsFile& file,
@@ -30,6 +37,9 @@ class AutoencoderKL {
   const VaeConfig& config() const { return config_; }
   Result<Tensor> encode_mean(const Tensor& image) const;
   Result<Tensor> decode(const Tensor& latent_scaled) const;
+  // Planned decode into `out` (the caller's contiguous f32 tensor of the
+  // output shape, kShapeMismatch otherwise); bit-identical to decode().
+  Status decode(const Tensor& latent_scaled, VaeMemory& memory, Tensor& out) const;
 
  private:
   struct MidAttention {
@@ -51,6 +61,9 @@ class AutoencoderKL {
   static Result<Stage> load_stage(const ParamSource& p, int cin, int out, int resnets, int groups,
                                   const char* resample, int stride, int pad);
   Result<Var> run_mid(UNetPass& pass, const Mid& mid, const Var& x) const;
+  // The decoder on `tape` (not recording) with activations from `plan`
+  // (null: fresh allocations).
+  Result<Var> decode_pass(Tape& tape, ActivationPlan* plan, const Tensor& latent_scaled) const;
   VaeConfig config_;
   kernels::Conv enc_in_, enc_out_, quant_, post_quant_, dec_in_, dec_out_;
   Tensor enc_norm_w_, enc_norm_b_, dec_norm_w_, dec_norm_b_;

@@ -1,5 +1,6 @@
 #include "models/diffusion/clip_text_model.hpp"
 
+#include <array>
 #include <cstring>
 
 #include "kernels/activations.hpp"
@@ -7,6 +8,7 @@
 #include "kernels/elementwise.hpp"
 #include "kernels/norm.hpp"
 #include "models/diffusion/resnet_block2d.hpp"
+#include "models/diffusion/taped_layers.hpp"
 
 namespace grasprt::diffusion {
 
@@ -26,7 +28,8 @@ Result<std::unique_ptr<ClipTextModel>> ClipTextModel::create(const ParamSource& 
   GRASPRT_RETURN_IF_ERROR(c.validate());
   auto m = std::make_unique<ClipTextModel>();
   m->config_ = c;
-  const ParamSource p = root.sub("text_model");
+  // Never differentiated: no VJP operands.
+  const ParamSource p = root.inference_only().sub("text_model");
   const int d = c.hidden_size;
   GRASPRT_ASSIGN_OR_RETURN(m->tok_,
                            p.get("embeddings.token_embedding.weight", Shape{c.vocab_size, d}));
@@ -53,6 +56,20 @@ Result<std::unique_ptr<ClipTextModel>> ClipTextModel::create(const ParamSource& 
 }
 
 Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
+  return run(ids, nullptr, nullptr);
+}
+
+Status ClipTextModel::forward(const Tensor& ids, TextEncoderMemory& memory, Tensor& out) const {
+  const std::array<int64_t, 3> key{ids.rank() == 2 ? ids.dim(0) : -1,
+                                   ids.rank() == 2 ? ids.dim(1) : -1,
+                                   static_cast<int64_t>(ids.dtype())};
+  GRASPRT_RETURN_IF_ERROR(memory.plan.begin(key));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor y, run(ids, &memory.plan, &out));
+  (void)y;
+  return memory.plan.end();
+}
+
+Result<Tensor> ClipTextModel::run(const Tensor& ids, ActivationPlan* plan, Tensor* out) const {
   const ClipTextConfig& c = config_;
   if (ids.rank() != 2 || ids.dim(1) < 1 || ids.dim(1) > c.max_position_embeddings ||
       (ids.dtype() != DType::kI64 && ids.dtype() != DType::kI32)) {
@@ -60,14 +77,19 @@ Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
                       "text encoder: token ids must be int32/int64 (B, n) with 1 <= n <= " +
                           std::to_string(c.max_position_embeddings) + "; got " + ids.describe());
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor idc, ids.to(DType::kI64));
   const int64_t b = ids.dim(0), n = ids.dim(1), d = c.hidden_size;
   const Shape hs{b, n, d};
-  GRASPRT_ASSIGN_OR_RETURN(Tensor x, Tensor::empty(hs, DType::kF32));
+  if (out && (out->shape() != hs || out->dtype() != DType::kF32 || !out->is_contiguous())) {
+    return make_error(
+        ErrorCode::kShapeMismatch,
+        "text encoder: output tensor is " + out->describe() + ", expected f32 " + hs.to_string());
+  }
+  const bool i64 = ids.dtype() == DType::kI64;
+  GRASPRT_ASSIGN_OR_RETURN(Tensor x, layers::buffer(plan, hs));
   const float* tok = tok_.data<float>();
   const float* pos = pos_.data<float>();
   for (int64_t i = 0; i < b * n; ++i) {
-    const int64_t id = idc.data<int64_t>()[i];
+    const int64_t id = i64 ? ids.data<int64_t>()[i] : ids.data<int32_t>()[i];
     if (id < 0 || id >= c.vocab_size) {
       return make_error(ErrorCode::kOutOfRange, "text encoder: token id " + std::to_string(id) +
                                                     " at position " + std::to_string(i % n) +
@@ -79,12 +101,12 @@ Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
     const float* tr = tok + id * d;
     for (int64_t k = 0; k < d; ++k) row[k] = tr[k] + pr[k];
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor h, Tensor::empty(hs, DType::kF32));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor q, Tensor::empty(hs, DType::kF32));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor k, Tensor::empty(hs, DType::kF32));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor v, Tensor::empty(hs, DType::kF32));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor a, Tensor::empty(hs, DType::kF32));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor f, Tensor::empty(Shape{b, n, c.intermediate_size}, DType::kF32));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor h, layers::buffer(plan, hs));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor q, layers::buffer(plan, hs));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor k, layers::buffer(plan, hs));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor v, layers::buffer(plan, hs));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor a, layers::buffer(plan, hs));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor f, layers::buffer(plan, Shape{b, n, c.intermediate_size}));
   kernels::AttentionParams ap;
   ap.heads = c.num_attention_heads;
   ap.causal = true;
@@ -92,19 +114,25 @@ Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
                                                               : kernels::Activation::kGelu;
   for (const Layer& L : layers_) {
     GRASPRT_RETURN_IF_ERROR(kernels::layer_norm(x, L.ln1_w, L.ln1_b, c.layer_norm_eps, h));
-    GRASPRT_RETURN_IF_ERROR(L.q.forward(h, q));
-    GRASPRT_RETURN_IF_ERROR(L.k.forward(h, k));
-    GRASPRT_RETURN_IF_ERROR(L.v.forward(h, v));
-    GRASPRT_RETURN_IF_ERROR(kernels::attention(q, k, v, ap, a, nullptr, nullptr));
-    GRASPRT_RETURN_IF_ERROR(L.out.forward(a, h));
+    GRASPRT_RETURN_IF_ERROR(L.q.forward(h, q, layers::scratch(plan)));
+    GRASPRT_RETURN_IF_ERROR(L.k.forward(h, k, layers::scratch(plan)));
+    GRASPRT_RETURN_IF_ERROR(L.v.forward(h, v, layers::scratch(plan)));
+    GRASPRT_RETURN_IF_ERROR(kernels::attention(q, k, v, ap, a, nullptr, nullptr,
+                                               kernels::KernelPath::kBest, layers::scratch(plan)));
+    GRASPRT_RETURN_IF_ERROR(L.out.forward(a, h, layers::scratch(plan)));
     GRASPRT_RETURN_IF_ERROR(kernels::binary(kernels::BinaryOp::kAdd, x, h, x));
     GRASPRT_RETURN_IF_ERROR(kernels::layer_norm(x, L.ln2_w, L.ln2_b, c.layer_norm_eps, h));
-    GRASPRT_RETURN_IF_ERROR(L.fc1.forward(h, f));
+    GRASPRT_RETURN_IF_ERROR(L.fc1.forward(h, f, layers::scratch(plan)));
     GRASPRT_RETURN_IF_ERROR(kernels::activation(act, f, f));
-    GRASPRT_RETURN_IF_ERROR(L.fc2.forward(f, h));
+    GRASPRT_RETURN_IF_ERROR(L.fc2.forward(f, h, layers::scratch(plan)));
     GRASPRT_RETURN_IF_ERROR(kernels::binary(kernels::BinaryOp::kAdd, x, h, x));
   }
-  GRASPRT_ASSIGN_OR_RETURN(Tensor y, Tensor::empty(hs, DType::kF32));
+  Tensor y;
+  if (out) {
+    y = *out;
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(y, layers::buffer(plan, hs));
+  }
   GRASPRT_RETURN_IF_ERROR(kernels::layer_norm(x, final_w_, final_b_, c.layer_norm_eps, y));
   return y;
 }

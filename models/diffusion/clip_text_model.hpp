@@ -12,10 +12,17 @@
 #include <vector>
 
 #include "kernels/linear.hpp"
+#include "models/diffusion/activation_plan.hpp"
 #include "models/diffusion/clip_text_config.hpp"
 #include "models/diffusion/model_params.hpp"
 
 namespace grasprt::diffusion {
+
+// Reusable memory of repeated encodings (activation_plan.hpp): after the
+// first call at an ids shape, encodings allocate nothing.
+struct TextEncoderMemory {
+  ActivationPlan plan;
+};
 
 class ClipTextModel {
  public:
@@ -26,12 +33,18 @@ class ClipTextModel {
                                                        const ClipTextConfig& config);
   const ClipTextConfig& config() const { return config_; }
   Result<Tensor> forward(const Tensor& ids) const;
+  // Planned: writes the hidden states into `out` (the caller's contiguous
+  // f32 (B, n, hidden_size) tensor, kShapeMismatch otherwise);
+  // bit-identical to forward(ids).
+  Status forward(const Tensor& ids, TextEncoderMemory& memory, Tensor& out) const;
 
  private:
   struct Layer {
     Tensor ln1_w, ln1_b, ln2_w, ln2_b;
     kernels::Linear q, k, v, out, fc1, fc2;
   };
+  // out: the result's tensor, or null to allocate it (from `plan` if any).
+  Result<Tensor> run(const Tensor& ids, ActivationPlan* plan, Tensor* out) const;
   ClipTextConfig config_;
   Tensor tok_, pos_, final_w_, final_b_;
   std::vector<Layer> layers_;

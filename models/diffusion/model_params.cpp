@@ -11,7 +11,9 @@ std::string ParamSource::full(const std::string& name) const {
 }
 
 ParamSource ParamSource::sub(const std::string& child) const {
-  return ParamSource(file_, full(child));
+  ParamSource s(file_, full(child));
+  s.with_vjp_ = with_vjp_;
+  return s;
 }
 
 Result<Tensor> ParamSource::get(const std::string& name, const Shape& shape) const {
@@ -30,6 +32,12 @@ Result<Tensor> ParamSource::get(const std::string& name, const Shape& shape) con
   }
   if (t->dtype() == DType::kF32) return std::move(t).value();
   return t->to(DType::kF32);
+}
+
+void ParamSource::release(const Tensor& view) const {
+  if (file_ == nullptr || !view.defined()) return;
+  file_->release_resident_pages(
+      std::span<const std::byte>(static_cast<const std::byte*>(view.raw()), view.nbytes()));
 }
 
 namespace {

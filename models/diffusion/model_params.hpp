@@ -20,10 +20,22 @@ class ParamSource {
   ParamSource(const weights::WeightsFile* file, std::string prefix)
       : file_(file), prefix_(std::move(prefix)) {}
   ParamSource sub(const std::string& child) const;  // prefix + "." + child
+  // The same source for a model that only runs forward: conv / linear layers
+  // loaded through it pack no VJP operand (a second copy of every weight);
+  // their vjp_input() is then kInvalidArgument. Inherited by sub().
+  ParamSource inference_only() const {
+    ParamSource s = *this;
+    s.with_vjp_ = false;
+    return s;
+  }
+  bool with_vjp() const { return with_vjp_; }
   // The f32 tensor `name` with exactly `shape`. A borrowed view of the mapped
   // file when it is stored as f32, otherwise a converted owning copy.
   // kNotFound / kShapeMismatch name the full tensor name.
   Result<Tensor> get(const std::string& name, const Shape& shape) const;
+  // Drops the resident file pages under `view` (a tensor get() returned)
+  // once it has been packed (WeightsFile::release_resident_pages).
+  void release(const Tensor& view) const;
   const std::string& prefix() const { return prefix_; }
   const weights::WeightsFile* file() const { return file_; }
 
@@ -31,6 +43,7 @@ class ParamSource {
   std::string full(const std::string& name) const;
   const weights::WeightsFile* file_;
   std::string prefix_;
+  bool with_vjp_ = true;
 };
 
 // The JSON object of the config embedded under "<prefix>.config." (or

@@ -9,7 +9,10 @@ Result<kernels::Conv> load_conv(const ParamSource& p, const std::string& name, i
                                 int k, int stride, int padding) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor w, p.get(name + ".weight", Shape{cout, cin, k, k}));
   GRASPRT_ASSIGN_OR_RETURN(Tensor b, p.get(name + ".bias", Shape{cout}));
-  return kernels::Conv::create(w, b, kernels::ConvParams{stride, padding});
+  auto conv = kernels::Conv::create(w, b, kernels::ConvParams{stride, padding},
+                                    kernels::KernelPath::kBest, p.with_vjp());
+  p.release(w);  // packed: the file's copy is not read again
+  return conv;
 }
 
 Result<kernels::Linear> load_linear(const ParamSource& p, const std::string& name, int in, int out,
@@ -19,7 +22,9 @@ Result<kernels::Linear> load_linear(const ParamSource& p, const std::string& nam
   if (bias) {
     GRASPRT_ASSIGN_OR_RETURN(b, p.get(name + ".bias", Shape{out}));
   }
-  return kernels::Linear::create(w, b);
+  auto lin = kernels::Linear::create(w, b, kernels::KernelPath::kBest, p.with_vjp());
+  p.release(w);  // packed: the file's copy is not read again
+  return lin;
 }
 
 Result<ResnetBlock2D> ResnetBlock2D::create(const ParamSource& p, int cin, int cout, int temb_dim,

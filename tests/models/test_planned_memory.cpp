@@ -9,14 +9,19 @@
 #include <gtest/gtest.h>
 
 #include <execinfo.h>
+#include <unistd.h>
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <new>
 
 #include "engine/aligned_buffer.hpp"
 #include "kernels/concat.hpp"
 #include "models/diffusion/attention_guidance.hpp"
+#include "models/diffusion/autoencoder_kl.hpp"
+#include "models/diffusion/clip_text_model.hpp"
+#include "models/diffusion/random_weights.hpp"
 #include "models/diffusion/unet2d_condition.hpp"
 #include "tests/models/models_test_util.hpp"
 
@@ -220,6 +225,150 @@ TEST(PlannedMemory, GuidedStepAllocatesOnlySmallVectorsAfterWarmupAndIsBitIdenti
   // 12 on the reference U-Net). No tensor or scratch buffer is allocated.
   EXPECT_LE(news, loss_news + 12);
   EXPECT_LE(loss_news, 40);
+}
+
+constexpr const char* kSmallVae =
+    R"({"in_channels": 3, "out_channels": 3, "block_out_channels": [16, 32],
+        "down_block_types": ["DownEncoderBlock2D", "DownEncoderBlock2D"],
+        "up_block_types": ["UpDecoderBlock2D", "UpDecoderBlock2D"], "layers_per_block": 1,
+        "latent_channels": 4, "norm_num_groups": 8, "sample_size": 16, "scaling_factor": 0.18215})";
+constexpr const char* kSmallClip =
+    R"({"vocab_size": 97, "hidden_size": 32, "intermediate_size": 64, "num_hidden_layers": 2,
+        "num_attention_heads": 4, "max_position_embeddings": 77, "hidden_act": "quick_gelu",
+        "bos_token_id": 95, "eos_token_id": 96, "pad_token_id": 96})";
+
+TEST(PlannedMemory, VaeDecodeAllocatesNothingAfterWarmupAndIsBitIdentical) {
+  const auto cfg = diffusion::parse_vae_config(kSmallVae).value();
+  auto file = diffusion::random_weights_file({{"vae", diffusion::vae_tensor_specs(cfg)}}, 21);
+  ASSERT_TRUE(file.is_ok()) << file.status().to_string();
+  auto vae = diffusion::AutoencoderKL::create(diffusion::ParamSource(&file.value(), "vae"), cfg);
+  ASSERT_TRUE(vae.is_ok()) << vae.status().to_string();
+  const Tensor latent = random_tensor(Shape{1, 4, 8, 8}, 22, 0.2f);
+  auto ref = (*vae)->decode(latent);
+  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  diffusion::VaeMemory mem;
+  Tensor out = Tensor::empty(ref->shape(), DType::kF32).value();
+  ASSERT_TRUE((*vae)->decode(latent, mem, out).is_ok());  // warm-up: records
+  EXPECT_FALSE(mem.plan.planned());
+  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  std::memset(out.raw(), 0, out.nbytes());
+  AllocWindow w;
+  const Status st = (*vae)->decode(latent, mem, out);
+  const auto [news, aligned] = w.stop();
+  ASSERT_TRUE(st.is_ok()) << st.to_string();
+  EXPECT_TRUE(mem.plan.planned());
+  EXPECT_EQ(news, 0);
+  EXPECT_EQ(aligned, 0);
+  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  std::printf(
+      "VAE decode (1x4x8x8): %zu requests, planned %zu B + scratch %zu B (unshared %zu B)\n",
+      mem.plan.requests(), mem.plan.activation_bytes(), mem.plan.scratch_bytes(),
+      mem.plan.unshared_bytes());
+  EXPECT_LT(mem.plan.activation_bytes(), mem.plan.unshared_bytes() / 2);
+  Tensor bad = Tensor::empty(Shape{1, 3, 8, 8}, DType::kF32).value();
+  const Status e = (*vae)->decode(latent, mem, bad);
+  EXPECT_EQ(e.code(), ErrorCode::kShapeMismatch);
+  EXPECT_NE(e.message().find("output tensor"), std::string::npos) << e.message();
+}
+
+TEST(PlannedMemory, TextEncoderAllocatesNothingAfterWarmupAndIsBitIdentical) {
+  const auto cfg = diffusion::parse_clip_text_config(kSmallClip).value();
+  auto file = diffusion::random_weights_file(
+      {{"text_encoder", diffusion::clip_text_tensor_specs(cfg)}}, 23);
+  ASSERT_TRUE(file.is_ok()) << file.status().to_string();
+  auto text =
+      diffusion::ClipTextModel::create(diffusion::ParamSource(&file.value(), "text_encoder"), cfg);
+  ASSERT_TRUE(text.is_ok()) << text.status().to_string();
+  Tensor ids = Tensor::empty(Shape{1, 77}, DType::kI64).value();
+  for (int i = 0; i < 77; ++i) ids.data<int64_t>()[i] = (i * 37 + 5) % 97;
+  auto ref = (*text)->forward(ids);
+  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  diffusion::TextEncoderMemory mem;
+  Tensor out = Tensor::empty(ref->shape(), DType::kF32).value();
+  ASSERT_TRUE((*text)->forward(ids, mem, out).is_ok());  // warm-up: records
+  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  std::memset(out.raw(), 0, out.nbytes());
+  AllocWindow w;
+  const Status st = (*text)->forward(ids, mem, out);
+  const auto [news, aligned] = w.stop();
+  ASSERT_TRUE(st.is_ok()) << st.to_string();
+  EXPECT_TRUE(mem.plan.planned());
+  EXPECT_EQ(news, 0);
+  EXPECT_EQ(aligned, 0);
+  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  // int32 ids are another signature: replans, same values.
+  Tensor ids32 = Tensor::empty(Shape{1, 77}, DType::kI32).value();
+  for (int i = 0; i < 77; ++i) ids32.data<int32_t>()[i] = (i * 37 + 5) % 97;
+  ASSERT_TRUE((*text)->forward(ids32, mem, out).is_ok());
+  EXPECT_EQ(mem.plan.recordings(), 2);
+  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  Tensor bad = Tensor::empty(Shape{1, 76, 32}, DType::kF32).value();
+  EXPECT_EQ((*text)->forward(ids, mem, bad).code(), ErrorCode::kShapeMismatch);
+}
+
+// Resident bytes of this process (/proc/self/statm).
+size_t resident_bytes() {
+  std::ifstream in("/proc/self/statm");
+  size_t pages = 0, resident = 0;
+  in >> pages >> resident;
+  return resident * static_cast<size_t>(sysconf(_SC_PAGESIZE));
+}
+
+// A model loaded from a mapped .grw keeps ONE resident copy of its weights:
+// the packed operands. Without releasing the file's pages after packing
+// and without inference-only loading, the file's copy, the forward packs and
+// the VJP packs would all stay resident (3x).
+TEST(WeightsMemory, LoadedTextEncoderKeepsOneResidentCopyOfItsWeights) {
+  const std::string dir = temp_dir();
+  const std::string json =
+      R"({"vocab_size": 1000, "hidden_size": 384, "intermediate_size": 1536,
+          "num_hidden_layers": 6, "num_attention_heads": 6, "max_position_embeddings": 77,
+          "hidden_act": "quick_gelu", "bos_token_id": 998, "eos_token_id": 999,
+          "pad_token_id": 999})";
+  const auto cfg = diffusion::parse_clip_text_config(json).value();
+  const auto specs = diffusion::clip_text_tensor_specs(cfg);
+  size_t weight_bytes = 0;
+  for (const auto& s : specs) {
+    size_t n = sizeof(float);
+    for (int64_t d : s.shape) n *= static_cast<size_t>(d);
+    weight_bytes += n;
+  }
+  ASSERT_TRUE(diffusion::write_random_safetensors(dir + "/clip.safetensors", {"", specs}, 5,
+                                                  diffusion::RandomInit::kFanIn)
+                  .is_ok());
+  std::ofstream(dir + "/clip.json") << json;
+  weights::ConvertOptions o;
+  o.inputs.push_back({"text_encoder", dir + "/clip.safetensors"});
+  o.configs.push_back({"text_encoder", dir + "/clip.json"});
+  o.output = dir + "/clip.grw";
+  ASSERT_TRUE(weights::convert_safetensors(o).is_ok());
+  std::remove((dir + "/clip.safetensors").c_str());
+  auto file = weights::WeightsFile::open(o.output);
+  ASSERT_TRUE(file.is_ok()) << file.status().to_string();
+  const size_t before = resident_bytes();
+  auto text = diffusion::ClipTextModel::load(file.value(), "text_encoder");
+  ASSERT_TRUE(text.is_ok()) << text.status().to_string();
+  const size_t grown = resident_bytes() - before;
+  std::printf("text encoder: %zu weight bytes, resident growth at load %zu B (%.2fx)\n",
+              weight_bytes, grown, static_cast<double>(grown) / static_cast<double>(weight_bytes));
+#if defined(__SANITIZE_ADDRESS__)
+  const double bound = 1.9;  // shadow memory and the allocator's quarantine
+#else
+  const double bound = 1.3;
+#endif
+  EXPECT_LE(static_cast<double>(grown), bound * static_cast<double>(weight_bytes));
+  // (No lower bound: the packs may land in pages the allocator already holds.)
+  // Still correct once the file's pages are gone (they fault back in).
+  file->release_resident_pages();
+  Tensor ids = Tensor::empty(Shape{1, 77}, DType::kI64).value();
+  for (int i = 0; i < 77; ++i) ids.data<int64_t>()[i] = (i * 37 + 5) % 1000;
+  auto y1 = (*text)->forward(ids);
+  ASSERT_TRUE(y1.is_ok());
+  // An inference-only model has no VJP operand: differentiating through it
+  // is a clear error, not a silent wrong gradient.
+  EXPECT_FALSE(diffusion::ParamSource(&file.value(), "x").inference_only().with_vjp());
+  EXPECT_TRUE(diffusion::ParamSource(&file.value(), "x").sub("y").with_vjp());
+  EXPECT_FALSE(diffusion::ParamSource(&file.value(), "x").inference_only().sub("y").with_vjp());
 }
 
 }  // namespace
