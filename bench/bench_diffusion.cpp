@@ -131,6 +131,28 @@ void BM_GuidedStepPlanned(benchmark::State& st) {
 }
 BENCHMARK(BM_GuidedStepPlanned)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
 
+// A guided step on fresh memory: what the first guided step of every
+// ddim_run costs (it records the plan).
+void BM_GuidedStepRecording(benchmark::State& st) {
+  Fixture& f = fixture();
+  const gd::GuidanceSpec g = spec();
+  for (auto _ : st) {
+    gd::GuidanceMemory mem;
+    benchmark::DoNotOptimize(gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g));
+  }
+}
+BENCHMARK(BM_GuidedStepRecording)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
+
+void BM_UNetForwardRecording(benchmark::State& st) {
+  Fixture& f = fixture();
+  grasprt::Tensor out = f.unet->forward(f.sample, 333, f.ctx).value();
+  for (auto _ : st) {
+    gd::UNetMemory mem;
+    benchmark::DoNotOptimize(f.unet->forward(f.sample, 333, f.ctx, mem, out));
+  }
+}
+BENCHMARK(BM_UNetForwardRecording)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
+
 void BM_DdimRun(benchmark::State& st) {
   Fixture& f = fixture();
   auto cfg = gd::DdimConfig{};
