@@ -82,8 +82,8 @@ Status write_random_safetensors(const std::string& path, const PrefixedSpecs& mo
   std::vector<float> buf(largest);
   bool ok = std::fwrite(&hn, 8, 1, f.get()) == 1 &&
             std::fwrite(h.data(), 1, h.size(), f.get()) == h.size();
-  // Data in header (name) order: safetensors offsets are per name, and the
-  // JSON object iterates sorted, so write in spec order to match the offsets.
+  // Data in spec order, as the offsets were assigned (the JSON header lists
+  // names sorted, which safetensors allows: each entry carries its offsets).
   uint64_t index = 0;
   for (const TensorSpec& s : model.specs) {
     if (!ok) break;
