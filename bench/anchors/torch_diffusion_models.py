@@ -125,6 +125,7 @@ def main():
     else:
         raise SystemExit(f"unknown kind {kind}")
     m.eval()
+    m.requires_grad_(False)  # the guided step differentiates w.r.t. z only
     load_peak = vm_hwm_mib()
     with open("/proc/self/clear_refs", "w") as f:
         f.write("5")
