@@ -72,7 +72,7 @@ Status reshape_bwd(BackwardContext& c) {
   std::memcpy(dx.raw(), c.grad_output(0).raw(), dx.nbytes());
   return Status::ok();
 }
-// saved: q, k, v, out, lse
+// saved: q, k, v, out, lse [, per-head probabilities (short key sequences)]
 Status attention_bwd(BackwardContext& c) {
   const AttentionParams p{static_cast<int64_t>(c.param(1)), c.param(2), c.param(3) != 0};
   Tensor dq, dk, dv;
@@ -90,9 +90,19 @@ Status attention_bwd(BackwardContext& c) {
   // params[4]: the forward's scratch arena (bits of the pointer; null: none), reused here.
   auto* scratch = std::bit_cast<ScratchArena*>(std::bit_cast<uintptr_t>(c.param(4)));
   if (scratch) scratch->reset();
-  return kernels::attention_vjp(
-      c.saved(0), c.saved(1), c.saved(2), c.saved(3), c.saved(4), p, c.grad_output(0), Tensor(),
-      c.node().n_out > 1 ? c.grad_output(1) : Tensor(), g, path_of(c, 0), scratch);
+  return kernels::attention_vjp(c.saved(0), c.saved(1), c.saved(2), c.saved(3), c.saved(4), p,
+                                c.grad_output(0), Tensor(),
+                                c.node().n_out > 1 ? c.grad_output(1) : Tensor(), g, path_of(c, 0),
+                                scratch, c.node().n_saved > 5 ? c.saved(5) : Tensor());
+}
+
+// Short key sequences save the per-head probabilities so that the VJP reads P
+// instead of recomputing S = q k^T (4 passes instead of 5). Long ones keep
+// the O(L) policy: at 1024 x 1024 with 8 heads P would be 32 MiB, and reading
+// it back costs more than the recomputation saves.
+constexpr int64_t kSavedProbsMaxFloats = int64_t{4} << 20;  // 16 MiB
+bool saves_head_probs(const Shape& ps, int64_t lk) {
+  return lk <= kAttentionSavedProbsMaxKeys && ps.numel() <= kSavedProbsMaxFloats;
 }
 
 }  // namespace
@@ -231,8 +241,14 @@ Result<AttentionVars> attention(Tape& tape, const Var& q, const Var& k, const Va
   const int64_t b = q.value.dim(0), lq = q.value.dim(1);
   GRASPRT_ASSIGN_OR_RETURN(Tensor out_saved, tape.alloc_saved(n, out.shape(), out.dtype()));
   GRASPRT_ASSIGN_OR_RETURN(Tensor lse, tape.alloc_saved(n, Shape{b, p.heads, lq}, q.value.dtype()));
+  const Shape ps = attention_saved_probs_shape(q.value.shape(), k.value.shape(), p);
+  Tensor head_probs;
+  if (saves_head_probs(ps, k.value.dim(1))) {
+    GRASPRT_ASSIGN_OR_RETURN(head_probs, tape.alloc_saved(n, ps, q.value.dtype()));
+  }
   GRASPRT_RETURN_IF_ERROR(kernels::attention(q.value, k.value, v.value, p, out, &lse,
-                                             want_probs ? &probs : nullptr, path, scratch));
+                                             want_probs ? &probs : nullptr, path, scratch,
+                                             head_probs.defined() ? &head_probs : nullptr));
   GRASPRT_RETURN_IF_ERROR(out_saved.copy_from(out));
   return r;
 }

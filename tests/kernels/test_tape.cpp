@@ -171,8 +171,9 @@ TEST(Tape, NoAllocationAfterWarmUpAndDeterministic) {
   EXPECT_EQ(std::memcmp(g1.raw(), g2.raw(), g1.nbytes()), 0);
 }
 
-TEST(Tape, AttentionKeepsNoLxLProbabilities) {
-  const int64_t l = 512, c = 16;
+TEST(Tape, AttentionKeepsNoLxLProbabilitiesForLongSequences) {
+  // Above kAttentionSavedProbsMaxKeys keys the tape keeps the O(L) policy.
+  const int64_t l = kernels::kAttentionSavedProbsMaxKeys + 76, c = 16;
   Tape tape;
   tape.begin();
   const Var q = tape.input(case_input({1, l, c}, 1));
@@ -181,6 +182,45 @@ TEST(Tape, AttentionKeepsNoLxLProbabilities) {
   // q, k, v, out copies and lse: about 4 L C + L floats, not L^2
   EXPECT_LE(tape.saved_bytes(), static_cast<size_t>(4 * l * c + l) * 4 + 5 * 64);
   EXPECT_LT(tape.saved_bytes(), static_cast<size_t>(l * l) * 4 / 4);
+}
+
+TEST(Tape, AttentionSavesProbabilitiesForShortSequencesAndGradientsAgree) {
+  // Short key sequences save P for the VJP (no S recompute); the gradients
+  // equal those of the VJP that recomputes P.
+  const int64_t l = 200, c = 16, heads = 2;
+  const kernels::AttentionParams p{heads, 0, false};
+  const Tensor x = case_input({1, l, c}, 7), dy = case_input({1, l, c}, 8);
+  Tape tape;
+  tape.begin();
+  const Var q = tape.input(x);
+  Tensor o = Tensor::empty({1, l, c}, DType::kF32).value();
+  const auto r = ad::attention(tape, q, q, q, p, o, Tensor());
+  ASSERT_TRUE(r.is_ok());
+  const Shape ps = kernels::attention_saved_probs_shape(x.shape(), x.shape(), p);
+  EXPECT_GE(tape.saved_bytes(), static_cast<size_t>(ps.numel()) * 4);
+  Tensor s = Tensor::empty({1}, DType::kF32).value();
+  Tensor prod = Tensor::empty({1, l, c}, DType::kF32).value();
+  const Var w =
+      ad::binary(tape, kernels::BinaryOp::kMul, r.value().out, Var::constant(dy), prod).value();
+  const Var flat = ad::reshape(tape, w, Shape{l * c}).value();
+  const Var loss = ad::reduce(tape, kernels::ReduceOp::kSum, flat, 0, s).value();
+  Tensor g = Tensor::empty({1, l, c}, DType::kF32).value();
+  const Var wrt[] = {q};
+  Tensor grads[] = {g};
+  ASSERT_TRUE(tape.backward(loss, wrt, grads).is_ok());
+  // The same gradient from the recomputing VJP: dq + dk + dv of attention(x, x, x).
+  Tensor lse = Tensor::empty({1, heads, l}, DType::kF32).value();
+  Tensor o2 = Tensor::empty({1, l, c}, DType::kF32).value();
+  ASSERT_TRUE(kernels::attention(x, x, x, p, o2, &lse, nullptr).is_ok());
+  Tensor dq = Tensor::empty({1, l, c}, DType::kF32).value();
+  Tensor dk = Tensor::empty({1, l, c}, DType::kF32).value();
+  Tensor dv = Tensor::empty({1, l, c}, DType::kF32).value();
+  ASSERT_TRUE(
+      kernels::attention_vjp(x, x, x, o2, lse, p, dy, Tensor(), Tensor(), {&dq, &dk, &dv}).is_ok());
+  Tensor want = Tensor::empty({1, l, c}, DType::kF32).value();
+  for (int64_t i = 0; i < l * c; ++i)
+    want.data<float>()[i] = dq.data<float>()[i] + dk.data<float>()[i] + dv.data<float>()[i];
+  EXPECT_LE(rel_l2(g, want), 1e-5);
 }
 
 TEST(Tape, ConstantOnlyOpsAreNotRecordedAndUnusedInputsGetZero) {
