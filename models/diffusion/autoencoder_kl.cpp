@@ -24,6 +24,14 @@ Result<Tensor> pad_bottom_right(const Tensor& x) {
                   static_cast<size_t>(w) * sizeof(float));
   return y;
 }
+
+// A stage's output; its resampler's output is the same tensor (the last op).
+Status dump_stage(DumpSink& dump, const std::string& base, ptrdiff_t index, const char* resample,
+                  const Tensor& out) {
+  const std::string name = base + std::to_string(index);
+  if (resample) GRASPRT_RETURN_IF_ERROR(dump.offer(name + "." + resample, out));
+  return dump.offer(name, out);
+}
 }  // namespace
 
 Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::load(const weights::WeightsFile& file,
@@ -118,7 +126,8 @@ Result<std::unique_ptr<AutoencoderKL>> AutoencoderKL::create(const ParamSource& 
   return m;
 }
 
-Result<Var> AutoencoderKL::run_mid(UNetPass& pass, const Mid& mid, const Var& x) const {
+Result<Var> AutoencoderKL::run_mid(UNetPass& pass, const Mid& mid, const Var& x,
+                                   const std::string& name) const {
   Tape& tape = *pass.tape;
   ActivationPlan* plan = pass.plan;
   namespace ad = kernels::ad;
@@ -144,11 +153,14 @@ Result<Var> AutoencoderKL::run_mid(UNetPass& pass, const Mid& mid, const Var& x)
                              layers::tokens_to_nchw(tape, plan, o, h.value.dim(2), h.value.dim(3)));
     GRASPRT_ASSIGN_OR_RETURN(Tensor rb, layers::buffer(plan, h.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(h, ad::binary(tape, kernels::BinaryOp::kAdd, o, h, rb));
+    if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(name + ".attentions.0", h.value));
   }
-  return mid.r1.forward(pass, h);
+  GRASPRT_ASSIGN_OR_RETURN(h, mid.r1.forward(pass, h));
+  if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(name, h.value));
+  return h;
 }
 
-Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
+Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image, DumpSink* dump) const {
   const int f = config_.downscale();
   if (image.rank() != 4 || image.dim(1) != config_.in_channels || image.dim(2) % f != 0 ||
       image.dim(3) % f != 0 || image.dim(2) < f || image.dim(3) < f ||
@@ -163,8 +175,10 @@ Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
   tape.begin();
   UNetPass pass;
   pass.tape = &tape;
+  pass.dump = dump;
   ActivationPlan* plan = nullptr;
   GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, plan, enc_in_, Var::constant(image)));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("encoder.conv_in", h.value));
   for (const Stage& s : down_) {
     for (const auto& r : s.resnets) {
       GRASPRT_ASSIGN_OR_RETURN(h, r.forward(pass, h));
@@ -173,19 +187,24 @@ Result<Tensor> AutoencoderKL::encode_mean(const Tensor& image) const {
       GRASPRT_ASSIGN_OR_RETURN(Tensor padded, pad_bottom_right(h.value));
       GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, *s.resample, Var::constant(padded)));
     }
+    if (dump)
+      GRASPRT_RETURN_IF_ERROR(dump_stage(*dump, "encoder.down_blocks.", &s - down_.data(),
+                                         s.resample ? "downsamplers.0" : nullptr, h.value));
   }
-  GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, enc_mid_, h));
+  GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, enc_mid_, h, "encoder.mid_block"));
   GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(plan, h.value.shape()));
   GRASPRT_RETURN_IF_ERROR(
       kernels::group_norm(h.value, enc_norm_w_, enc_norm_b_,
                           kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, enc_out_, Var::constant(nb)));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("encoder.conv_out", h.value));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, quant_, h));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("quant_conv", h.value));
   GRASPRT_ASSIGN_OR_RETURN(Tensor mean, h.value.narrow(1, 0, config_.latent_channels));
   return mean.clone();
 }
 
-Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
+Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled, DumpSink* dump) const {
   if (latent_scaled.rank() != 4 || latent_scaled.dim(1) != config_.latent_channels ||
       latent_scaled.dtype() != DType::kF32) {
     return make_error(ErrorCode::kShapeMismatch, "VAE decoder: latent must be f32 (B, " +
@@ -197,13 +216,16 @@ Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
   tape.begin();
   UNetPass pass;
   pass.tape = &tape;
+  pass.dump = dump;
   ActivationPlan* plan = nullptr;
   GRASPRT_ASSIGN_OR_RETURN(Tensor z, layers::buffer(plan, latent_scaled.shape()));
   GRASPRT_ASSIGN_OR_RETURN(Tensor zc, latent_scaled.clone());
   GRASPRT_RETURN_IF_ERROR(kernels::scale(zc, 1.0 / config_.scaling_factor, z));
   GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, plan, post_quant_, Var::constant(z)));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("post_quant_conv", h.value));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, dec_in_, h));
-  GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, dec_mid_, h));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("decoder.conv_in", h.value));
+  GRASPRT_ASSIGN_OR_RETURN(h, run_mid(pass, dec_mid_, h, "decoder.mid_block"));
   for (const Stage& s : up_) {
     for (const auto& r : s.resnets) {
       GRASPRT_ASSIGN_OR_RETURN(h, r.forward(pass, h));
@@ -212,12 +234,16 @@ Result<Tensor> AutoencoderKL::decode(const Tensor& latent_scaled) const {
       GRASPRT_ASSIGN_OR_RETURN(h, layers::upsample2x(tape, plan, h));
       GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, *s.resample, h));
     }
+    if (dump)
+      GRASPRT_RETURN_IF_ERROR(dump_stage(*dump, "decoder.up_blocks.", &s - up_.data(),
+                                         s.resample ? "upsamplers.0" : nullptr, h.value));
   }
   GRASPRT_ASSIGN_OR_RETURN(Tensor nb, layers::buffer(plan, h.value.shape()));
   GRASPRT_RETURN_IF_ERROR(
       kernels::group_norm(h.value, dec_norm_w_, dec_norm_b_,
                           kernels::GroupNormParams{config_.norm_num_groups, kEps, true}, nb));
   GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, dec_out_, Var::constant(nb)));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("decoder.conv_out", h.value));
   return h.value;
 }
 

@@ -28,8 +28,13 @@ class AutoencoderKL {
   static Result<std::unique_ptr<AutoencoderKL>> create(const ParamSource& params,
                                                        const VaeConfig& config);
   const VaeConfig& config() const { return config_; }
-  Result<Tensor> encode_mean(const Tensor& image) const;
-  Result<Tensor> decode(const Tensor& latent_scaled) const;
+  // dump (optional, dump_sink.hpp): encoder.conv_in, encoder.down_blocks.i
+  // [.resnets.j|.downsamplers.0], encoder.mid_block[.resnets.j|
+  // .attentions.0], encoder.conv_out, quant_conv; decode: post_quant_conv,
+  // decoder.conv_in, decoder.mid_block..., decoder.up_blocks.i[.resnets.j|
+  // .upsamplers.0], decoder.conv_out.
+  Result<Tensor> encode_mean(const Tensor& image, DumpSink* dump = nullptr) const;
+  Result<Tensor> decode(const Tensor& latent_scaled, DumpSink* dump = nullptr) const;
 
  private:
   struct MidAttention {
@@ -50,7 +55,8 @@ class AutoencoderKL {
   // the given stride and padding).
   static Result<Stage> load_stage(const ParamSource& p, int cin, int out, int resnets, int groups,
                                   const char* resample, int stride, int pad);
-  Result<Var> run_mid(UNetPass& pass, const Mid& mid, const Var& x) const;
+  // `name`: "encoder.mid_block" / "decoder.mid_block" (dumps).
+  Result<Var> run_mid(UNetPass& pass, const Mid& mid, const Var& x, const std::string& name) const;
   VaeConfig config_;
   kernels::Conv enc_in_, enc_out_, quant_, post_quant_, dec_in_, dec_out_;
   Tensor enc_norm_w_, enc_norm_b_, dec_norm_w_, dec_norm_b_;

@@ -52,7 +52,7 @@ Result<std::unique_ptr<ClipTextModel>> ClipTextModel::create(const ParamSource& 
   return m;
 }
 
-Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
+Result<Tensor> ClipTextModel::forward(const Tensor& ids, DumpSink* dump) const {
   const ClipTextConfig& c = config_;
   if (ids.rank() != 2 || ids.dim(1) < 1 || ids.dim(1) > c.max_position_embeddings ||
       (ids.dtype() != DType::kI64 && ids.dtype() != DType::kI32)) {
@@ -90,6 +90,7 @@ Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
   ap.causal = true;
   const auto act = c.hidden_act == ClipActivation::kQuickGelu ? kernels::Activation::kQuickGelu
                                                               : kernels::Activation::kGelu;
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("text_model.embeddings", x));
   for (const Layer& L : layers_) {
     GRASPRT_RETURN_IF_ERROR(kernels::layer_norm(x, L.ln1_w, L.ln1_b, c.layer_norm_eps, h));
     GRASPRT_RETURN_IF_ERROR(L.q.forward(h, q));
@@ -103,9 +104,14 @@ Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
     GRASPRT_RETURN_IF_ERROR(kernels::activation(act, f, f));
     GRASPRT_RETURN_IF_ERROR(L.fc2.forward(f, h));
     GRASPRT_RETURN_IF_ERROR(kernels::binary(kernels::BinaryOp::kAdd, x, h, x));
+    if (dump) {
+      const auto l = std::to_string(&L - layers_.data());
+      GRASPRT_RETURN_IF_ERROR(dump->offer("text_model.encoder.layers." + l, x));
+    }
   }
   GRASPRT_ASSIGN_OR_RETURN(Tensor y, Tensor::empty(hs, DType::kF32));
   GRASPRT_RETURN_IF_ERROR(kernels::layer_norm(x, final_w_, final_b_, c.layer_norm_eps, y));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("text_model.final_layer_norm", y));
   return y;
 }
 

@@ -13,6 +13,7 @@
 
 #include "kernels/linear.hpp"
 #include "models/diffusion/clip_text_config.hpp"
+#include "models/diffusion/dump_sink.hpp"
 #include "models/diffusion/model_params.hpp"
 
 namespace grasprt::diffusion {
@@ -25,7 +26,9 @@ class ClipTextModel {
   static Result<std::unique_ptr<ClipTextModel>> create(const ParamSource& params,
                                                        const ClipTextConfig& config);
   const ClipTextConfig& config() const { return config_; }
-  Result<Tensor> forward(const Tensor& ids) const;
+  // dump (optional): text_model.embeddings, text_model.encoder.layers.i,
+  // text_model.final_layer_norm (dump_sink.hpp).
+  Result<Tensor> forward(const Tensor& ids, DumpSink* dump = nullptr) const;
 
  private:
   struct Layer {

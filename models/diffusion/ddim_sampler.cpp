@@ -91,7 +91,36 @@ void put_latent(Branches& b, const Tensor& z, int in_channels) {
         z.data<float>(), n * sizeof(float));
 }
 
+std::string step_name(int i, const char* what) {
+  return "step." + std::to_string(i) + "." + what;
+}
+
+Status dump_guided(DumpSink& d, int i, const GuidanceGrad& gg, const Tensor& z) {
+  GRASPRT_RETURN_IF_ERROR(d.offer(step_name(i, "grad"), gg.grad));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor loss, Tensor::empty(Shape{3}, DType::kF64));
+  loss.data<double>()[0] = gg.loss.loss;
+  loss.data<double>()[1] = gg.loss.text_loss;
+  loss.data<double>()[2] = gg.loss.image_loss;
+  GRASPRT_RETURN_IF_ERROR(d.offer(step_name(i, "loss"), loss));
+  GRASPRT_RETURN_IF_ERROR(d.offer(step_name(i, "cross_map"), gg.cross_map));
+  GRASPRT_RETURN_IF_ERROR(d.offer(step_name(i, "self_map"), gg.self_map));
+  return d.offer(step_name(i, "guided_latent"), z);
+}
+
 }  // namespace
+
+std::vector<std::string> ddim_dump_names(int steps, const GuidanceSpec* g) {
+  std::vector<std::string> names;
+  for (int i = 0; i < steps; ++i) {
+    if (g && std::find(g->steps.begin(), g->steps.end(), i) != g->steps.end()) {
+      for (const char* w : {"grad", "loss", "cross_map", "self_map", "guided_latent"})
+        names.push_back(step_name(i, w));
+    }
+    names.push_back(step_name(i, "noise_pred"));
+    names.push_back(step_name(i, "latent"));
+  }
+  return names;
+}
 
 Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& sched,
                         const Tensor& z0, const Tensor& cond, const Tensor& context,
@@ -128,6 +157,7 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
       const float* gp = gg.grad.data<float>();
       const auto a = static_cast<float>(alpha);
       for (size_t k = 0; k < n; ++k) zp[k] -= a * gp[k];
+      if (opt.dump) GRASPRT_RETURN_IF_ERROR(dump_guided(*opt.dump, i, gg, z));
       if (records) {
         GuidedStepRecord r{i, t, alpha, gg.loss, Tensor(), Tensor(), Tensor()};
         GRASPRT_ASSIGN_OR_RETURN(r.grad, gg.grad.clone());
@@ -148,7 +178,12 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
     }
     if (opt.eta > 0) DdimScheduler::fill_step_noise(opt.noise_seed, i, noise);
     std::span<float> zs(z.data<float>(), n);
+    if (opt.dump) {
+      GRASPRT_ASSIGN_OR_RETURN(Tensor e_used, br.eps.narrow(0, 0, 1));
+      GRASPRT_RETURN_IF_ERROR(opt.dump->offer(step_name(i, "noise_pred"), e_used));
+    }
     GRASPRT_RETURN_IF_ERROR(sched.step({br.eps.data<float>(), n}, t, zs, zs, opt.eta, noise));
+    if (opt.dump) GRASPRT_RETURN_IF_ERROR(opt.dump->offer(step_name(i, "latent"), z));
     if (trajectory) {
       GRASPRT_ASSIGN_OR_RETURN(Tensor snap, z.clone());
       trajectory->push_back(std::move(snap));

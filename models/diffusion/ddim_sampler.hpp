@@ -23,10 +23,12 @@
 // runs from planned memory (activation_plan.hpp).
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "models/diffusion/attention_guidance.hpp"
 #include "models/diffusion/ddim_scheduler.hpp"
+#include "models/diffusion/dump_sink.hpp"
 
 namespace grasprt::diffusion {
 
@@ -45,7 +47,18 @@ struct DdimRunOptions {
   float guidance_scale = 1.0f;             // text CFG scale (diffusers' guidance_scale)
   float image_guidance_scale = 1.0f;       // InstructPix2Pix image scale; >= 1
   const Tensor* uncond_context = nullptr;  // needed when guidance_scale > 1
+  // Per-step values by name (dump_sink.hpp), i = DDIM step index:
+  //   step.i.latent      z after step i (= trajectory[i])
+  //   step.i.noise_pred  the (combined) noise prediction step i used
+  // and at guided steps g:
+  //   step.g.grad        dL/dz;  step.g.loss  f64 [L, L_T, L_I]
+  //   step.g.cross_map   A (1, P, n);  step.g.self_map  SA (1, P, P)
+  //   step.g.guided_latent  z - alpha_g dL/dz (the latent the step ran on)
+  DumpSink* dump = nullptr;
 };
+
+// Every name a run with these steps / guided steps can dump, in run order.
+std::vector<std::string> ddim_dump_names(int steps, const GuidanceSpec* guidance);
 
 // Which branches a run evaluates (see the header comment).
 enum class CfgMode { kNone, kText, kPix2Pix };

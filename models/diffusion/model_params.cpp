@@ -11,7 +11,14 @@ std::string ParamSource::full(const std::string& name) const {
 }
 
 ParamSource ParamSource::sub(const std::string& child) const {
-  return ParamSource(file_, full(child));
+  ParamSource s(file_, full(child));
+  s.root_len_ = root_len_;
+  return s;
+}
+
+std::string ParamSource::module_name() const {
+  if (prefix_.size() <= root_len_) return "";
+  return prefix_.substr(root_len_ == 0 ? 0 : root_len_ + 1);
 }
 
 Result<Tensor> ParamSource::get(const std::string& name, const Shape& shape) const {

@@ -18,19 +18,23 @@ class ParamSource {
  public:
   // `prefix` "" or e.g. "unet" (names become "unet.<name>").
   ParamSource(const weights::WeightsFile* file, std::string prefix)
-      : file_(file), prefix_(std::move(prefix)) {}
+      : file_(file), prefix_(std::move(prefix)), root_len_(prefix_.size()) {}
   ParamSource sub(const std::string& child) const;  // prefix + "." + child
   // The f32 tensor `name` with exactly `shape`. A borrowed view of the mapped
   // file when it is stored as f32, otherwise a converted owning copy.
   // kNotFound / kShapeMismatch name the full tensor name.
   Result<Tensor> get(const std::string& name, const Shape& shape) const;
   const std::string& prefix() const { return prefix_; }
+  // The module path inside the model: the prefix without the root given at
+  // construction ("unet.down_blocks.0.resnets.1" -> "down_blocks.0.resnets.1").
+  std::string module_name() const;
   const weights::WeightsFile* file() const { return file_; }
 
  private:
   std::string full(const std::string& name) const;
   const weights::WeightsFile* file_;
   std::string prefix_;
+  size_t root_len_ = 0;
 };
 
 // The JSON object of the config embedded under "<prefix>.config." (or

@@ -25,6 +25,7 @@ Result<kernels::Linear> load_linear(const ParamSource& p, const std::string& nam
 Result<ResnetBlock2D> ResnetBlock2D::create(const ParamSource& p, int cin, int cout, int temb_dim,
                                             int groups, double eps, double output_scale_factor) {
   ResnetBlock2D r;
+  r.name_ = p.module_name();
   r.groups_ = groups;
   r.eps_ = eps;
   r.scale_ = output_scale_factor;
@@ -74,6 +75,7 @@ Result<Var> ResnetBlock2D::forward(UNetPass& pass, const Var& x) const {
     GRASPRT_ASSIGN_OR_RETURN(Tensor b5, layers::buffer(plan, y.value.shape()));
     GRASPRT_ASSIGN_OR_RETURN(y, ad::scale(tape, y, 1.0 / scale_, b5));
   }
+  if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(name_, y.value));
   return y;
 }
 

@@ -14,12 +14,14 @@ namespace grasprt::diffusion {
 
 class ResnetBlock2D {
  public:
-  // `p` is the block's prefix (e.g. "down_blocks.0.resnets.1").
+  // `p` is the block's prefix (e.g. "down_blocks.0.resnets.1"); its
+  // module_name() is the output's dump name.
   static Result<ResnetBlock2D> create(const ParamSource& p, int cin, int cout, int temb_dim,
                                       int groups, double eps, double output_scale_factor = 1.0);
   Result<Var> forward(UNetPass& pass, const Var& x) const;
 
  private:
+  std::string name_;  // module path inside the model (the dump name)
   int64_t groups_ = 32;
   double eps_ = 1e-5, scale_ = 1.0;
   Tensor norm1_w_, norm1_b_, norm2_w_, norm2_b_;

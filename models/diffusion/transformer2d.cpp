@@ -19,6 +19,7 @@ Result<AttentionLayer> AttentionLayer::create(const ParamSource& p, std::string 
   }
   AttentionLayer a;
   a.name_ = std::move(name);
+  a.probs_name_ = a.name_ + ".probs";
   a.heads_ = heads;
   GRASPRT_ASSIGN_OR_RETURN(a.q_, load_linear(p, "to_q", dim, dim, false));
   GRASPRT_ASSIGN_OR_RETURN(a.k_, load_linear(p, "to_k", context_dim, dim, false));
@@ -57,13 +58,38 @@ Result<Var> AttentionLayer::forward(UNetPass& pass, const Var& x, const Var* con
     if (++cap->found == static_cast<int>(cap->names.size()) && cap->stop_after_last)
       pass.stopped = true;
   }
-  return layers::linear(tape, plan, out_, r.out);
+  if (pass.dump) {
+    GRASPRT_RETURN_IF_ERROR(dump_probs(*pass.dump, slot >= 0 ? r.probs.value : Tensor(), q, k, v));
+  }
+  GRASPRT_ASSIGN_OR_RETURN(Var y, layers::linear(tape, plan, out_, r.out));
+  if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(name_, y.value));
+  return y;
+}
+
+Status AttentionLayer::dump_probs(DumpSink& dump, const Tensor& captured, const Var& q,
+                                  const Var& k, const Var& v) const {
+  if (dump.is_listing()) {
+    dump.note(probs_name_);
+    return Status::ok();
+  }
+  if (!dump.wants(probs_name_)) return Status::ok();
+  if (captured.defined()) return dump.offer(probs_name_, captured);
+  // A second attention into private buffers: the pass's own (planned)
+  // requests and results stay exactly as without the dump.
+  GRASPRT_ASSIGN_OR_RETURN(Tensor o, Tensor::empty(q.value.shape(), DType::kF32));
+  GRASPRT_ASSIGN_OR_RETURN(
+      Tensor p, Tensor::empty(Shape{q.value.dim(0), q.value.dim(1), k.value.dim(1)}, DType::kF32));
+  kernels::AttentionParams ap;
+  ap.heads = heads_;
+  GRASPRT_RETURN_IF_ERROR(kernels::attention(q.value, k.value, v.value, ap, o, nullptr, &p));
+  return dump.offer(probs_name_, p);
 }
 
 Result<Transformer2D> Transformer2D::create(const ParamSource& p, const std::string& name,
                                             int channels, int heads, int context_dim, int groups,
                                             int layers_n, bool linear_projection) {
   Transformer2D t;
+  t.name_ = name;
   t.groups_ = groups;
   t.linear_proj_ = linear_projection;
   const int c = channels;
@@ -80,6 +106,7 @@ Result<Transformer2D> Transformer2D::create(const ParamSource& p, const std::str
     const std::string bn = "transformer_blocks." + std::to_string(i);
     const ParamSource bp = p.sub(bn);
     Block b;
+    b.name = name + "." + bn;
     GRASPRT_ASSIGN_OR_RETURN(b.ln1_w, bp.get("norm1.weight", Shape{c}));
     GRASPRT_ASSIGN_OR_RETURN(b.ln1_b, bp.get("norm1.bias", Shape{c}));
     GRASPRT_ASSIGN_OR_RETURN(b.ln2_w, bp.get("norm2.weight", Shape{c}));
@@ -141,6 +168,7 @@ Result<Var> Transformer2D::forward(UNetPass& pass, const Var& x) const {
     GRASPRT_ASSIGN_OR_RETURN(f, ad::geglu(tape, f, gb));
     GRASPRT_ASSIGN_OR_RETURN(f, layers::linear(tape, plan, b.ff_out, f));
     GRASPRT_ASSIGN_OR_RETURN(t, residual(tape, plan, f, t));
+    if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(b.name, t.value));
   }
   if (linear_proj_) {
     GRASPRT_ASSIGN_OR_RETURN(t, layers::linear(tape, plan, proj_out_lin_, t));
@@ -149,7 +177,9 @@ Result<Var> Transformer2D::forward(UNetPass& pass, const Var& x) const {
     GRASPRT_ASSIGN_OR_RETURN(t, layers::tokens_to_nchw(tape, plan, t, h, w));
     GRASPRT_ASSIGN_OR_RETURN(t, layers::conv(tape, plan, proj_out_conv_, t));
   }
-  return residual(tape, plan, t, x);
+  GRASPRT_ASSIGN_OR_RETURN(Var y, residual(tape, plan, t, x));
+  if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(name_, y.value));
+  return y;
 }
 
 }  // namespace grasprt::diffusion

@@ -26,7 +26,11 @@ class AttentionLayer {
   Result<Var> forward(UNetPass& pass, const Var& x, const Var* context) const;
 
  private:
-  std::string name_;
+  // "<name>.probs": the head-mean probabilities, computed for a dump only
+  // when requested (aside from the pass's planned buffers).
+  Status dump_probs(DumpSink& dump, const Tensor& captured, const Var& q, const Var& k,
+                    const Var& v) const;
+  std::string name_, probs_name_;
   int heads_ = 1;
   kernels::Linear q_, k_, v_, out_;
 };
@@ -42,10 +46,12 @@ class Transformer2D {
 
  private:
   struct Block {
+    std::string name;  // "<transformer>.transformer_blocks.i"
     Tensor ln1_w, ln1_b, ln2_w, ln2_b, ln3_w, ln3_b;
     AttentionLayer attn1, attn2;
     kernels::Linear ff_in, ff_out;
   };
+  std::string name_;
   int64_t groups_ = 32;
   bool linear_proj_ = false;
   Tensor norm_w_, norm_b_;

@@ -68,12 +68,13 @@ Status UNet2DConditionModel::check_inputs(const Shape& s, const Tensor& ctx) con
   return Status::ok();
 }
 
-Result<Tensor> UNet2DConditionModel::forward(const Tensor& sample, double t,
-                                             const Tensor& context) const {
+Result<Tensor> UNet2DConditionModel::forward(const Tensor& sample, double t, const Tensor& context,
+                                             DumpSink* dump) const {
   Tape tape;
   tape.set_recording(false);
   tape.begin();
-  GRASPRT_ASSIGN_OR_RETURN(Var y, forward(tape, Var::constant(sample), t, context, nullptr));
+  GRASPRT_ASSIGN_OR_RETURN(
+      Var y, forward(tape, Var::constant(sample), t, context, nullptr, nullptr, dump));
   return y.value;
 }
 
@@ -109,7 +110,7 @@ Status UNet2DConditionModel::forward(const Tensor& sample, double t, const Tenso
 
 Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double t,
                                           const Tensor& context, AttentionCapture* capture,
-                                          UNetMemory* memory) const {
+                                          UNetMemory* memory, DumpSink* dump) const {
   namespace ad = kernels::ad;
   GRASPRT_RETURN_IF_ERROR(check_inputs(sample.value.shape(), context));
   const int64_t batch = sample.value.dim(0);
@@ -119,6 +120,7 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
   pass.plan = plan;
   pass.context = Var::constant(context);
   pass.capture = capture;
+  pass.dump = dump;
   if (capture) {
     capture->maps.assign(capture->names.size(), Var{});
     capture->heads.assign(capture->names.size(), 0);
@@ -137,6 +139,7 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
     GRASPRT_ASSIGN_OR_RETURN(Var h, layers::linear(tape, plan, time_1_, Var::constant(emb)));
     GRASPRT_RETURN_IF_ERROR(kernels::activation(kernels::Activation::kSilu, h.value, h.value));
     GRASPRT_ASSIGN_OR_RETURN(Var temb, layers::linear(tape, plan, time_2_, h));
+    if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("time_embedding", temb.value));
     GRASPRT_ASSIGN_OR_RETURN(Tensor ts2, layers::buffer(plan, temb.value.shape()));
     GRASPRT_RETURN_IF_ERROR(kernels::activation(kernels::Activation::kSilu, temb.value, ts2));
     pass.temb_silu = Var::constant(ts2);
@@ -152,6 +155,7 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
         x, ad::binary(tape, kernels::BinaryOp::kAdd, x, Var::constant(ones), cb2));
   }
   GRASPRT_ASSIGN_OR_RETURN(Var h, layers::conv(tape, plan, conv_in_, x));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("conv_in", h.value));
   std::vector<Var> local_skips;
   std::vector<Var>& skips = memory ? memory->skips : local_skips;
   skips.clear();
@@ -171,7 +175,9 @@ Result<Var> UNet2DConditionModel::forward(Tape& tape, const Var& sample, double 
       h, ad::group_norm(tape, h, norm_out_w_, norm_out_b_,
                         kernels::GroupNormParams{config_.norm_num_groups, config_.norm_eps, true},
                         nb));
-  return layers::conv(tape, plan, conv_out_, h);
+  GRASPRT_ASSIGN_OR_RETURN(Var y, layers::conv(tape, plan, conv_out_, h));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("conv_out", y.value));
+  return y;
 }
 
 }  // namespace grasprt::diffusion

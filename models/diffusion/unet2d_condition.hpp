@@ -42,8 +42,13 @@ class UNet2DConditionModel {
                                                               const UNetConfig& config);
   const UNetConfig& config() const { return config_; }
 
-  // Unplanned: every activation is a fresh allocation.
-  Result<Tensor> forward(const Tensor& sample, double t, const Tensor& context) const;
+  // Unplanned: every activation is a fresh allocation. `dump` (optional)
+  // receives the named module outputs (dump_sink.hpp; list with a listing
+  // sink: conv_in, time_embedding, down_blocks.i[.resnets.j|.attentions.j
+  // [.transformer_blocks.k[.attn1|.attn2[.probs]]]|.downsamplers.0],
+  // mid_block..., up_blocks.i[...|.upsamplers.0], conv_out).
+  Result<Tensor> forward(const Tensor& sample, double t, const Tensor& context,
+                         DumpSink* dump = nullptr) const;
   // Planned: writes eps into `out` (caller's contiguous f32 tensor of the
   // output shape); bit-identical to the unplanned forward.
   Status forward(const Tensor& sample, double t, const Tensor& context, UNetMemory& memory,
@@ -54,7 +59,8 @@ class UNet2DConditionModel {
   // layer's output (only the maps are meaningful then). With `memory`, the
   // caller brackets the pass (and its backward) in memory->plan.begin/end.
   Result<Var> forward(Tape& tape, const Var& sample, double t, const Tensor& context,
-                      AttentionCapture* capture, UNetMemory* memory = nullptr) const;
+                      AttentionCapture* capture, UNetMemory* memory = nullptr,
+                      DumpSink* dump = nullptr) const;
   // The plan key of a pass: the input shapes and a tag for the kind of
   // pass (e.g. plain, guided with n captured layers). Returns its length.
   using PlanKey = std::array<int64_t, 2 * kMaxRank + 1>;

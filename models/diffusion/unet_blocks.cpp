@@ -9,6 +9,8 @@ Result<UNetLevelBlock> UNetLevelBlock::create_down(const ParamSource& root, cons
   UNetLevelBlock b;
   b.kind_ = Kind::kDown;
   const std::string name = "down_blocks." + std::to_string(level);
+  b.name_ = name;
+  b.resample_name_ = name + ".downsamplers.0";
   const ParamSource p = root.sub(name);
   const int out = c.block_out_channels[static_cast<size_t>(level)];
   const bool attn = c.down_block_types[static_cast<size_t>(level)] == DownBlockType::kCrossAttnDown;
@@ -40,6 +42,7 @@ Result<UNetLevelBlock> UNetLevelBlock::create_down(const ParamSource& root, cons
 Result<UNetLevelBlock> UNetLevelBlock::create_mid(const ParamSource& root, const UNetConfig& c) {
   UNetLevelBlock b;
   b.kind_ = Kind::kMid;
+  b.name_ = "mid_block";
   const ParamSource p = root.sub("mid_block");
   const int ch = c.block_out_channels.back();
   const size_t last = c.block_out_channels.size() - 1;
@@ -66,6 +69,8 @@ Result<UNetLevelBlock> UNetLevelBlock::create_up(const ParamSource& root, const 
   const int n = c.levels();
   const auto lvl = static_cast<size_t>(n - 1 - index);  // the down level this mirrors
   const std::string name = "up_blocks." + std::to_string(index);
+  b.name_ = name;
+  b.resample_name_ = name + ".upsamplers.0";
   const ParamSource p = root.sub(name);
   const int out = c.block_out_channels[lvl];
   const int skip_in = c.block_out_channels[static_cast<size_t>(std::max(0, n - 2 - index))];
@@ -105,7 +110,9 @@ Result<Var> UNetLevelBlock::forward(UNetPass& pass, const Var& x, std::vector<Va
     GRASPRT_ASSIGN_OR_RETURN(h, resnets_[0].forward(pass, h));
     GRASPRT_ASSIGN_OR_RETURN(h, attentions_[0].forward(pass, h));
     if (pass.stopped) return h;
-    return resnets_[1].forward(pass, h);
+    GRASPRT_ASSIGN_OR_RETURN(h, resnets_[1].forward(pass, h));
+    if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(name_, h.value));
+    return h;
   }
   for (size_t i = 0; i < resnets_.size(); ++i) {
     if (kind_ == Kind::kUp) {
@@ -125,8 +132,10 @@ Result<Var> UNetLevelBlock::forward(UNetPass& pass, const Var& x, std::vector<Va
       GRASPRT_ASSIGN_OR_RETURN(h, layers::upsample2x(tape, plan, h));
     }
     GRASPRT_ASSIGN_OR_RETURN(h, layers::conv(tape, plan, *resample_conv_, h));
+    if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(resample_name_, h.value));
     if (kind_ == Kind::kDown) skips.push_back(h);
   }
+  if (pass.dump) GRASPRT_RETURN_IF_ERROR(pass.dump->offer(name_, h.value));
   return h;
 }
 

@@ -33,6 +33,7 @@ class UNetLevelBlock {
  private:
   enum class Kind { kDown, kMid, kUp };
   Kind kind_ = Kind::kDown;
+  std::string name_, resample_name_;  // dump names: "down_blocks.1", "...downsamplers.0"
   std::vector<ResnetBlock2D> resnets_;
   std::vector<Transformer2D> attentions_;  // empty, or one per resnet (mid: one)
   std::optional<kernels::Conv> resample_conv_;

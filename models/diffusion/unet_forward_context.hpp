@@ -1,7 +1,8 @@
 // What one U-Net pass threads through its blocks: the tape (recording only
 // when the input latent is tracked), the text context, the time embedding
 // after SiLU (every ResNet block projects it), and the attention layers whose
-// head-averaged probabilities are exported (the guidance loss's maps).
+// head-averaged probabilities are exported (the guidance loss's maps), and
+// the sink of named intermediates (dump_sink.hpp).
 #pragma once
 
 #include <string>
@@ -9,6 +10,7 @@
 
 #include "engine/tape.hpp"
 #include "models/diffusion/activation_plan.hpp"
+#include "models/diffusion/dump_sink.hpp"
 
 namespace grasprt::diffusion {
 
@@ -31,7 +33,8 @@ struct UNetPass {
   Var context;                     // (B, L, cross_attention_dim), constant
   Var temb_silu;                   // (B, time_embed_dim) = silu(time embedding), constant
   AttentionCapture* capture = nullptr;
-  bool stopped = false;  // set once the capture's last layer has run
+  DumpSink* dump = nullptr;  // null: nothing dumped (dump_sink.hpp)
+  bool stopped = false;      // set once the capture's last layer has run
 };
 
 }  // namespace grasprt::diffusion

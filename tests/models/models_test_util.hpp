@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -37,10 +40,14 @@ inline nlohmann::json load_json(const std::string& path) {
 }
 
 // The shared U-Net + its config as one .grw (prefix "unet"), written once per
-// test binary.
+// test binary into its own folder (not the first caller's temp_dir(), which
+// that test may wipe by calling temp_dir() again).
 inline const std::string& reference_unet_grw() {
   static const std::string path = [] {
-    const std::string out = temp_dir() + "/reference_unet.grw";
+    const std::filesystem::path d = std::filesystem::path(GRASPRT_BINARY_DIR) / "test_tmp" /
+                                    ("reference_unet." + std::to_string(::getpid()));
+    std::filesystem::create_directories(d);
+    const std::string out = (d / "reference_unet.grw").string();
     weights::ConvertOptions o;
     o.inputs.push_back({"unet", kDiffusersRef + "unet.safetensors"});
     o.configs.push_back({"unet", kDiffusersRef + "unet_config.json"});

@@ -3,7 +3,9 @@
 // oracle outputs in float64), through the safetensors -> .grw converter.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <fstream>
+#include <sstream>
 
 #include "models/diffusion/autoencoder_kl.hpp"
 #include "models/diffusion/clip_text_model.hpp"
@@ -21,14 +23,15 @@ struct OracleRun {
 // Writes the config, runs the oracle (which reads the inputs already in
 // `dir`), converts its weights with the config under `prefix`.
 OracleRun run_oracle(const std::string& dir, const std::string& kind, const std::string& config,
-                     const std::string& prefix, uint64_t seed) {
+                     const std::string& prefix, uint64_t seed, const std::string& hooks = "") {
   OracleRun r;
   r.dir = dir;
   const std::string cfg = dir + "/config.json";
   std::ofstream(cfg) << config;
   std::string out;
-  const int rc =
-      run_python("tests/models/model_oracle.py", {kind, cfg, std::to_string(seed), dir}, &out);
+  std::vector<std::string> args = {kind, cfg, std::to_string(seed), dir};
+  if (!hooks.empty()) args.push_back(hooks);
+  const int rc = run_python("tests/models/model_oracle.py", args, &out);
   EXPECT_EQ(rc, 0) << out;
   weights::ConvertOptions o;
   o.inputs.push_back({prefix, dir + "/weights.safetensors"});
@@ -42,6 +45,40 @@ OracleRun run_oracle(const std::string& dir, const std::string& kind, const std:
   return r;
 }
 
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> v;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');) v.push_back(item);
+  return v;
+}
+
+// Every dumped intermediate of `sink` against the oracle's forward hook of
+// the same name (hook.<name>.npy), fp32 vs float64.
+void expect_dumps_match(const diffusion::DumpSink& sink, const std::string& dir,
+                        const std::string& names) {
+  EXPECT_TRUE(sink.missing().empty());
+  for (const std::string& n : split(names)) {
+    auto it = sink.kept().find(n);
+    ASSERT_NE(it, sink.kept().end()) << n;
+    const Tensor want = load_npy_f32(dir + "/hook." + n + ".npy");
+    ASSERT_EQ(it->second.shape(), want.shape()) << n;
+    const double e = rel_l2(it->second, want);
+    std::printf("dump %s vs oracle hook: rel L2 %.3g\n", n.c_str(), e);
+    EXPECT_LE(e, 1e-5) << n;
+  }
+}
+
+constexpr const char* kClipHooks = "text_model.encoder.layers.0,text_model.final_layer_norm";
+constexpr const char* kVaeHooks =
+    "encoder.down_blocks.0.resnets.0,encoder.down_blocks.0,encoder.mid_block.attentions.0,"
+    "decoder.mid_block,decoder.up_blocks.0";
+constexpr const char* kUnetHooks =
+    "conv_in,time_embedding,down_blocks.0.resnets.0,down_blocks.0.attentions.0,"
+    "down_blocks.0.attentions.0.transformer_blocks.0.attn2,"
+    "down_blocks.0.attentions.0.transformer_blocks.0.attn2.probs,"
+    "down_blocks.0.attentions.0.transformer_blocks.0.attn1.probs,down_blocks.0,mid_block,"
+    "up_blocks.0.upsamplers.0,up_blocks.1.attentions.1";
+
 TEST(ModelOracles, ClipTextEncoder) {
   ASSERT_TRUE(have_torch());
   const std::string dir = temp_dir();
@@ -53,14 +90,16 @@ TEST(ModelOracles, ClipTextEncoder) {
                                      "num_hidden_layers": 2, "num_attention_heads": 4,
                                      "max_position_embeddings": 16, "hidden_act": "quick_gelu",
                                      "bos_token_id": 95, "eos_token_id": 96, "pad_token_id": 96})",
-                                 "text_encoder", 11);
+                                 "text_encoder", 11, kClipHooks);
   auto m = diffusion::ClipTextModel::load(r.file, "text_encoder");
   ASSERT_TRUE(m.is_ok()) << m.status().to_string();
-  auto y = (*m)->forward(ids);
+  diffusion::DumpSink sink(split(kClipHooks));
+  auto y = (*m)->forward(ids, &sink);
   ASSERT_TRUE(y.is_ok()) << y.status().to_string();
   const double err = rel_l2(y.value(), read_npy(dir + "/out.npy").value());
   std::printf("CLIP text encoder vs oracle: rel L2 %.3g\n", err);
   EXPECT_LE(err, 1e-5);
+  expect_dumps_match(sink, dir, kClipHooks);
   // Bad input: an id outside the vocabulary names its position.
   ids.data<int64_t>()[3] = 97;
   auto bad = (*m)->forward(ids);
@@ -83,18 +122,20 @@ TEST(ModelOracles, AutoencoderKL) {
                                      "up_block_types": ["UpDecoderBlock2D", "UpDecoderBlock2D"],
                                      "layers_per_block": 1, "latent_channels": 4, "norm_num_groups": 8,
                                      "sample_size": 16, "scaling_factor": 0.18215})",
-                 "vae", 12);
+                 "vae", 12, kVaeHooks);
   auto m = diffusion::AutoencoderKL::load(r.file, "vae");
   ASSERT_TRUE(m.is_ok()) << m.status().to_string();
-  auto mean = (*m)->encode_mean(image);
+  diffusion::DumpSink sink(split(kVaeHooks));
+  auto mean = (*m)->encode_mean(image, &sink);
   ASSERT_TRUE(mean.is_ok()) << mean.status().to_string();
   const double e1 = rel_l2(mean.value(), read_npy(dir + "/mean.npy").value());
-  auto dec = (*m)->decode(latent);
+  auto dec = (*m)->decode(latent, &sink);
   ASSERT_TRUE(dec.is_ok()) << dec.status().to_string();
   const double e2 = rel_l2(dec.value(), read_npy(dir + "/decoded.npy").value());
   std::printf("VAE encoder mean vs oracle: rel L2 %.3g; decoder: %.3g\n", e1, e2);
   EXPECT_LE(e1, 1e-5);
   EXPECT_LE(e2, 1e-5);
+  expect_dumps_match(sink, dir, kVaeHooks);
   auto bad = (*m)->encode_mean(random_tensor(Shape{1, 3, 15, 16}, 5));
   ASSERT_FALSE(bad.is_ok());
   EXPECT_EQ(bad.status().code(), ErrorCode::kShapeMismatch);
@@ -118,14 +159,20 @@ TEST(ModelOracles, UNetLinearProjectionTwoLevels) {
                                      "cross_attention_dim": 12, "attention_head_dim": 2,
                                      "norm_num_groups": 4, "use_linear_projection": true,
                                      "freq_shift": 1, "flip_sin_to_cos": false})",
-                                 "unet", 13);
+                                 "unet", 13, kUnetHooks);
   auto m = diffusion::UNet2DConditionModel::load(r.file, "unet");
   ASSERT_TRUE(m.is_ok()) << m.status().to_string();
-  auto eps = (*m)->forward(sample, 517, context);
+  diffusion::DumpSink sink(split(kUnetHooks));
+  auto eps = (*m)->forward(sample, 517, context, &sink);
   ASSERT_TRUE(eps.is_ok()) << eps.status().to_string();
   const double err = rel_l2(eps.value(), read_npy(dir + "/eps.npy").value());
   std::printf("U-Net (linear proj, 2 levels, batch 2) vs oracle: rel L2 %.3g\n", err);
   EXPECT_LE(err, 1e-5);
+  expect_dumps_match(sink, dir, kUnetHooks);
+  // Dumping changed nothing.
+  auto plain = (*m)->forward(sample, 517, context);
+  ASSERT_TRUE(plain.is_ok());
+  EXPECT_EQ(std::memcmp(plain->raw(), eps->raw(), eps->nbytes()), 0);
   // A wrong context width is rejected with its shape.
   auto bad = (*m)->forward(sample, 517, random_tensor(Shape{2, 5, 11}, 8));
   ASSERT_FALSE(bad.is_ok());

@@ -2,7 +2,9 @@
 // .grw file on .npy inputs and writes .npy outputs, so any result can be
 // compared with PyTorch tensor for tensor.
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -39,7 +41,14 @@ constexpr const char* kHelp =
     "         [--image-guidance-scale G (InstructPix2Pix three-way form with --cond; default 1)]\n"
     "GUIDANCE: --key-tokens 1,3,4,9 --corner-cells 0,37,128,255 [--lambda 0.5] [--worst-token]\n"
     "Options: --prefix P (the model's name prefix in the file: text_encoder / unet / vae)\n"
-    "         --scheduler-config FILE.json (else the file's 'scheduler.config.*' metadata)\n";
+    "         --scheduler-config FILE.json (else the file's 'scheduler.config.*' metadata)\n"
+    "Dumps:   --dump NAME[,NAME...] [--dump-dir DIR (default: --out-dir)] writes DIR/NAME.npy\n"
+    "         for named intermediates: diffusers module paths of the model (unet: conv_in,\n"
+    "         down_blocks.1.resnets.0, ...attentions.0.transformer_blocks.0.attn2[.probs],\n"
+    "         mid_block, up_blocks.2.upsamplers.0, conv_out; text-encoder:\n"
+    "         text_model.encoder.layers.3; vae-*: encoder.down_blocks.1, decoder.mid_block...)\n"
+    "         and for ddim runs step.I.latent, step.I.noise_pred, step.G.grad, step.G.loss, ...\n"
+    "         --list-dumps prints every valid name for WHAT and the model (no inputs needed).\n";
 
 Result<std::vector<int>> int_list(const Args& a, const std::string& name, std::vector<int> def) {
   auto v = a.get(name);
@@ -122,33 +131,125 @@ Result<Tensor> stack(const std::vector<Tensor>& ts) {
   return y;
 }
 
+Result<Tensor> zeros(const Shape& s, DType dt = DType::kF32) {
+  return Tensor::zeros(s, dt);
+}
+
+// The dump names of WHAT: a listing pass on the smallest zero inputs the
+// model accepts (module names do not depend on the input sizes), or the
+// DDIM run's step names.
+Result<std::vector<std::string>> valid_dumps(const Args& a, const std::string& what,
+                                             const weights::WeightsFile& f) {
+  diffusion::DumpSink list = diffusion::DumpSink::listing();
+  if (what == "text-encoder") {
+    GRASPRT_ASSIGN_OR_RETURN(auto m,
+                             diffusion::ClipTextModel::load(f, a.get_or("prefix", "text_encoder")));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor ids, zeros(Shape{1, 1}, DType::kI64));
+    GRASPRT_RETURN_IF_ERROR(m->forward(ids, &list).status());
+  } else if (what == "vae-encode" || what == "vae-decode") {
+    GRASPRT_ASSIGN_OR_RETURN(auto m, diffusion::AutoencoderKL::load(f, a.get_or("prefix", "vae")));
+    const auto& c = m->config();
+    if (what == "vae-encode") {
+      GRASPRT_ASSIGN_OR_RETURN(Tensor x,
+                               zeros(Shape{1, c.in_channels, c.downscale(), c.downscale()}));
+      GRASPRT_RETURN_IF_ERROR(m->encode_mean(x, &list).status());
+    } else {
+      GRASPRT_ASSIGN_OR_RETURN(Tensor z, zeros(Shape{1, c.latent_channels, 1, 1}));
+      GRASPRT_RETURN_IF_ERROR(m->decode(z, &list).status());
+    }
+  } else if (what == "unet") {
+    GRASPRT_ASSIGN_OR_RETURN(auto m,
+                             diffusion::UNet2DConditionModel::load(f, a.get_or("prefix", "unet")));
+    const auto& c = m->config();
+    const int64_t side = int64_t{1} << (c.levels() - 1);
+    GRASPRT_ASSIGN_OR_RETURN(Tensor x, zeros(Shape{1, c.in_channels, side, side}));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor ctx, zeros(Shape{1, 1, c.cross_attention_dim}));
+    GRASPRT_RETURN_IF_ERROR(m->forward(x, 0.0, ctx, &list).status());
+  } else if (what == "ddim" || what == "guided-ddim") {
+    GRASPRT_ASSIGN_OR_RETURN(const int64_t steps, a.get_int("steps", 50));
+    diffusion::GuidanceSpec g;
+    GRASPRT_ASSIGN_OR_RETURN(g.steps, int_list(a, "guided-steps", {0, 10, 20}));
+    return diffusion::ddim_dump_names(static_cast<int>(steps),
+                                      what == "guided-ddim" ? &g : nullptr);
+  }
+  return list.offered();
+}
+
+// Parsed --dump: the sink (null without --dump) after the names were checked.
+Result<std::unique_ptr<diffusion::DumpSink>> dump_sink(const Args& a, const std::string& what,
+                                                       const weights::WeightsFile& f) {
+  auto v = a.get("dump");
+  if (!v) return std::unique_ptr<diffusion::DumpSink>();
+  std::vector<std::string> wanted;
+  std::stringstream ss(*v);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) wanted.push_back(item);
+  if (wanted.empty()) return make_error(ErrorCode::kInvalidArgument, "--dump: no names given");
+  GRASPRT_ASSIGN_OR_RETURN(std::vector<std::string> valid, valid_dumps(a, what, f));
+  if (valid.empty())
+    return make_error(ErrorCode::kInvalidArgument, "compare " + what + " has no dumps");
+  GRASPRT_RETURN_IF_ERROR(diffusion::check_dump_names(wanted, valid));
+  return std::make_unique<diffusion::DumpSink>(wanted);
+}
+
+// DIR/<name>.npy for every kept dump; a wanted name that never came is an error.
+Status write_dumps(const diffusion::DumpSink& sink, const std::string& dir) {
+  for (const auto& [name, t] : sink.kept())
+    GRASPRT_RETURN_IF_ERROR(write_npy(dir + name + ".npy", t));
+  const auto missing = sink.missing();
+  if (!missing.empty())
+    return make_error(ErrorCode::kNotFound,
+                      "dump '" + missing[0] + "' was not produced by this run");
+  return Status::ok();
+}
+
+Status run_what(const Args& a, const std::string& what, const weights::WeightsFile& f,
+                const std::string& out, diffusion::DumpSink* dump);
+
 Status run(const Args& a) {
   if (a.positional().size() != 1) return make_error(ErrorCode::kInvalidArgument, "give one WHAT");
   const std::string what = a.positional()[0];
   const auto wpath = a.get("weights");
   const auto dir = a.get("out-dir");
-  if (!wpath || !dir)
-    return make_error(ErrorCode::kInvalidArgument, "--weights and --out-dir are required");
+  if (!wpath) return make_error(ErrorCode::kInvalidArgument, "--weights is required");
   GRASPRT_ASSIGN_OR_RETURN(weights::WeightsFile f, weights::WeightsFile::open(*wpath));
-  const std::string out = *dir + "/";
+  if (a.has("list-dumps")) {
+    GRASPRT_ASSIGN_OR_RETURN(std::vector<std::string> names, valid_dumps(a, what, f));
+    for (const auto& n : names) std::printf("%s\n", n.c_str());
+    return Status::ok();
+  }
+  if (!dir) return make_error(ErrorCode::kInvalidArgument, "--out-dir is required");
+  GRASPRT_ASSIGN_OR_RETURN(auto sink, dump_sink(a, what, f));
+  GRASPRT_RETURN_IF_ERROR(run_what(a, what, f, *dir + "/", sink.get()));
+  if (!sink) return Status::ok();
+  const std::string dd = a.get_or("dump-dir", *dir);
+  std::error_code ec;
+  std::filesystem::create_directories(dd, ec);
+  if (ec) return make_error(ErrorCode::kIo, "cannot create '" + dd + "': " + ec.message());
+  return write_dumps(*sink, dd + "/");
+}
+
+Status run_what(const Args& a, const std::string& what, const weights::WeightsFile& f,
+                const std::string& out, diffusion::DumpSink* dump) {
   if (what == "text-encoder") {
     GRASPRT_ASSIGN_OR_RETURN(auto m,
                              diffusion::ClipTextModel::load(f, a.get_or("prefix", "text_encoder")));
     const auto ids_path = a.get("ids");
     if (!ids_path) return make_error(ErrorCode::kInvalidArgument, "--ids FILE.npy is required");
     GRASPRT_ASSIGN_OR_RETURN(Tensor ids, read_npy(*ids_path));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->forward(ids));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->forward(ids, dump));
     return write_npy(out + "hidden.npy", y);
   }
   if (what == "vae-encode" || what == "vae-decode") {
     GRASPRT_ASSIGN_OR_RETURN(auto m, diffusion::AutoencoderKL::load(f, a.get_or("prefix", "vae")));
     if (what == "vae-encode") {
       GRASPRT_ASSIGN_OR_RETURN(Tensor img, input_f32(a, "image"));
-      GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->encode_mean(img));
+      GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->encode_mean(img, dump));
       return write_npy(out + "mean.npy", y);
     }
     GRASPRT_ASSIGN_OR_RETURN(Tensor z, input_f32(a, "latent"));
-    GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->decode(z));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor y, m->decode(z, dump));
     return write_npy(out + "image.npy", y);
   }
   GRASPRT_ASSIGN_OR_RETURN(auto unet,
@@ -161,7 +262,7 @@ Status run(const Args& a) {
     if (t < 0) return make_error(ErrorCode::kInvalidArgument, "--timestep T is required");
     if (what == "unet") {
       GRASPRT_ASSIGN_OR_RETURN(Tensor sample, diffusion::unet_sample(z, cond));
-      GRASPRT_ASSIGN_OR_RETURN(Tensor eps, unet->forward(sample, t, ctx));
+      GRASPRT_ASSIGN_OR_RETURN(Tensor eps, unet->forward(sample, t, ctx, dump));
       return write_npy(out + "eps.npy", eps);
     }
     GRASPRT_ASSIGN_OR_RETURN(diffusion::GuidanceSpec g, guidance_spec(a));
@@ -188,6 +289,7 @@ Status run(const Args& a) {
     opt.guidance_scale = static_cast<float>(gs);
     opt.image_guidance_scale = static_cast<float>(gi);
     if (uncond.defined() && uncond.numel() > 0) opt.uncond_context = &uncond;
+    opt.dump = dump;
     diffusion::GuidanceSpec g;
     if (what == "guided-ddim") {
       GRASPRT_ASSIGN_OR_RETURN(g, guidance_spec(a));
@@ -244,8 +346,10 @@ int cmd_compare(int argc, char** argv) {
                            "scheduler-config",
                            "guidance-scale",
                            "image-guidance-scale",
-                           "uncond-context"},
-                          {"worst-token", "help"});
+                           "uncond-context",
+                           "dump",
+                           "dump-dir"},
+                          {"worst-token", "list-dumps", "help"});
   if (!args) return report_error("compare", args.status());
   if (args->has("help") || args->positional().empty()) {
     std::fputs(kHelp, stdout);

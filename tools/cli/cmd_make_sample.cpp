@@ -2,12 +2,16 @@
 // (a toy linear layer, a conv kernel in bf16, an embedding table in f16, an
 // index tensor, config and a tiny tokenizer vocabulary) to show the format
 // end to end: `grasprt make-sample -o sample.grw && grasprt inspect sample.grw`.
+// `--diffusion pixel|latent [--seed N]` writes instead a tiny GraspControl
+// diffusion model with seeded random weights (models/diffusion/sample_model.hpp)
+// for `grasprt grasp-sketch --weights`; `latent` carries a VAE.
 #include <cstdio>
 #include <string>
 #include <vector>
 
 #include "engine/rng.hpp"
 #include "engine/tensor.hpp"
+#include "models/diffusion/sample_model.hpp"
 #include "tools/cli/args.hpp"
 #include "tools/cli/cli_output_flag.hpp"
 #include "tools/cli/command.hpp"
@@ -53,13 +57,32 @@ Status write_sample(const std::string& path) {
 
 int cmd_make_sample(int argc, char** argv) {
   std::vector<char*> av = with_long_output_flag(argc, argv);
-  auto args = Args::parse(argc, av.data(), {"output"}, {"help"});
+  auto args = Args::parse(argc, av.data(), {"output", "diffusion", "seed"}, {"help"});
   if (!args) return report_error("make-sample", args.status());
   if (args->has("help") || !args->has("output")) {
-    std::fprintf(args->has("help") ? stdout : stderr, "usage: grasprt make-sample -o FILE.grw\n");
+    std::fprintf(args->has("help") ? stdout : stderr,
+                 "usage: grasprt make-sample -o FILE.grw [--diffusion pixel|latent [--seed N]]\n");
     return args->has("help") ? 0 : 2;
   }
   const std::string path = *args->get("output");
+  if (auto kind = args->get("diffusion")) {
+    if (*kind != "pixel" && *kind != "latent") {
+      return report_error("make-sample",
+                          make_error(ErrorCode::kInvalidArgument,
+                                     "--diffusion must be pixel or latent, got '" + *kind + "'"));
+    }
+    auto seed = args->get_int("seed", 0);
+    if (!seed) return report_error("make-sample", seed.status());
+    const Status s =
+        diffusion::write_sample_model(path,
+                                      *kind == "latent" ? diffusion::SampleModelKind::kLatent
+                                                        : diffusion::SampleModelKind::kPixel,
+                                      static_cast<uint64_t>(seed.value()));
+    if (!s) return report_error("make-sample", s);
+    std::printf("wrote %s (%s diffusion model, seeded random weights)\n", path.c_str(),
+                kind->c_str());
+    return 0;
+  }
   if (Status s = write_sample(path); !s) return report_error("make-sample", s);
   std::printf("wrote %s\n", path.c_str());
   return 0;
