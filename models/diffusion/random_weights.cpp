@@ -10,15 +10,7 @@ namespace grasprt::diffusion {
 Result<weights::WeightsFile> random_weights_file(const std::vector<PrefixedSpecs>& models,
                                                  uint64_t seed) {
   weights::Writer w;
-  GRASPRT_RETURN_IF_ERROR(add_random_weights(w, models, seed));
-  GRASPRT_ASSIGN_OR_RETURN(std::vector<std::byte> bytes, w.to_bytes());
-  auto owner = std::make_shared<std::vector<std::byte>>(std::move(bytes));
-  return weights::WeightsFile::from_memory(owner, owner->data(), owner->size(),
-                                           weights::OpenOptions{}, "<seeded random weights>");
-}
-
-Status add_random_weights(weights::Writer& w, const std::vector<PrefixedSpecs>& models,
-                          uint64_t seed) {
+  std::vector<Tensor> keep;
   uint64_t stream = 0;
   for (const PrefixedSpecs& m : models) {
     for (const TensorSpec& s : m.specs) {
@@ -32,9 +24,13 @@ Status add_random_weights(weights::Writer& w, const std::vector<PrefixedSpecs>& 
                          s.name.size() > 7 && s.name.compare(s.name.size() - 7, 7, ".weight") == 0;
       for (size_t i = 0; i < n; ++i) d[i] = 0.05f * d[i] + (gamma ? 1.0f : 0.0f);
       GRASPRT_RETURN_IF_ERROR(w.add_tensor(m.prefix.empty() ? s.name : m.prefix + "." + s.name, t));
+      keep.push_back(std::move(t));
     }
   }
-  return Status::ok();
+  GRASPRT_ASSIGN_OR_RETURN(std::vector<std::byte> bytes, w.to_bytes());
+  auto owner = std::make_shared<std::vector<std::byte>>(std::move(bytes));
+  return weights::WeightsFile::from_memory(owner, owner->data(), owner->size(),
+                                           weights::OpenOptions{}, "<seeded random weights>");
 }
 
 }  // namespace grasprt::diffusion

@@ -10,7 +10,6 @@
 
 #include "models/diffusion/tensor_spec.hpp"
 #include "weights/reader.hpp"
-#include "weights/writer.hpp"
 
 namespace grasprt::diffusion {
 
@@ -21,8 +20,5 @@ struct PrefixedSpecs {
 
 Result<weights::WeightsFile> random_weights_file(const std::vector<PrefixedSpecs>& models,
                                                  uint64_t seed);
-// The same tensors added to a writer (e.g. to write them with metadata).
-Status add_random_weights(weights::Writer& writer, const std::vector<PrefixedSpecs>& models,
-                          uint64_t seed);
 
 }  // namespace grasprt::diffusion

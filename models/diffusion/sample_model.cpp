@@ -84,7 +84,14 @@ Status write_sample_model(const std::string& path, SampleModelKind kind, uint64_
   for (const auto& e : meta.entries()) w.set_metadata(e.key, e.value);
   for (const auto& [k, v] : tokenizer_metadata(TokenizerKind::kWordLevel, c.vocab, {}, {}))
     w.set_metadata(k, v);
-  GRASPRT_RETURN_IF_ERROR(add_random_weights(w, specs, seed));
+  // The same tensors as the in-memory random_weights_file (copied: the
+  // writer outlives that file's views only through its own storage).
+  GRASPRT_ASSIGN_OR_RETURN(weights::WeightsFile rw, random_weights_file(specs, seed));
+  for (const auto& info : rw.tensors()) {
+    GRASPRT_ASSIGN_OR_RETURN(Tensor view, rw.get(info.name));
+    GRASPRT_ASSIGN_OR_RETURN(Tensor t, view.clone());
+    GRASPRT_RETURN_IF_ERROR(w.add_tensor(info.name, t));
+  }
   return w.write(path);
 }
 

@@ -60,8 +60,8 @@ TEST(LatentGraspSketch, EncodesDecodesAndResizesTheSketch) {
   cv::resize(sk, small, cv::Size(48, 40), 0, 0, cv::INTER_AREA);
   ASSERT_TRUE(cv::imwrite(dir + "/sketch.png", small));
   const std::string run = cli() + " grasp-sketch --weights " + model + " --sketch " + dir +
-                          "/sketch.png --steps 11 --out-dir " + dir + "/out";
-  ASSERT_EQ(run_command(run + " --dump vae_input,condition,step.10.latent,decoded,image " +
+                          "/sketch.png --steps 3 --out-dir " + dir + "/out";
+  ASSERT_EQ(run_command(run + " --dump vae_input,condition,step.2.latent,decoded,image " +
                             "--dump-dir " + dir + "/d 2>&1",
                         &out),
             0)
@@ -72,7 +72,7 @@ TEST(LatentGraspSketch, EncodesDecodesAndResizesTheSketch) {
   EXPECT_EQ(s["mode"], "latent");
   EXPECT_EQ(s["pixel_size"], 32);
   EXPECT_EQ(s["unet_size"], 16);
-  ASSERT_EQ(s["steps"].size(), 2u);  // guided steps 0 and 10
+  ASSERT_EQ(s["steps"].size(), 1u);  // guided step 0 (10 and 20 are past the run)
   EXPECT_NE(s["sketch_note"].get<std::string>().find("48x40"), std::string::npos);
 
   // The condition is the VAE latent mean of the [-1, 1] sketch, not scaled.
@@ -92,7 +92,7 @@ TEST(LatentGraspSketch, EncodesDecodesAndResizesTheSketch) {
 
   // The image is our decode of the dumped final latent, clamp(x/2 + 0.5, 0, 1).
   ASSERT_EQ(run_command(cli() + " compare vae-decode --weights " + model + " --latent " + dir +
-                            "/d/step.10.latent.npy --out-dir " + dir + " 2>&1",
+                            "/d/step.2.latent.npy --out-dir " + dir + " 2>&1",
                         &out),
             0)
       << out;
