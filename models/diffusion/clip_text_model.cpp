@@ -55,8 +55,8 @@ Result<std::unique_ptr<ClipTextModel>> ClipTextModel::create(const ParamSource& 
   return m;
 }
 
-Result<Tensor> ClipTextModel::forward(const Tensor& ids) const {
-  return run(ids, nullptr, nullptr);
+Result<Tensor> ClipTextModel::forward(const Tensor& ids, DumpSink* dump) const {
+  return run(ids, nullptr, nullptr, dump);
 }
 
 Status ClipTextModel::forward(const Tensor& ids, TextEncoderMemory& memory, Tensor& out) const {
@@ -64,12 +64,13 @@ Status ClipTextModel::forward(const Tensor& ids, TextEncoderMemory& memory, Tens
                                    ids.rank() == 2 ? ids.dim(1) : -1,
                                    static_cast<int64_t>(ids.dtype())};
   GRASPRT_RETURN_IF_ERROR(memory.plan.begin(key));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor y, run(ids, &memory.plan, &out));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor y, run(ids, &memory.plan, &out, nullptr));
   (void)y;
   return memory.plan.end();
 }
 
-Result<Tensor> ClipTextModel::run(const Tensor& ids, ActivationPlan* plan, Tensor* out) const {
+Result<Tensor> ClipTextModel::run(const Tensor& ids, ActivationPlan* plan, Tensor* out,
+                                  DumpSink* dump) const {
   const ClipTextConfig& c = config_;
   if (ids.rank() != 2 || ids.dim(1) < 1 || ids.dim(1) > c.max_position_embeddings ||
       (ids.dtype() != DType::kI64 && ids.dtype() != DType::kI32)) {
@@ -112,6 +113,7 @@ Result<Tensor> ClipTextModel::run(const Tensor& ids, ActivationPlan* plan, Tenso
   ap.causal = true;
   const auto act = c.hidden_act == ClipActivation::kQuickGelu ? kernels::Activation::kQuickGelu
                                                               : kernels::Activation::kGelu;
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("text_model.embeddings", x));
   for (const Layer& L : layers_) {
     GRASPRT_RETURN_IF_ERROR(kernels::layer_norm(x, L.ln1_w, L.ln1_b, c.layer_norm_eps, h));
     GRASPRT_RETURN_IF_ERROR(L.q.forward(h, q, layers::scratch(plan)));
@@ -126,6 +128,10 @@ Result<Tensor> ClipTextModel::run(const Tensor& ids, ActivationPlan* plan, Tenso
     GRASPRT_RETURN_IF_ERROR(kernels::activation(act, f, f));
     GRASPRT_RETURN_IF_ERROR(L.fc2.forward(f, h, layers::scratch(plan)));
     GRASPRT_RETURN_IF_ERROR(kernels::binary(kernels::BinaryOp::kAdd, x, h, x));
+    if (dump) {
+      const auto l = std::to_string(&L - layers_.data());
+      GRASPRT_RETURN_IF_ERROR(dump->offer("text_model.encoder.layers." + l, x));
+    }
   }
   Tensor y;
   if (out) {
@@ -134,6 +140,7 @@ Result<Tensor> ClipTextModel::run(const Tensor& ids, ActivationPlan* plan, Tenso
     GRASPRT_ASSIGN_OR_RETURN(y, layers::buffer(plan, hs));
   }
   GRASPRT_RETURN_IF_ERROR(kernels::layer_norm(x, final_w_, final_b_, c.layer_norm_eps, y));
+  if (dump) GRASPRT_RETURN_IF_ERROR(dump->offer("text_model.final_layer_norm", y));
   return y;
 }
 

@@ -14,6 +14,7 @@
 #include "kernels/linear.hpp"
 #include "models/diffusion/activation_plan.hpp"
 #include "models/diffusion/clip_text_config.hpp"
+#include "models/diffusion/dump_sink.hpp"
 #include "models/diffusion/model_params.hpp"
 
 namespace grasprt::diffusion {
@@ -32,7 +33,9 @@ class ClipTextModel {
   static Result<std::unique_ptr<ClipTextModel>> create(const ParamSource& params,
                                                        const ClipTextConfig& config);
   const ClipTextConfig& config() const { return config_; }
-  Result<Tensor> forward(const Tensor& ids) const;
+  // dump (optional): text_model.embeddings, text_model.encoder.layers.i,
+  // text_model.final_layer_norm (dump_sink.hpp).
+  Result<Tensor> forward(const Tensor& ids, DumpSink* dump = nullptr) const;
   // Planned: writes the hidden states into `out` (the caller's contiguous
   // f32 (B, n, hidden_size) tensor, kShapeMismatch otherwise);
   // bit-identical to forward(ids).
@@ -44,7 +47,7 @@ class ClipTextModel {
     kernels::Linear q, k, v, out, fc1, fc2;
   };
   // out: the result's tensor, or null to allocate it (from `plan` if any).
-  Result<Tensor> run(const Tensor& ids, ActivationPlan* plan, Tensor* out) const;
+  Result<Tensor> run(const Tensor& ids, ActivationPlan* plan, Tensor* out, DumpSink* dump) const;
   ClipTextConfig config_;
   Tensor tok_, pos_, final_w_, final_b_;
   std::vector<Layer> layers_;

@@ -18,7 +18,7 @@ class ParamSource {
  public:
   // `prefix` "" or e.g. "unet" (names become "unet.<name>").
   ParamSource(const weights::WeightsFile* file, std::string prefix)
-      : file_(file), prefix_(std::move(prefix)) {}
+      : file_(file), prefix_(std::move(prefix)), root_len_(prefix_.size()) {}
   ParamSource sub(const std::string& child) const;  // prefix + "." + child
   // The same source for a model that only runs forward: conv / linear layers
   // loaded through it pack no VJP operand (a second copy of every weight);
@@ -37,6 +37,9 @@ class ParamSource {
   // once it has been packed (WeightsFile::release_resident_pages).
   void release(const Tensor& view) const;
   const std::string& prefix() const { return prefix_; }
+  // The module path inside the model: the prefix without the root given at
+  // construction ("unet.down_blocks.0.resnets.1" -> "down_blocks.0.resnets.1").
+  std::string module_name() const;
   const weights::WeightsFile* file() const { return file_; }
 
  private:
@@ -44,6 +47,7 @@ class ParamSource {
   const weights::WeightsFile* file_;
   std::string prefix_;
   bool with_vjp_ = true;
+  size_t root_len_ = 0;
 };
 
 // The JSON object of the config embedded under "<prefix>.config." (or
