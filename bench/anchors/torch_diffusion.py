@@ -47,17 +47,10 @@ def main():
         with torch.no_grad():
             m(torch.cat([z, cond], 1), t, ctx)
 
-    selfs, crosses = guidance.grid_layers(m, 16)
-    last = guidance._last_in_order(m, selfs + crosses)
+    layers = guidance.guidance_layers(m, 16, 16)
 
     def guided():
-        zg = z.clone().requires_grad_(True)
-        m.attn_store = {}
-        m(torch.cat([zg, cond], 1), t, ctx, stop_after=last)
-        A, SA = guidance.averaged_maps(m.attn_store, selfs, crosses)
-        m.attn_store = None
-        L, _, _ = guidance.attention_loss(A, SA, [1, 3, 4, 9], [0, 37, 128, 255], 0.6, 16)
-        torch.autograd.grad(L, zg)
+        guidance.guidance_grad(m, z, cond, t, ctx, [1, 3, 4, 9], [0, 37, 128, 255], 0.6, 16, layers=layers)
 
     out = {"unet_forward_s": median_time(fwd, reps), "guided_step_s": median_time(guided, reps),
            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}

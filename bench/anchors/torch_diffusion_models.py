@@ -93,17 +93,11 @@ def main():
                     out["y"] = m(torch.cat([z, cond], 1), t, ctx)
         else:
             t = torch.tensor([981])
-            selfs, crosses = guidance.grid_layers(m, z.shape[-1], 16)
-            last = guidance._last_in_order(m, selfs + crosses)
+            layers = guidance.guidance_layers(m, z.shape[-1], 16)
 
             def run():
-                zg = z.clone().requires_grad_(True)
-                m.attn_store = {}
-                m(torch.cat([zg, cond], 1), t, ctx, stop_after=last)
-                A, SA = guidance.averaged_maps(m.attn_store, selfs, crosses)
-                m.attn_store = None
-                L, _, _ = guidance.attention_loss(A, SA, [1, 3, 4, 9], [0, 37, 128, 255], 0.6, 16)
-                out["y"] = torch.autograd.grad(L, zg)[0]
+                out["y"] = guidance.guidance_grad(m, z, cond, t, ctx, [1, 3, 4, 9], [0, 37, 128, 255], 0.6,
+                                                  16, layers=layers)[1]
     elif kind == "vae":
         with torch.no_grad():
             m = vae_mod.AutoencoderKL(cfg)

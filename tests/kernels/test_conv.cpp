@@ -8,6 +8,7 @@
 #include "engine/cpu_features.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
+#include "tests/kernels/conv_case_ops.hpp"
 
 namespace grasprt::testing {
 namespace {
@@ -49,18 +50,7 @@ std::vector<OpCase> conv_cases(const std::vector<ConvCase>& table, uint64_t seed
     for (int64_t s : cc.spatial) os.push_back((s + 2 * cc.pad - cc.k) / cc.stride + 1);
     c.output_shapes = {make_shape(cc.n, cc.cout, os)};
     c.seed = seed;
-    const kernels::ConvParams params{cc.stride, cc.pad};
-    c.forward = [params](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
-      GRASPRT_ASSIGN_OR_RETURN(
-          auto conv, kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p));
-      return conv.forward(in[0], out[0]);
-    };
-    c.vjp = [params](std::span<const Tensor> in, std::span<const Tensor>,
-                     std::span<const Tensor> cot, std::span<Tensor> g, KernelPath p) {
-      GRASPRT_ASSIGN_OR_RETURN(
-          auto conv, kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p));
-      return conv.vjp_input(cot[0], g[0]);
-    };
+    set_conv_ops(c, kernels::ConvParams{cc.stride, cc.pad}, false, 0);
     v.push_back(std::move(c));
   }
   return v;

@@ -14,6 +14,7 @@
 #include "engine/threads.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
+#include "tests/kernels/conv_case_ops.hpp"
 
 namespace grasprt::testing {
 namespace {
@@ -48,24 +49,7 @@ std::vector<OpCase> cases3(const std::vector<Case3>& table, uint64_t seed, bool 
     // The larger cases' VJPs are checked against autograd; finite differences
     // (slow in f64) run on the smaller ones.
     c.finite_diff = cc.cin * cc.cout <= 300;
-    const kernels::ConvParams params{cc.stride, cc.pad};
-    const auto prec = bf16 ? kernels::WeightPrecision::kBf16 : kernels::WeightPrecision::kF32;
-    c.forward = [params, prec](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
-      GRASPRT_ASSIGN_OR_RETURN(
-          auto conv,
-          kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p, false, prec));
-      return conv.forward(in[0], out[0]);
-    };
-    if (bf16) {
-      c.tol = bf16_tolerance(cc.cin * cc.k * cc.k * cc.k);
-    } else {
-      c.vjp = [params](std::span<const Tensor> in, std::span<const Tensor>,
-                       std::span<const Tensor> cot, std::span<Tensor> g, KernelPath p) {
-        GRASPRT_ASSIGN_OR_RETURN(
-            auto conv, kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p));
-        return conv.vjp_input(cot[0], g[0]);
-      };
-    }
+    set_conv_ops(c, kernels::ConvParams{cc.stride, cc.pad}, bf16, cc.cin * cc.k * cc.k * cc.k);
     v.push_back(std::move(c));
   }
   return v;

@@ -237,6 +237,23 @@ constexpr const char* kSmallClip =
         "num_attention_heads": 4, "max_position_embeddings": 77, "hidden_act": "quick_gelu",
         "bos_token_id": 95, "eos_token_id": 96, "pad_token_id": 96})";
 
+// Runs `pass` (a planned pass after its warm-up) into a zeroed `out` and
+// checks that it succeeds from the plan with 0 operator new calls and 0 engine
+// buffers, and that `out` equals `ref` bit for bit.
+template <class Pass>
+void expect_planned_pass_allocates_nothing(Pass&& pass, const diffusion::ActivationPlan& plan,
+                                           Tensor& out, const Tensor& ref) {
+  std::memset(out.raw(), 0, out.nbytes());
+  AllocWindow w;
+  const Status st = pass();
+  const auto [news, aligned] = w.stop();
+  ASSERT_TRUE(st.is_ok()) << st.to_string();
+  EXPECT_TRUE(plan.planned());
+  EXPECT_EQ(news, 0);
+  EXPECT_EQ(aligned, 0);
+  EXPECT_EQ(std::memcmp(out.raw(), ref.raw(), out.nbytes()), 0);
+}
+
 TEST(PlannedMemory, VaeDecodeAllocatesNothingAfterWarmupAndIsBitIdentical) {
   const auto cfg = diffusion::parse_vae_config(kSmallVae).value();
   auto file = diffusion::random_weights_file({{"vae", diffusion::vae_tensor_specs(cfg)}}, 21);
@@ -251,15 +268,8 @@ TEST(PlannedMemory, VaeDecodeAllocatesNothingAfterWarmupAndIsBitIdentical) {
   ASSERT_TRUE((*vae)->decode(latent, mem, out).is_ok());  // warm-up: records
   EXPECT_FALSE(mem.plan.planned());
   EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
-  std::memset(out.raw(), 0, out.nbytes());
-  AllocWindow w;
-  const Status st = (*vae)->decode(latent, mem, out);
-  const auto [news, aligned] = w.stop();
-  ASSERT_TRUE(st.is_ok()) << st.to_string();
-  EXPECT_TRUE(mem.plan.planned());
-  EXPECT_EQ(news, 0);
-  EXPECT_EQ(aligned, 0);
-  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  expect_planned_pass_allocates_nothing([&] { return (*vae)->decode(latent, mem, out); }, mem.plan,
+                                        out, *ref);
   std::printf(
       "VAE decode (1x4x8x8): %zu requests, planned %zu B + scratch %zu B (unshared %zu B)\n",
       mem.plan.requests(), mem.plan.activation_bytes(), mem.plan.scratch_bytes(),
@@ -287,15 +297,8 @@ TEST(PlannedMemory, TextEncoderAllocatesNothingAfterWarmupAndIsBitIdentical) {
   Tensor out = Tensor::empty(ref->shape(), DType::kF32).value();
   ASSERT_TRUE((*text)->forward(ids, mem, out).is_ok());  // warm-up: records
   EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
-  std::memset(out.raw(), 0, out.nbytes());
-  AllocWindow w;
-  const Status st = (*text)->forward(ids, mem, out);
-  const auto [news, aligned] = w.stop();
-  ASSERT_TRUE(st.is_ok()) << st.to_string();
-  EXPECT_TRUE(mem.plan.planned());
-  EXPECT_EQ(news, 0);
-  EXPECT_EQ(aligned, 0);
-  EXPECT_EQ(std::memcmp(out.raw(), ref->raw(), out.nbytes()), 0);
+  expect_planned_pass_allocates_nothing([&] { return (*text)->forward(ids, mem, out); }, mem.plan,
+                                        out, *ref);
   // int32 ids are another signature: replans, same values.
   Tensor ids32 = Tensor::empty(Shape{1, 77}, DType::kI32).value();
   for (int i = 0; i < 77; ++i) ids32.data<int32_t>()[i] = (i * 37 + 5) % 97;

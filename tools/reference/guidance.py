@@ -114,6 +114,29 @@ def cfg_eps(unet, z, cond, tt, context, uncond_context, guidance_scale, image_gu
     return u + guidance_scale * (t - i) + image_guidance_scale * (i - u)
 
 
+def guidance_grad(unet, z, cond, tt, context, key_tokens, corner_cells, lam, grid=16,
+                  worst_token=False, layers=None):
+    """One guided step's taped pass: the text-conditional U-Net pass on z,
+    stopped after the last grid x grid attention layer, the attention loss
+    and its gradient. `layers` = (selfs, crosses, last) from guidance_layers()
+    (computed when None). Returns (zg, grad, L, L_T, L_I)."""
+    selfs, crosses, last = layers or guidance_layers(unet, z.shape[-1], grid)
+    zg = z.detach().clone().requires_grad_(True)
+    unet.attn_store = {}
+    unet(torch.cat([zg, cond], 1), tt, context, stop_after=last)
+    A, SA = averaged_maps(unet.attn_store, selfs, crosses)
+    unet.attn_store = None
+    L, LT, LI = attention_loss(A, SA, key_tokens, corner_cells, lam, grid, worst_token)
+    (g,) = torch.autograd.grad(L, zg)
+    return zg, g, L, LT, LI
+
+
+def guidance_layers(unet, latent_hw, grid=16):
+    """(selfs, crosses, the last of them in forward order) for guidance_grad."""
+    selfs, crosses = grid_layers(unet, latent_hw, grid)
+    return selfs, crosses, _last_in_order(unet, selfs + crosses)
+
+
 def guided_ddim(unet, sched, z, cond, context, key_tokens, corner_cells, lam=0.5, guided_steps=(0, 10, 20),
                 grid=16, worst_token=False, num_steps=50, alpha_scale=20.0, log=None,
                 uncond_context=None, guidance_scale=1.0, image_guidance_scale=1.0):
@@ -123,19 +146,13 @@ def guided_ddim(unet, sched, z, cond, context, key_tokens, corner_cells, lam=0.5
     grad}, [loss records])."""
     ts = sched.set_timesteps(num_steps)
     alphas = alpha_schedule(len(ts), alpha_scale)
-    selfs, crosses = grid_layers(unet, z.shape[-1], grid)
-    last = (selfs + crosses)
+    layers = guidance_layers(unet, z.shape[-1], grid)
     grads, records = {}, []
     for i, t in enumerate(ts):
         tt = torch.tensor([int(t)])
         if i in guided_steps:
-            zg = z.detach().clone().requires_grad_(True)
-            unet.attn_store = {}
-            unet(torch.cat([zg, cond], 1), tt, context, stop_after=_last_in_order(unet, last))
-            A, SA = averaged_maps(unet.attn_store, selfs, crosses)
-            unet.attn_store = None
-            L, LT, LI = attention_loss(A, SA, key_tokens, corner_cells, lam, grid, worst_token)
-            (g,) = torch.autograd.grad(L, zg)
+            zg, g, L, LT, LI = guidance_grad(unet, z, cond, tt, context, key_tokens, corner_cells, lam,
+                                             grid, worst_token, layers)
             grads[i] = g.detach()
             records.append({"step": i, "t": int(t), "L": float(L), "L_T": float(LT), "L_I": float(LI),
                             "alpha": alphas[i]})

@@ -1,0 +1,34 @@
+// The harness callbacks every conv test shares: the forward through
+// kernels::Conv built from the case's weight (and bias) inputs, and for f32
+// weights the input VJP; bf16 cases get the tolerance of their reduction
+// length (Cin * prod(kernel)) instead, as they have no VJP.
+#pragma once
+
+#include "kernels/conv.hpp"
+#include "tests/common/op_harness.hpp"
+
+namespace grasprt::testing {
+
+inline void set_conv_ops(OpCase& c, const kernels::ConvParams& params, bool bf16,
+                         int64_t reduction_len) {
+  using kernels::KernelPath;
+  const auto prec = bf16 ? kernels::WeightPrecision::kBf16 : kernels::WeightPrecision::kF32;
+  c.forward = [params, prec](std::span<const Tensor> in, std::span<Tensor> out, KernelPath p) {
+    GRASPRT_ASSIGN_OR_RETURN(
+        auto conv,
+        kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p, false, prec));
+    return conv.forward(in[0], out[0]);
+  };
+  if (bf16) {
+    c.tol = bf16_tolerance(reduction_len);
+    return;
+  }
+  c.vjp = [params](std::span<const Tensor> in, std::span<const Tensor>, std::span<const Tensor> cot,
+                   std::span<Tensor> g, KernelPath p) {
+    GRASPRT_ASSIGN_OR_RETURN(
+        auto conv, kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p));
+    return conv.vjp_input(cot[0], g[0]);
+  };
+}
+
+}  // namespace grasprt::testing
