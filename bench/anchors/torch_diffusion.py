@@ -29,7 +29,7 @@ def median_time(fn, reps):
         t0 = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
-    return sorted(ts)[len(ts) // 2]
+    return sorted(ts)[len(ts) // 2] if ts else 0.0
 
 
 def main():

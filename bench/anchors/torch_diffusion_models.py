@@ -19,7 +19,6 @@ import mmap
 import os
 import struct
 import sys
-import time
 import warnings
 
 import numpy as np
@@ -31,6 +30,7 @@ import clip_text  # noqa: E402
 import guidance  # noqa: E402
 import unet as unet_mod  # noqa: E402
 import vae as vae_mod  # noqa: E402
+from torch_diffusion import median_time  # noqa: E402  (this script's own folder)
 
 
 def vm_hwm_mib():
@@ -61,16 +61,6 @@ def load_into(model, path):
             params.pop(key)
     if params:
         raise KeyError(f"tensors missing from {path}: {sorted(params)[:5]}")
-
-
-def median_time(fn, reps):
-    fn()
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return sorted(ts)[len(ts) // 2] if ts else 0.0
 
 
 def main():

@@ -1,13 +1,20 @@
 // The harness callbacks every conv test shares: the forward through
 // kernels::Conv built from the case's weight (and bias) inputs, and for f32
 // weights the input VJP; bf16 cases get the tolerance of their reduction
-// length (Cin * prod(kernel)) instead, as they have no VJP.
+// length (Cin * prod(kernel)) instead, as they have no VJP. Plus the ISA
+// test that decides whether the direct conv kernels may run.
 #pragma once
 
+#include "engine/cpu_features.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
 
 namespace grasprt::testing {
+
+// The direct conv kernels run on the AVX-512 path only.
+inline bool avx512() {
+  return cpu_features().best == Isa::kAvx512;
+}
 
 inline void set_conv_ops(OpCase& c, const kernels::ConvParams& params, bool bf16,
                          int64_t reduction_len) {

@@ -84,10 +84,6 @@ GRASPRT_OP_CASES(conv2d_direct_bf16_cases) {
   return cases2({table()[1], table()[2], table()[3], table()[10], table()[12]}, 9700, true);
 }
 
-bool avx512() {
-  return cpu_features().best == Isa::kAvx512;
-}
-
 TEST(Conv2dDirect, TakenFor3x3ConvsOnAvx512) {
   const Tensor w3 = case_input({8, 16, 3, 3}, 1, 0.2f), w1 = case_input({8, 16, 1, 1}, 2);
   auto k3 = kernels::Conv::create(w3, Tensor(), {1, 1}).value();

@@ -79,10 +79,6 @@ GRASPRT_OP_CASES(conv3d_direct_bf16_cases) {
   return cases3({table()[0], table()[1], table()[2], table()[7], table()[8]}, 9300, true);
 }
 
-bool avx512() {
-  return cpu_features().best == Isa::kAvx512;
-}
-
 TEST(Conv3dDirect, TakenForNonPointwise3dConvsOnAvx512) {
   const Tensor w3 = case_input({8, 16, 3, 3, 3}, 1, 0.2f), w1 = case_input({8, 16, 1, 1, 1}, 2);
   auto k3 = kernels::Conv::create(w3, Tensor(), {1, 1}).value();
