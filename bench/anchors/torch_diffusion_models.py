@@ -26,11 +26,14 @@ import torch
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
 sys.path.insert(0, os.path.join(ROOT, "tools", "reference"))
+# kernel_table.py loads every anchors/torch_*.py by path, so this folder is
+# not on sys.path then.
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import clip_text  # noqa: E402
 import guidance  # noqa: E402
 import unet as unet_mod  # noqa: E402
 import vae as vae_mod  # noqa: E402
-from torch_diffusion import median_time  # noqa: E402  (this script's own folder)
+from torch_diffusion import median_time  # noqa: E402
 
 
 def vm_hwm_mib():
