@@ -218,6 +218,15 @@ const bool registered = [] {
   attention(64, 64, 1280, 8, false, true);
   attention(1024, 1024, 512, 1, false, true);
   attention(512, 512, 128, 4, false, true);
+  // the small diffusion config (block_out 32/48/64, 4 heads: head dims 8/12/16,
+  // 16x16 latent, 77 context tokens), plain and as the guided step's tape runs it
+  // (saved P); the 16x16 level exports its maps (guidance)
+  for (const bool savedp : {false, true}) {
+    attention(256, 256, 32, 4, true, savedp);  // self 256^2, d 8
+    attention(256, 77, 32, 4, true, savedp);   // cross 256 x 77, d 8
+    attention(64, 64, 48, 4, false, savedp);   // self 64^2, d 12
+    attention(16, 16, 64, 4, false, savedp);   // self 16^2 (mid block), d 16
+  }
   smoothing(75);
   return true;
 }();

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include <omp.h>
+
 #include "engine/aligned_buffer.hpp"
 #include "engine/threads.hpp"
 #include "kernels/op_checks.hpp"
@@ -211,14 +213,20 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
   if (q.rank() != 3 || k.rank() != 3 || v.rank() != 3 || p.heads <= 0) return 0;
   const int64_t bk = 64;  // the widest ISA's block; narrower ones need less
   const int64_t dk = q[2] / p.heads, dv = v[2] / p.heads, lk = padded(k[1], bk);
-  if (!backward)
+  if (!backward) {
+    // V rows for the paired P V (head dims <= x86::attn_pair_dim_max, whole-row keys)
+    const int64_t pairs = dv <= x86::attn_pair_dim_max && k[1] <= x86::attn_whole_row_keys
+                              ? q[0] * p.heads * lk * x86::attn_pair_dim_max
+                              : 0;
     return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
-           static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64;
+           static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64 +
+           (pairs ? static_cast<size_t>(pairs) * sizeof(float) + 64 : 0);
+  }
   // per thread: packed K and V, private dK/dV partials when heads are split,
   // and a chunk of scaled q / dO rows
   return static_cast<size_t>(num_threads()) *
-             static_cast<size_t>((dk + dv) * (lk + k[1]) +
-                                 x86::attn_bwd_rows_floats(q[1], dk, dv)) *
+             static_cast<size_t>((dk + dv) * (lk + k[1]) + x86::attn_bwd_rows_floats(q[1], dk, dv) +
+                                 x86::attn_bwd_small_floats(k[1], dk, dv)) *
              sizeof(float) +
          128;
 }
@@ -284,13 +292,20 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
         lse_own.take(scratch, static_cast<size_t>(d.b * d.h * d.lq) * sizeof(float)));
     lsep = lse_own.p;
   }
+  // head dims <= the pair width (the small config's 8): V rows two keys per vector
+  const int64_t pair_d = avx2 ? x86::avx2::attn_pair_dim() : x86::avx512::attn_pair_dim();
+  const bool pairs = d.dv <= pair_d && d.lk <= x86::attn_whole_row_keys;
+  Scratch vpack;
+  if (pairs)
+    GRASPRT_RETURN_IF_ERROR(
+        vpack.take(scratch, static_cast<size_t>(d.b * d.h * lkp * pair_d) * sizeof(float)));
   const float* qp = q.data<float>();
   const float* kp_ = k.data<float>();
   const float* vp = v.data<float>();
   float* op = out.data<float>();
   const x86::AttnDims xd = x86_dims(d);
   const int64_t ld = d.h * d.dk;
-  parallel_for(d.b * d.h, [&](int64_t t0, int64_t t1) {
+  auto pack_heads = [&](int64_t t0, int64_t t1) {
     for (int64_t t = t0; t < t1; ++t) {
       const int64_t b = t / d.h, h = t % d.h;
       float* dst = pack.p + t * d.dk * lkp;
@@ -298,32 +313,59 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
         x86::avx2::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst);
       else
         x86::avx512::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst);
+      if (pairs) {
+        const float* src = vp + b * d.lk * d.h * d.dv + h * d.dv;
+        float* vdst = vpack.p + t * lkp * pair_d;
+        if (avx2)
+          x86::avx2::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv, vdst);
+        else
+          x86::avx512::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv, vdst);
+      }
     }
-  });
+  };
   const int64_t tiles = (d.lq + 3) / 4;
   auto fwd_tile = [&](int64_t b, int64_t h, int64_t i0, float* pp) {
     const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
+    const float* vc = pairs ? vpack.p + (b * d.h + h) * lkp * pair_d : nullptr;
     if (avx2)
-      x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp);
+      x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp, vc);
     else
-      x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp);
+      x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp, vc);
   };
-  if (probs && d.lk <= x86::attn_whole_row_keys) {
-    // The map is summed from each tile's probabilities as they are made:
-    // whole (batch, query tile) tasks with the heads in order (deterministic).
-    float* pp = probs->data<float>();
-    parallel_for(d.b * tiles, [&](int64_t t0, int64_t t1) {
-      for (int64_t t = t0; t < t1; ++t)
-        for (int64_t h = 0; h < d.h; ++h) fwd_tile(t / tiles, h, (t % tiles) * 4, pp);
-    });
-    return Status::ok();
-  }
-  parallel_for(d.b * d.h * tiles, [&](int64_t t0, int64_t t1) {
+  // The map is summed from each tile's probabilities as they are made:
+  // whole (batch, query tile) tasks with the heads in order (deterministic).
+  const bool fused_map = probs && d.lk <= x86::attn_whole_row_keys;
+  float* map = probs ? probs->data<float>() : nullptr;
+  const int64_t tasks = fused_map ? d.b * tiles : d.b * d.h * tiles;
+  auto run_tiles = [&](int64_t t0, int64_t t1) {
     for (int64_t t = t0; t < t1; ++t) {
-      const int64_t bh = t / tiles;
-      fwd_tile(bh / d.h, bh % d.h, (t % tiles) * 4, nullptr);
+      if (fused_map) {
+        for (int64_t h = 0; h < d.h; ++h) fwd_tile(t / tiles, h, (t % tiles) * 4, map);
+      } else {
+        const int64_t bh = t / tiles;
+        fwd_tile(bh / d.h, bh % d.h, (t % tiles) * 4, nullptr);
+      }
     }
-  });
+  };
+  // One parallel region: static shares of the K packing, a barrier, then
+  // static shares of the tiles (the small shapes, e.g. 64^2 or the small
+  // config's 16^2, spent a visible part of a call in a second fork / join).
+  const int nt = static_cast<int>(std::min<int64_t>(num_threads(), tasks));
+  if (nt <= 1) {
+    pack_heads(0, d.b * d.h);
+    run_tiles(0, tasks);
+  } else {
+#pragma omp parallel num_threads(nt)
+    {
+      const int c = omp_get_thread_num(), n = omp_get_num_threads();
+      const Range pr = static_chunk(d.b * d.h, c, n);
+      pack_heads(pr.begin, pr.end);
+#pragma omp barrier
+      const Range tr = static_chunk(tasks, c, n);
+      run_tiles(tr.begin, tr.end);
+    }
+  }
+  if (fused_map) return Status::ok();
   if (probs) {  // long key sequences: the map from lse, tile by tile, in a second pass
     float* pp = probs->data<float>();
     // heads in order inside each (batch, query tile): deterministic sums
@@ -404,8 +446,11 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   // sums added in thread order afterwards (deterministic).
   const bool split = tasks < threads && d.lq >= 8 * threads;
   const size_t rows_floats = static_cast<size_t>(x86::attn_bwd_rows_floats(d.lq, d.dk, d.dv));
+  // small head dims: transposed dK/dV accumulators (x86::attn_small_head)
+  const size_t small_floats = static_cast<size_t>(x86::attn_bwd_small_floats(d.lk, d.dk, d.dv));
   const size_t per_thread = static_cast<size_t>((d.dk + d.dv) * lkp) +
-                            (split ? static_cast<size_t>((d.dk + d.dv) * d.lk) : 0) + rows_floats;
+                            (split ? static_cast<size_t>((d.dk + d.dv) * d.lk) : 0) + small_floats +
+                            rows_floats;
   Scratch buf;
   GRASPRT_RETURN_IF_ERROR(
       buf.take(scratch, static_cast<size_t>(threads) * per_thread * sizeof(float)));
@@ -417,16 +462,17 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
     float* dkp = partial && dk ? vt + d.dv * lkp : nullptr;
     float* dvp = partial && dv ? vt + d.dv * lkp + d.dk * d.lk : nullptr;
     float* rows_buf = slot + per_thread - rows_floats;
+    float* dkv_t = small_floats ? rows_buf - small_floats : nullptr;
     if (avx2)
       x86::avx2::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                out.data<float>(), lse.data<float>(), opt<float>(dout),
                                opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                               i1, dkp, dvp, rows_buf, opt<float>(head_probs));
+                               i1, dkp, dvp, rows_buf, opt<float>(head_probs), dkv_t);
     else
       x86::avx512::attn_bwd_head(xd, q.data<float>(), k.data<float>(), v.data<float>(),
                                  out.data<float>(), lse.data<float>(), opt<float>(dout),
                                  opt<float>(dlse), opt<float>(dprobs), b, h, kt, vt, dq, dk, dv, i0,
-                                 i1, dkp, dvp, rows_buf, opt<float>(head_probs));
+                                 i1, dkp, dvp, rows_buf, opt<float>(head_probs), dkv_t);
   };
   if (!split) {
     // One chunk per thread so each thread owns one scratch slice.

@@ -93,8 +93,16 @@ inline void mask_tile(const AttnDims& a, int64_t i0, int64_t j0, float* s, int n
 inline int64_t load_rows(const float* src, int64_t ld, int64_t len, int64_t d, int64_t i0,
                          float mul, float* dst) {
   const int64_t rows = std::min<int64_t>(4, len - i0);
-  for (int r = 0; r < 4; ++r)
-    for (int64_t c = 0; c < d; ++c) dst[r * d + c] = r < rows ? src[(i0 + r) * ld + c] * mul : 0.0f;
+  const Simd::V m = Simd::set1(mul);
+  for (int r = 0; r < 4; ++r) {
+    if (r >= rows) {
+      std::fill(dst + r * d, dst + (r + 1) * d, 0.0f);
+      continue;
+    }
+    const float* sr = src + (i0 + r) * ld;
+    for (int64_t c = 0; c < d; c += W)
+      Simd::store(dst + r * d + c, Simd::mul(Simd::load(sr + c, d - c), m), d - c);
+  }
   return rows;
 }
 
@@ -109,24 +117,43 @@ template <int NV>
                                                       int64_t ld, int64_t c0, int64_t left,
                                                       float* acc, int64_t acc_ld) {
   const int64_t last = left - (NV - 1) * W;  // lanes of the last vector
-  Simd::V o[4][NV];
+  // One vector of channels (head dims <= W: the small diffusion config's 8 /
+  // 12 / 16) would leave 4 dependency chains: even and odd keys then go to
+  // two accumulator sets, added at the end.
+  constexpr int NC = NV == 1 ? 2 : 1;
+  Simd::V o[NC][4][NV];
   for (int r = 0; r < 4; ++r)
-    for (int u = 0; u < NV; ++u)
-      o[r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
-  for (int64_t j = 0; j < n; ++j) {
-    const float* vr = rows_ + j * ld + c0;
-    Simd::V vv[NV];
     for (int u = 0; u < NV; ++u) {
-      vv[u] = in_register(Simd::load(vr + u * W, u == NV - 1 ? last : W));
+      o[0][r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
+      for (int x = 1; x < NC; ++x) o[x][r][u] = Simd::zero();
     }
+  int64_t j = 0;
+  for (; j + NC <= n; j += NC)
+    for (int x = 0; x < NC; ++x) {
+      const float* vr = rows_ + (j + x) * ld + c0;
+      Simd::V vv[NV];
+      for (int u = 0; u < NV; ++u) {
+        vv[u] = in_register(Simd::load(vr + u * W, u == NV - 1 ? last : W));
+      }
+      for (int r = 0; r < 4; ++r) {
+        const Simd::V pb = Simd::set1(p[r * BK + j + x]);
+        for (int u = 0; u < NV; ++u) o[x][r][u] = Simd::fmadd(pb, vv[u], o[x][r][u]);
+      }
+    }
+  for (; j < n; ++j) {
+    const float* vr = rows_ + j * ld + c0;
     for (int r = 0; r < 4; ++r) {
       const Simd::V pb = Simd::set1(p[r * BK + j]);
-      for (int u = 0; u < NV; ++u) o[r][u] = Simd::fmadd(pb, vv[u], o[r][u]);
+      for (int u = 0; u < NV; ++u)
+        o[0][r][u] = Simd::fmadd(pb, Simd::load(vr + u * W, u == NV - 1 ? last : W), o[0][r][u]);
     }
   }
   for (int r = 0; r < 4; ++r)
-    for (int u = 0; u < NV; ++u)
-      Simd::store(acc + r * acc_ld + c0 + u * W, o[r][u], u == NV - 1 ? last : W);
+    for (int u = 0; u < NV; ++u) {
+      Simd::V t = o[0][r][u];
+      for (int x = 1; x < NC; ++x) t = Simd::add(t, o[x][r][u]);
+      Simd::store(acc + r * acc_ld + c0 + u * W, t, u == NV - 1 ? last : W);
+    }
 }
 
 // acc[r][0..d) += sum_{j < n} p[r][j] * rows_[j][0..d)  (rows_ with stride ld).
@@ -208,10 +235,108 @@ inline void rank_update(const float* w, int64_t nr, int64_t n, const float* rows
   for (; j < n; ++j) rank_keys<1>(w, nr, rows_, d, j, dst, ld);
 }
 
+// Small head dims (attn_small_head): dst^T[c][j] += sum_{i < nr} w[i][j] *
+// rows_[i][c] with keys in the lanes; dst is one packed key block (d x BK,
+// like attn_pack's), w rows of BK (lanes past the block's keys are zero),
+// rows_ of stride d. CH channels x NV key vectors from vector u0 stay in
+// registers across the nr rows; each element sums the rows in order with
+// the same products as rank_update, so the results are identical.
+constexpr int kRankCh = W == 16 ? 8 : 4;  // CH x 2 accumulators: 16 of 32 / 8 of 16 registers
+
+template <int NV, int CH>
+[[gnu::always_inline]] inline void rank_t_block(const float* w, int64_t nr, int u0,
+                                                const float* rows_, int64_t d, int64_t c0,
+                                                float* dst) {
+  Simd::V acc[CH][NV];
+  for (int c = 0; c < CH; ++c)
+    for (int u = 0; u < NV; ++u) acc[c][u] = Simd::load(dst + (c0 + c) * BK + (u0 + u) * W);
+  for (int64_t i = 0; i < nr; ++i) {
+    Simd::V wv[NV];
+    for (int u = 0; u < NV; ++u) wv[u] = in_register(Simd::load(w + i * BK + (u0 + u) * W));
+    const float* rr = rows_ + i * d + c0;
+    for (int c = 0; c < CH; ++c) {
+      const Simd::V b = Simd::set1(rr[c]);
+      for (int u = 0; u < NV; ++u) acc[c][u] = Simd::fmadd(b, wv[u], acc[c][u]);
+    }
+  }
+  for (int c = 0; c < CH; ++c)
+    for (int u = 0; u < NV; ++u) Simd::store(dst + (c0 + c) * BK + (u0 + u) * W, acc[c][u]);
+}
+
+template <int NV, int CH = kRankCh>
+inline void rank_t_channels(int64_t ch, const float* w, int64_t nr, int u0, const float* rows_,
+                            int64_t d, int64_t c0, float* dst) {
+  if constexpr (CH > 0) {
+    if (ch == CH) return rank_t_block<NV, CH>(w, nr, u0, rows_, d, c0, dst);
+    return rank_t_channels<NV, CH - 1>(ch, w, nr, u0, rows_, d, c0, dst);
+  }
+}
+
+// The block's live key vectors (nb keys), for all d channels.
+inline void rank_update_t(const float* w, int64_t nr, int64_t nb, const float* rows_, int64_t d,
+                          float* dst) {
+  const int nv = live_vectors(nb);
+  for (int64_t c0 = 0; c0 < d; c0 += kRankCh) {
+    const int64_t ch = std::min<int64_t>(kRankCh, d - c0);
+    int u = 0;
+    for (; u + 2 <= nv; u += 2) rank_t_channels<2>(ch, w, nr, u, rows_, d, c0, dst);
+    if (u < nv) rank_t_channels<1>(ch, w, nr, u, rows_, d, c0, dst);
+  }
+}
+
+// dQ for head dims <= W / 2 (AVX-512: the small config's 8): one row of
+// d channels would fill half a vector, so each vector holds two keys' rows
+// (kc: the head's K rows, W / 2 channels each, zero past d and past Lk) and
+// each FMA takes two keys' weights (lanes 2q, 2q + 1 of a dS vector spread
+// over the halves); even and odd pairs in two accumulator sets. acc rows
+// (the first `rows`, d channels, stride acc_ld) += sum_{j < n} p[r][j] K[j];
+// p lanes from n to the vector's end are zero.
+constexpr int kPairD = W / 2;
+
+template <int Q>
+[[gnu::always_inline]] inline void pair_step(const Simd::V* sv, const float* kr, Simd::V (*o)[4]) {
+  const Simd::V kv = in_register(Simd::load(kr + 2 * Q * kPairD));
+  for (int r = 0; r < 4; ++r) o[Q & 1][r] = Simd::fmadd(Simd::dup_pair<Q>(sv[r]), kv, o[Q & 1][r]);
+}
+template <int... Q>
+[[gnu::always_inline]] inline void pair_steps(std::integer_sequence<int, Q...>, const Simd::V* sv,
+                                              const float* kr, Simd::V (*o)[4]) {
+  (pair_step<Q>(sv, kr, o), ...);
+}
+
+inline void accumulate_pairs(const float* p, int64_t n, const float* kc, int64_t d, float* acc,
+                             int64_t acc_ld, int64_t rows) {
+  Simd::V o[2][4];
+  for (int x = 0; x < 2; ++x)
+    for (int r = 0; r < 4; ++r) o[x][r] = Simd::zero();
+  const int nv = live_vectors(n);
+  for (int u = 0; u < nv; ++u) {
+    Simd::V sv[4];
+    for (int r = 0; r < 4; ++r) sv[r] = in_register(Simd::load(p + r * BK + u * W));
+    pair_steps(std::make_integer_sequence<int, kPairD>{}, sv, kc + u * W * kPairD, o);
+  }
+  for (int64_t r = 0; r < rows; ++r) {
+    const Simd::V f = Simd::fold_halves(Simd::add(o[0][r], o[1][r]));
+    float* dr = acc + r * acc_ld;
+    Simd::store(dr, Simd::add(Simd::load(dr, d), f), d);
+  }
+}
+
 }  // namespace
 
 int64_t attn_block_keys() {
   return BK;
+}
+
+int64_t attn_pair_dim() {
+  return kPairD;
+}
+
+void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
+  const int64_t padded = (len + BK - 1) / BK * BK;
+  for (int64_t j = 0; j < padded; ++j)
+    for (int64_t e = 0; e < kPairD; ++e)
+      dst[j * kPairD + e] = j < len && e < d ? src[j * ld + e] : 0.0f;
 }
 
 void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
@@ -243,7 +368,7 @@ namespace {
 // blocks, attn_saved_at; BK divides 64).
 void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, const float* vb,
                         int64_t ldv, int64_t rows, int64_t i0, int64_t h, float* acc, float* ob,
-                        float* lse_row, float* probs, float* hp) {
+                        float* lse_row, float* probs, float* hp, const float* vc) {
   alignas(64) float s[(kWholeRowKeys / BK + 1) * 4 * BK];
   const int64_t kend = key_end(a, i0, rows);
   const int64_t blocks = (kend + BK - 1) / BK;
@@ -285,8 +410,12 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
   std::fill(acc, acc + 4 * a.dv, 0.0f);
   for (int64_t jb = 0; jb < blocks; ++jb) {
     const int64_t j0 = jb * BK;
-    accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, a.dv,
-                    acc, a.dv);
+    if (vc)  // head dims <= kPairD: two keys per vector
+      accumulate_pairs(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vc + j0 * kPairD, a.dv,
+                       acc, a.dv, 4);
+    else
+      accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv,
+                      a.dv, acc, a.dv);
   }
   for (int64_t r = 0; r < rows; ++r) {
     const Simd::V inv = Simd::set1(1.0f / l[r]);
@@ -336,7 +465,8 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
 }  // namespace
 
 void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
-                   int64_t h, int64_t i0, float* out, float* lse, float* probs, float* head_probs) {
+                   int64_t h, int64_t i0, float* out, float* lse, float* probs, float* head_probs,
+                   const float* vc) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float acc[4 * kMaxD];
   alignas(64) float s[4 * BK];
@@ -347,7 +477,8 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
         a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
         out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
         probs ? probs + b * a.lq * a.lk : nullptr,
-        head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr);
+        head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr,
+        a.dv <= kPairD ? vc : nullptr);
     return;
   }
   std::fill(acc, acc + 4 * a.dv, 0.0f);
@@ -426,7 +557,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
                    const float* out, const float* lse, const float* dout, const float* dlse,
                    const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq,
                    float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,
-                   float* dv_part, float* rows_buf, const float* head_probs) {
+                   float* dv_part, float* rows_buf, const float* head_probs, float* dkv_t) {
   // kRows query rows per rank update of dK/dV (P and dS of the group are
   // kept), so the dK/dV block accumulators are loaded and stored once per
   // kRows queries.
@@ -448,9 +579,21 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   float* dkb = dk ? (dk_part ? dk_part : dk + b * a.lk * ldk + h * a.dk) : nullptr;
   float* dvb = dv ? (dv_part ? dv_part : dv + b * a.lk * ldv + h * a.dv) : nullptr;
   const int64_t ldk_out = dk_part ? a.dk : ldk, ldv_out = dv_part ? a.dv : ldv;
-  for (int64_t j = 0; j < a.lk; ++j) {
-    if (dkb) std::fill(dkb + j * ldk_out, dkb + j * ldk_out + a.dk, 0.0f);
-    if (dvb) std::fill(dvb + j * ldv_out, dvb + j * ldv_out + a.dv, 0.0f);
+  // Small head dims: dK^T / dV^T accumulate in dkv_t (keys in lanes) and are
+  // written to dkb / dvb at the end.
+  const int64_t lkp = (a.lk + BK - 1) / BK * BK;
+  float* dkt = dkv_t && dkb ? dkv_t : nullptr;
+  float* dvt = dkv_t && dvb ? dkv_t + a.dk * lkp : nullptr;
+  // head dims <= kPairD: K rows of kPairD channels for the paired dQ
+  float* kc = dkv_t && dq && a.dk <= kPairD ? dkv_t + (a.dk + a.dv) * lkp : nullptr;
+  if (kc) attn_pack_pairs(kb, ldk, a.lk, a.dk, kc);
+  if (dkv_t) {
+    std::fill(dkv_t, dkv_t + (a.dk + a.dv) * lkp, 0.0f);
+  } else {
+    for (int64_t j = 0; j < a.lk; ++j) {
+      if (dkb) std::fill(dkb + j * ldk_out, dkb + j * ldk_out + a.dk, 0.0f);
+      if (dvb) std::fill(dvb + j * ldv_out, dvb + j * ldv_out + a.dv, 0.0f);
+    }
   }
   const float inv_h = 1.0f / static_cast<float>(a.h);
   float* dqb = dq ? dq + b * a.lq * ldk + h * a.dk : nullptr;
@@ -564,10 +707,13 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
               Simd::store(ps + r * BK + u * W, p);                                 // P
               Simd::store(dps + r * BK + u * W, Simd::mul(p, Simd::sub(g, dv_)));  // dS
             }
-            // keys past kend (causal tail of this tile) contribute nothing
-            for (int64_t c = n; c < nb; ++c) ps[r * BK + c] = dps[r * BK + c] = 0.0f;
+            // keys past kend (causal tail of this tile) contribute nothing;
+            // nor do the lanes past the block's keys (read by rank_update_t)
+            for (int64_t c = n; c < live_vectors(nb) * W; ++c) ps[r * BK + c] = dps[r * BK + c] = 0.0f;
           }
-          if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
+          if (kc) {  // dQ rows += dS K, two keys per vector
+            accumulate_pairs(dps, n, kc + j0 * kPairD, a.dk, dqb + i0 * ldk, ldk, rows);
+          } else if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
             if (rows == 4) {
               accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqb + i0 * ldk, ldk);
             } else {  // partial tile: the rows past it belong to others
@@ -584,10 +730,16 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
         // over the group's live queries at once: the accumulators stay in registers.
         if (first < nr) {
           const int64_t g0 = h0 - c0 + first;
-          if (dvb)
+          if (dvt)
+            rank_update_t(pc + first * BK, nr - first, nb, gpc + g0 * a.dv, a.dv,
+                          dvt + (j0 / BK) * a.dv * BK);
+          else if (dvb)
             rank_update(pc + first * BK, nr - first, nb, gpc + g0 * a.dv, a.dv, dvb + j0 * ldv_out,
                         ldv_out);
-          if (dkb)
+          if (dkt)
+            rank_update_t(dsc + first * BK, nr - first, nb, qpc + g0 * a.dk, a.dk,
+                          dkt + (j0 / BK) * a.dk * BK);
+          else if (dkb)
             rank_update(dsc + first * BK, nr - first, nb, qpc + g0 * a.dk, a.dk, dkb + j0 * ldk_out,
                         ldk_out);
         }
@@ -600,5 +752,15 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           Simd::store(dqb + i * ldk + e, Simd::mul(sv, Simd::load(dqb + i * ldk + e, a.dk - e)),
                       a.dk - e);
     }
+  }
+  // transposed small-head accumulators -> key rows
+  for (int64_t j = 0; j < a.lk; ++j) {
+    const int64_t blk = j / BK, jj = j % BK;
+    if (dkt)
+      for (int64_t e = 0; e < a.dk; ++e)
+        dkb[j * ldk_out + e] = dkt[(blk * a.dk + e) * BK + jj];
+    if (dvt)
+      for (int64_t e = 0; e < a.dv; ++e)
+        dvb[j * ldv_out + e] = dvt[(blk * a.dv + e) * BK + jj];
   }
 }

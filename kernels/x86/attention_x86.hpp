@@ -33,6 +33,27 @@ inline int64_t attn_bwd_rows_floats(int64_t rows, int64_t dk, int64_t dv) {
   return (r + 3) / 4 * 4 * (dk + dv);
 }
 
+// Head dims up to this (the small diffusion config: 8 / 12 / 16) make the
+// VJP accumulate dK and dV transposed, keys in the SIMD lanes (packed like
+// K, d x BK per key block): a row of 8-16 channels would fill half a vector
+// with only 4 dependency chains. dkv_t (attn_bwd_head's last argument, per
+// call) then holds attn_bwd_small_floats(lk, dk, dv) floats; nullptr
+// otherwise. Head dims <= 8 (half a vector) also keep there the K rows
+// padded to 8 channels, for a dQ with two keys per vector.
+constexpr int64_t attn_small_head_dim = 16;
+inline bool attn_small_head(int64_t dk, int64_t dv) {
+  return dk <= attn_small_head_dim && dv <= attn_small_head_dim;
+}
+inline int64_t attn_bwd_small_floats(int64_t lk, int64_t dk, int64_t dv) {
+  return attn_small_head(dk, dv) ? (lk + 63) / 64 * 64 * (dk + dv + 8) : 0;
+}
+
+// Head dims up to attn_pair_dim() (half a vector: 8 on AVX-512, 4 on AVX2)
+// put two keys' rows in one vector for P V (forward) and dS K (VJP's dQ):
+// attn_pack_pairs writes a head's rows with attn_pair_dim() channels each
+// (zero past d), zero rows up to a whole key block; at most 8 floats a key.
+constexpr int64_t attn_pair_dim_max = 8;
+
 struct AttnDims {
   int64_t b, h, lq, lk, dk, dv;
   float scale;
@@ -42,16 +63,18 @@ struct AttnDims {
 #define GRASPRT_ATTN_DECLS                                                                       \
   int64_t attn_block_keys();                                                                     \
   void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);              \
+  int64_t attn_pair_dim();                                                                       \
+  void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);        \
   void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v,         \
                      int64_t b, int64_t h, int64_t i0, float* out, float* lse, float* probs,     \
-                     float* head_probs);                                                         \
+                     float* head_probs, const float* vc);                                        \
   void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,     \
                        int64_t b, int64_t h, int64_t i0, float* probs);                          \
   void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,          \
                      const float* out, const float* lse, const float* dout, const float* dlse,   \
                      const float* dprobs, int64_t b, int64_t h, float* kt, float* vt, float* dq, \
                      float* dk, float* dv, int64_t i_begin, int64_t i_end, float* dk_part,       \
-                     float* dv_part, float* rows_buf, const float* head_probs);
+                     float* dv_part, float* rows_buf, const float* head_probs, float* dkv_t);
 namespace avx512 {
 GRASPRT_ATTN_DECLS
 }

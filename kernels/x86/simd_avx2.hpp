@@ -42,6 +42,17 @@ struct Simd {
     const __m256i m = mask(n);
     return _mm256_blendv_ps(_mm256_set1_ps(fill), _mm256_maskload_ps(p, m), _mm256_castsi256_ps(m));
   }
+  // Lanes 2q and 2q + 1 of v, each repeated over one half of the vector
+  // (two keys' weights against a vector holding two keys' rows of <= 4).
+  template <int Q>
+  static GRASPRT_AVX2 V dup_pair(V v) {
+    return _mm256_permutevar8x32_ps(v, _mm256_set_epi32(2 * Q + 1, 2 * Q + 1, 2 * Q + 1, 2 * Q + 1,
+                                                        2 * Q, 2 * Q, 2 * Q, 2 * Q));
+  }
+  // Lanes [0, 4): the sum of the two halves of v.
+  static GRASPRT_AVX2 V fold_halves(V v) {
+    return _mm256_add_ps(v, _mm256_permute2f128_ps(v, v, 1));
+  }
 };
 
 }  // namespace grasprt::kernels::x86::avx2

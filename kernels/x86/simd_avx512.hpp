@@ -46,6 +46,19 @@ struct Simd {
   static GRASPRT_AVX512 V load_fill(const float* p, int64_t n, float fill) {
     return _mm512_mask_loadu_ps(_mm512_set1_ps(fill), mask(n), p);
   }
+  // Lanes 2q and 2q + 1 of v, each repeated over one half of the vector
+  // (two keys' weights against a vector holding two keys' rows of <= 8).
+  template <int Q>
+  static GRASPRT_AVX512 V dup_pair(V v) {
+    return _mm512_permutexvar_ps(_mm512_set_epi32(2 * Q + 1, 2 * Q + 1, 2 * Q + 1, 2 * Q + 1,
+                                                  2 * Q + 1, 2 * Q + 1, 2 * Q + 1, 2 * Q + 1, 2 * Q,
+                                                  2 * Q, 2 * Q, 2 * Q, 2 * Q, 2 * Q, 2 * Q, 2 * Q),
+                                 v);
+  }
+  // Lanes [0, 8): the sum of the two halves of v.
+  static GRASPRT_AVX512 V fold_halves(V v) {
+    return _mm512_add_ps(v, _mm512_shuffle_f32x4(v, v, 0x4E));
+  }
 };
 
 }  // namespace grasprt::kernels::x86::avx512

@@ -2,7 +2,8 @@
 // lengths around the key block (32 on AVX2, 64 on AVX-512), the guidance
 // layers' shapes (256 queries x 77 keys cross, 256 x 256 self, probability
 // export), sequences at and past the forward's whole-row threshold (1024
-// keys), head dims 8..512, and a long sequence; plus argument errors.
+// keys), head dims 8..512 (the small config's 8 / 12 / 16 and one past 16),
+// and a long sequence; plus argument errors.
 #include <gtest/gtest.h>
 
 #include "kernels/attention.hpp"
@@ -70,6 +71,16 @@ GRASPRT_OP_CASES(attention_cases) {
       // VJP query groups of 64 rows: causal prefixes skipped across groups
       {1, 200, 200, 1, 8, 8, true, true, "self_200_causal_d8"},
       {1, 13, 77, 2, 80, 64, false, true, "cross_13x77_d80"},
+      // the small diffusion config (4 heads, d 8 / 12 / 16): the VJP's
+      // transposed dK/dV path (head dims <= 16), one past it (dv 17), a single
+      // head split over the threads, and a finite-difference case
+      {1, 256, 77, 4, 8, 8, false, true, "small_cross_256x77_d8"},
+      {1, 64, 64, 4, 12, 12, false, false, "small_self_64_d12"},
+      {1, 16, 16, 4, 16, 16, false, false, "small_self_16_d16"},
+      {1, 70, 65, 2, 16, 16, true, true, "small_d16_causal_keys65"},
+      {1, 70, 65, 2, 16, 17, true, true, "small_threshold_dv17_causal"},
+      {1, 100, 33, 1, 12, 12, false, true, "small_single_head_split"},
+      {1, 9, 20, 2, 12, 12, true, true, "small_d12_fd"},
   };
   std::vector<OpCase> v;
   uint64_t seed = 7000;
@@ -117,6 +128,44 @@ TEST(Attention, ScratchArenaRunDoesNotAllocateAndMatches) {
   }
 }
 
+// The small head dims' extra scratch (paired V / K rows, transposed dK / dV)
+// is inside attention_scratch_bytes, forward and VJP, with and without the
+// exported map, and the arena runs give the allocating runs' results.
+TEST(Attention, SmallHeadScratchArenaRunsMatch) {
+  struct S {
+    int64_t lq, lk, h, d;
+  };
+  auto f32 = [](const Shape& s) { return Tensor::empty(s, DType::kF32).value(); };
+  for (const S& a : {S{40, 77, 4, 8}, S{33, 33, 4, 12}, S{100, 16, 1, 16}, S{9, 20, 2, 3}}) {
+    SCOPED_TRACE(::testing::Message() << "lq " << a.lq << " lk " << a.lk << " d " << a.d);
+    Tensor q = case_input({1, a.lq, a.h * a.d}, 31), k = case_input({1, a.lk, a.h * a.d}, 32),
+           v = case_input({1, a.lk, a.h * a.d}, 33), dout = case_input({1, a.lq, a.h * a.d}, 34),
+           dpr = case_input({1, a.lq, a.lk}, 35);
+    const AttentionParams p{a.h, 0, false};
+    Tensor o[2] = {f32(dout.shape()), f32(dout.shape())},
+           l[2] = {f32({1, a.h, a.lq}), f32({1, a.h, a.lq})},
+           pr[2] = {f32(dpr.shape()), f32(dpr.shape())};
+    Tensor g[2][3];
+    for (int w = 0; w < 2; ++w) {
+      ScratchArena fa(kernels::attention_scratch_bytes(q.shape(), k.shape(), v.shape(), p, false));
+      ASSERT_TRUE(kernels::attention(q, k, v, p, o[w], &l[w], &pr[w], KernelPath::kBest,
+                                     w == 1 ? &fa : nullptr)
+                      .is_ok());
+      g[w][0] = f32(q.shape());
+      g[w][1] = f32(k.shape());
+      g[w][2] = f32(v.shape());
+      ScratchArena ba(kernels::attention_scratch_bytes(q.shape(), k.shape(), v.shape(), p, true));
+      ASSERT_TRUE(kernels::attention_vjp(q, k, v, o[w], l[w], p, dout, Tensor(), dpr,
+                                         {&g[w][0], &g[w][1], &g[w][2]}, KernelPath::kBest,
+                                         w == 1 ? &ba : nullptr)
+                      .is_ok());
+    }
+    EXPECT_EQ(rel_l2_any(o[0], o[1]), 0.0);
+    EXPECT_EQ(rel_l2_any(pr[0], pr[1]), 0.0);
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(rel_l2_any(g[0][i], g[1][i]), 0.0) << "grad " << i;
+  }
+}
+
 // The forward's saved per-head probabilities: their head mean is the
 // exported map, and the VJP that reads them (no S = q k^T recompute) gives
 // the gradients of the VJP that recomputes them, on every fast ISA path.
@@ -125,10 +174,9 @@ TEST(Attention, SavedHeadProbabilitiesMatchAndGiveTheSameGradients) {
     int64_t lq, lk, h, dk, dv;
     bool causal;
   };
-  const S shapes[] = {{13, 77, 2, 40, 40, false},
-                      {66, 66, 2, 24, 24, true},
-                      {70, 200, 1, 8, 16, true},
-                      {5, 1024, 2, 16, 16, false}};
+  const S shapes[] = {{13, 77, 2, 40, 40, false}, {66, 66, 2, 24, 24, true},
+                      {70, 200, 1, 8, 16, true},  {5, 1024, 2, 16, 16, false},
+                      {40, 77, 4, 8, 8, false},   {64, 64, 4, 12, 12, true}};
   auto f32 = [](const Shape& s) { return Tensor::empty(s, DType::kF32).value(); };
   uint64_t seed = 9100;
   for (const S& a : shapes)
