@@ -660,7 +660,13 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
         for (int64_t r = 0; r < rows; ++r) dds[i0 - c0 + r] += Simd::hsum(pda[r]) * inv_h;
       }
     }
-    if (dqb)
+    // dQ rows of the chunk: private (small heads, whole tiles) or dq's
+    float* dqp = dkv_t && dqb ? gpc + cn * a.dv : nullptr;
+    const int64_t ldq = dqp ? a.dk : ldk;
+    float* dqc = dqp ? dqp - c0 * a.dk : dqb;  // row i at dqc + i * ldq
+    if (dqp)
+      std::fill(dqp, dqp + cn * a.dk, 0.0f);
+    else if (dqb)
       for (int64_t i = c0; i < c1; ++i) std::fill(dqb + i * ldk, dqb + i * ldk + a.dk, 0.0f);
     for (int64_t j0 = 0; j0 < a.lk; j0 += BK) {
       const int64_t nb = std::min<int64_t>(BK, a.lk - j0);
@@ -712,10 +718,10 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
             for (int64_t c = n; c < live_vectors(nb) * W; ++c) ps[r * BK + c] = dps[r * BK + c] = 0.0f;
           }
           if (kc) {  // dQ rows += dS K, two keys per vector
-            accumulate_pairs(dps, n, kc + j0 * kPairD, a.dk, dqb + i0 * ldk, ldk, rows);
+            accumulate_pairs(dps, n, kc + j0 * kPairD, a.dk, dqc + i0 * ldq, ldq, rows);
           } else if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
-            if (rows == 4) {
-              accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqb + i0 * ldk, ldk);
+            if (rows == 4 || dqp) {  // (the private rows are whole tiles)
+              accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqc + i0 * ldq, ldq);
             } else {  // partial tile: the rows past it belong to others
               for (int r = 0; r < 4; ++r)
                 for (int64_t e = 0; e < a.dk; ++e)
@@ -749,7 +755,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
       const Simd::V sv = Simd::set1(a.scale);
       for (int64_t i = c0; i < c1; ++i)
         for (int64_t e = 0; e < a.dk; e += W)
-          Simd::store(dqb + i * ldk + e, Simd::mul(sv, Simd::load(dqb + i * ldk + e, a.dk - e)),
+          Simd::store(dqb + i * ldk + e, Simd::mul(sv, Simd::load(dqc + i * ldq + e, a.dk - e)),
                       a.dk - e);
     }
   }

@@ -24,15 +24,6 @@ inline int64_t attn_saved_head_floats(int64_t lq, int64_t lk) {
   return (lk + attn_saved_block - 1) / attn_saved_block * lq * attn_saved_block;
 }
 
-// The VJP handles a head's queries in chunks of at most this many rows;
-// rows_buf (per call) holds a chunk's scaled q and dO rows:
-// attn_bwd_rows_floats(rows, dk, dv) floats for a call over `rows` queries.
-constexpr int64_t attn_bwd_chunk_rows = 2048;
-inline int64_t attn_bwd_rows_floats(int64_t rows, int64_t dk, int64_t dv) {
-  const int64_t r = rows < attn_bwd_chunk_rows ? rows : attn_bwd_chunk_rows;
-  return (r + 3) / 4 * 4 * (dk + dv);
-}
-
 // Head dims up to this (the small diffusion config: 8 / 12 / 16) make the
 // VJP accumulate dK and dV transposed, keys in the SIMD lanes (packed like
 // K, d x BK per key block): a row of 8-16 channels would fill half a vector
@@ -46,6 +37,17 @@ inline bool attn_small_head(int64_t dk, int64_t dv) {
 }
 inline int64_t attn_bwd_small_floats(int64_t lk, int64_t dk, int64_t dv) {
   return attn_small_head(dk, dv) ? (lk + 63) / 64 * 64 * (dk + dv + 8) : 0;
+}
+
+// The VJP handles a head's queries in chunks of at most this many rows;
+// rows_buf (per call) holds a chunk's scaled q and dO rows (and, for small
+// head dims, the chunk's private dQ rows: written to dq once at the end, as
+// heads of 8-16 channels on different threads share dq's cache lines):
+// attn_bwd_rows_floats(rows, dk, dv) floats for a call over `rows` queries.
+constexpr int64_t attn_bwd_chunk_rows = 2048;
+inline int64_t attn_bwd_rows_floats(int64_t rows, int64_t dk, int64_t dv) {
+  const int64_t r = rows < attn_bwd_chunk_rows ? rows : attn_bwd_chunk_rows;
+  return (r + 3) / 4 * 4 * (dk + dv + (attn_small_head(dk, dv) ? dk : 0));
 }
 
 // Head dims up to attn_pair_dim() (half a vector: 8 on AVX-512, 4 on AVX2)
