@@ -414,8 +414,8 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
       accumulate_pairs(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vc + j0 * kPairD, a.dv,
                        acc, a.dv, 4);
     else
-      accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv,
-                      a.dv, acc, a.dv);
+      accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, a.dv,
+                      acc, a.dv);
   }
   for (int64_t r = 0; r < rows; ++r) {
     const Simd::V inv = Simd::set1(1.0f / l[r]);
@@ -715,11 +715,12 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
             }
             // keys past kend (causal tail of this tile) contribute nothing;
             // nor do the lanes past the block's keys (read by rank_update_t)
-            for (int64_t c = n; c < live_vectors(nb) * W; ++c) ps[r * BK + c] = dps[r * BK + c] = 0.0f;
+            for (int64_t c = n; c < live_vectors(nb) * W; ++c)
+              ps[r * BK + c] = dps[r * BK + c] = 0.0f;
           }
           if (kc) {  // dQ rows += dS K, two keys per vector
             accumulate_pairs(dps, n, kc + j0 * kPairD, a.dk, dqc + i0 * ldq, ldq, rows);
-          } else if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
+          } else if (dqb) {          // dQ rows += dS K (unscaled; scaled once at the end)
             if (rows == 4 || dqp) {  // (the private rows are whole tiles)
               accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqc + i0 * ldq, ldq);
             } else {  // partial tile: the rows past it belong to others
@@ -763,10 +764,8 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   for (int64_t j = 0; j < a.lk; ++j) {
     const int64_t blk = j / BK, jj = j % BK;
     if (dkt)
-      for (int64_t e = 0; e < a.dk; ++e)
-        dkb[j * ldk_out + e] = dkt[(blk * a.dk + e) * BK + jj];
+      for (int64_t e = 0; e < a.dk; ++e) dkb[j * ldk_out + e] = dkt[(blk * a.dk + e) * BK + jj];
     if (dvt)
-      for (int64_t e = 0; e < a.dv; ++e)
-        dvb[j * ldv_out + e] = dvt[(blk * a.dv + e) * BK + jj];
+      for (int64_t e = 0; e < a.dv; ++e) dvb[j * ldv_out + e] = dvt[(blk * a.dv + e) * BK + jj];
   }
 }
