@@ -79,12 +79,26 @@ int64_t Conv3dDirect::lane_rows(const ConvGeometry& g) const {
   return two_d && !bf16_ && g.ow <= 8 && g.kh * g.kw <= kMaxTaps ? 16 / g.ow : 0;
 }
 
+bool Conv3dDirect::w_parity(const ConvGeometry& g) const {
+  // 3-D only: measured (2 threads, min of 9) 32 -> 64 @64^3 s2 11.7-11.9 ms
+  // vs 12.6-12.7 with two loads + a permute, but 2-D 320 -> 320 @32^2 s2
+  // 1.74-1.79 vs 1.61-1.62 ms.
+  const bool two_d = g.kd == 1 && g.id == 1 && g.od == 1;
+  return !bf16_ && !two_d && g.sw == 2;
+}
+
+Conv3dRows Conv3dDirect::forward_rows(const ConvGeometry& g) const {
+  Conv3dRows r = conv3d_rows(g);
+  if (w_parity(g)) r.wp += r.wp & 1;
+  return r;
+}
+
 size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g) const {
   if (const int64_t r = lane_rows(g)) {
     const int64_t nvec = (g.oh + r - 1) / r;
     return sizeof(float) * static_cast<size_t>(g.kh * g.kw * nvec * g.cin * 16);
   }
-  return scratch_bytes(g, conv3d_rows(g));
+  return scratch_bytes(g, forward_rows(g));
 }
 
 size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g, Conv3dRows rows) const {
@@ -97,7 +111,10 @@ void Conv3dDirect::pack(const float* xb, const ConvGeometry& g, Conv3dRows rows,
                         std::byte* dst) const {
   const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
   parallel_for(g.id, [&](int64_t d0, int64_t d1) {
-    if (bf16_)
+    if (w_parity(g))
+      f32_pack_rows_parity_avx512(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1,
+                                  reinterpret_cast<float*>(dst));
+    else if (bf16_)
       bf16_pack_rows_avx512bf16(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1,
                                 reinterpret_cast<uint32_t*>(dst));
     else
@@ -128,7 +145,8 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             steps * rows.wp,
                             g.ih * steps * rows.wp,
                             rows.halo,
-                            xp + 4 * packed_elems(g, steps, rows)};
+                            xp + 4 * packed_elems(g, steps, rows),
+                            w_parity(g)};
   parallel_for((ncob + chunk - 1) / chunk * g.od * job.tiles, [&](int64_t i0, int64_t i1) {
     if (bf16_)
       bf16_conv3d_direct_avx512bf16(job, i0, i1);
@@ -158,8 +176,8 @@ void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
     const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
     float* xp = reinterpret_cast<float*>(scratch);
     const int64_t tiles = conv3d_tiles(nvec);
-    Conv3dDirectJob job{&g, xp,   w_.data(), bias, nullptr, g.cin, tiles,  tiles >= 32 ? ncob : 1,
-                        r,  nvec, 16,        0,    0,       0,     nullptr};
+    Conv3dDirectJob job{&g, xp,   w_.data(), bias, nullptr, g.cin, tiles,   tiles >= 32 ? ncob : 1,
+                        r,  nvec, 16,        0,    0,       0,     nullptr, false};
     for (int64_t b = 0; b < n; ++b) {
       const float* xb = x + b * g.cin * g.in_plane();
       parallel_for(taps * nvec, [&](int64_t i0, int64_t i1) {
@@ -171,7 +189,7 @@ void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
     }
     return;
   }
-  const Conv3dRows rows = conv3d_rows(g);
+  const Conv3dRows rows = forward_rows(g);
   for (int64_t b = 0; b < n; ++b) {
     pack(x + b * g.cin * g.in_plane(), g, rows, scratch);
     run_packed(scratch, rows, bias, y + b * g.cout * g.p(), g);

@@ -60,6 +60,10 @@ struct Conv3dDirectJob {
   // rows ([Cin][Wp]) that stands in for rows outside H.
   int64_t ci_stride, row_stride, plane_stride, halo;
   const void* zero_rows;
+  // Stride-2 rows split by column parity ([even cols][odd cols], each
+  // ci_stride / 2 long; see f32_pack_rows_parity_avx512): one load per vector
+  // instead of two loads and a permute.
+  bool w_parity;
 };
 // Row layout of the repack for geometry g: Wp = halo + W + right halo, so
 // that every lane an output pixel uses is inside its padded row (zeros in
@@ -89,6 +93,11 @@ void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64
 // 2c+1 (zero past Cin) as [D][H][ceil(Cin/2)][Wp] (round to nearest even).
 void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, Conv3dRows rows,
                    int64_t d0, int64_t d1, float* dst);
+// Stride-2 forward variant of f32_pack_rows: each padded row (rows.wp even)
+// is stored as its even columns then its odd columns, rows.wp / 2 each, so
+// the pixels a stride-2 output vector reads for one tap are contiguous.
+void f32_pack_rows_parity_avx512(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w,
+                                 Conv3dRows rows, int64_t d0, int64_t d1, float* dst);
 void bf16_pack_rows_avx512bf16(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w,
                                Conv3dRows rows, int64_t d0, int64_t d1, uint32_t* dst);
 
@@ -119,6 +128,11 @@ class Conv3dDirect {
   static int64_t cob_chunk(const ConvGeometry& g);
   // Output rows per vector in lane-rows mode, or 0 (see Conv3dDirectJob).
   int64_t lane_rows(const ConvGeometry& g) const;
+  // The forward's row layout: f32 3-D convs of stride 2 split rows by
+  // column parity (wp rounded up to even), else conv3d_rows(g). pack() and
+  // run_packed() follow w_parity(g) too (the VJP's phases are stride 1).
+  bool w_parity(const ConvGeometry& g) const;
+  Conv3dRows forward_rows(const ConvGeometry& g) const;
   AlignedBuffer w_;
   int64_t cout_ = 0, cin_ = 0, taps_ = 0;
   bool bf16_ = false;

@@ -22,7 +22,8 @@ GRASPRT_CONV3D_TARGET inline __mmask16 lane_mask(int64_t i0, int64_t n) {
 // oh0.. of output plane od of image b, for every output-channel block. A
 // column of rows (not a run along W) keeps the rows a tile reads small
 // enough for L1: kD x (NV + kH - 1) rows of 16 + halo pixels per channel.
-template <class P, int S, int NV>
+// PAR: stride-2 rows split by column parity (Conv3dDirectJob::w_parity).
+template <class P, int S, bool PAR, int NV>
 GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_t od, int64_t oh0,
                                      int64_t ow0_, int64_t cob0, int64_t cob1) {
   using T = typename P::T;
@@ -63,7 +64,9 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
         wtap[nt] = (a * g.kh + bb) * g.kw + c;
         for (int v = 0; v < NV; ++v) {
           const int64_t ih = oh[v] * S + bb - g.ph;
-          const int64_t iw0 = ow0[v] * S + c - g.pw + j.halo;
+          int64_t iw0 = ow0[v] * S + c - g.pw + j.halo;  // >= 0: the halo is pw
+          // Column iw0 of a parity-split row: half iw0 % 2, index iw0 / 2.
+          if constexpr (PAR) iw0 = (iw0 & 1) * (cs / 2) + (iw0 >> 1);
           base[nt][v] = ih < 0 || ih >= g.ih ? zero + iw0 : xb + id * ps + ih * rs + iw0;
         }
       }
@@ -91,7 +94,7 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
         __m512 xv[NV];
 #pragma GCC unroll 4
         for (int v = 0; v < NV; ++v) {
-          if constexpr (S == 1) {
+          if constexpr (S == 1 || PAR) {
             xv[v] = P::load(ptr[v]);
           } else {
             const __m512 lo = P::load(ptr[v]);
@@ -118,7 +121,7 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
   }
 }
 
-template <class P, int S>
+template <class P, int S, bool PAR>
 GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
   const ConvGeometry& g = *j.g;
   const int64_t vr = (g.ow + 15) / 16;  // vector columns per output row
@@ -140,13 +143,13 @@ GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int
     }
     switch (nv) {
       case 3:
-        conv_tile<P, S, 3>(j, b, od, oh0, col * 16, cob0, cob1);
+        conv_tile<P, S, PAR, 3>(j, b, od, oh0, col * 16, cob0, cob1);
         break;
       case 2:
-        conv_tile<P, S, 2>(j, b, od, oh0, col * 16, cob0, cob1);
+        conv_tile<P, S, PAR, 2>(j, b, od, oh0, col * 16, cob0, cob1);
         break;
       default:
-        conv_tile<P, S, 1>(j, b, od, oh0, col * 16, cob0, cob1);
+        conv_tile<P, S, PAR, 1>(j, b, od, oh0, col * 16, cob0, cob1);
         break;
     }
   }
@@ -154,10 +157,12 @@ GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int
 
 template <class P>
 GRASPRT_CONV3D_TARGET void run_items(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
-  if (j.g->sw == 2 && !j.lane_rows)  // the lane-rows pack has the stride applied
-    run_items_s<P, 2>(j, i0, i1);
+  if (j.g->sw == 2 && !j.lane_rows && j.w_parity)  // the lane-rows pack has the stride applied
+    run_items_s<P, 2, true>(j, i0, i1);
+  else if (j.g->sw == 2 && !j.lane_rows)
+    run_items_s<P, 2, false>(j, i0, i1);
   else
-    run_items_s<P, 1>(j, i0, i1);
+    run_items_s<P, 1, false>(j, i0, i1);
 }
 
 }  // namespace

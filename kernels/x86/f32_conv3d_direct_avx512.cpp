@@ -28,6 +28,54 @@ GRASPRT_CONV3D_TARGET void f32_conv3d_direct_avx512(const Conv3dDirectJob& job, 
   run_items<F32Policy>(job, i0, i1);
 }
 
+GRASPRT_CONV3D_TARGET void f32_pack_rows_parity_avx512(const float* src, int64_t cin, int64_t d,
+                                                       int64_t h, int64_t w, Conv3dRows rows,
+                                                       int64_t d0, int64_t d1, float* dst) {
+  const __m512i even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+  const __m512i odd = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
+  const int64_t plane = h * w, vol = d * plane, half = rows.wp / 2;
+  // Each row is first copied into a zero-padded local row, so the split
+  // needs no masked loads: masked loads and stores are ~3x slower here
+  // (measured, 32 x 64^3: 10.1 ms masked vs 3.8 ms, memcpy pack 3.0 ms).
+  constexpr int64_t kLocal = 1024;
+  alignas(64) float pad[kLocal + 32];
+  const bool local = rows.wp <= kLocal;
+  if (local) std::fill(pad, pad + kLocal + 32, 0.0f);
+  for (int64_t id = d0; id < d1; ++id)
+    for (int64_t ih = 0; ih < h; ++ih)
+      for (int64_t ci = 0; ci < cin; ++ci) {
+        const float* in = src + ci * vol + id * plane + ih * w;
+        float* row = dst + ((id * h + ih) * cin + ci) * rows.wp;
+        if (local) {
+          // Padded columns [halo, halo + W) hold the row, the rest stay zero.
+          std::copy(in, in + w, pad + rows.halo);
+          for (int64_t k = 0; k < half; k += 16) {
+            const __m512 lo = _mm512_load_ps(pad + 2 * k), hi = _mm512_load_ps(pad + 2 * k + 16);
+            const __m512 e = _mm512_permutex2var_ps(lo, even, hi);
+            const __m512 o = _mm512_permutex2var_ps(lo, odd, hi);
+            if (k + 16 <= half) {
+              _mm512_storeu_ps(row + k, e);
+              _mm512_storeu_ps(row + half + k, o);
+            } else {
+              _mm512_mask_storeu_ps(row + k, lane_mask(k, half), e);
+              _mm512_mask_storeu_ps(row + half + k, lane_mask(k, half), o);
+            }
+          }
+          continue;
+        }
+        // Wide rows: padded columns 2k, 2k + 1 are input columns 2k - halo,
+        // 2k + 1 - halo (zero outside [0, W); masked-off lanes are not read).
+        for (int64_t k = 0; k < half; k += 16) {
+          const int64_t c0 = 2 * k - rows.halo;
+          const __m512 lo = _mm512_maskz_loadu_ps(lane_mask(c0, w), in + c0);
+          const __m512 hi = _mm512_maskz_loadu_ps(lane_mask(c0 + 16, w), in + c0 + 16);
+          const __mmask16 m = lane_mask(k, half);
+          _mm512_mask_storeu_ps(row + k, m, _mm512_permutex2var_ps(lo, even, hi));
+          _mm512_mask_storeu_ps(row + half + k, m, _mm512_permutex2var_ps(lo, odd, hi));
+        }
+      }
+}
+
 GRASPRT_CONV3D_TARGET void f32_interleave_pairs_avx512(const float* even, const float* odd,
                                                        int64_t n, float* out) {
   const __m512i lo = _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
