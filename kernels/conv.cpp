@@ -38,6 +38,41 @@ Result<std::byte*> scratch_ptr(size_t need, ScratchArena* arena, AlignedBuffer* 
   return own->data();
 }
 
+// The VJP's A operand W^T (X(x, co) = W[co][x]) gathered per call from the
+// forward's left-operand pack of W [Cout, K] (K blocks of kGemmKc, panels
+// of mr output channels), so a pointwise conv keeps no resident W^T.
+struct TransposedLeftPack {
+  const float* data;
+  int64_t padded_out;  // the pack's padded outer (Cout rounded up to mr)
+  int64_t depth;       // its K
+  int mr;              // its panel width (the same microkernel, so == w)
+};
+
+void pack_transposed_left(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                          float* dst) {
+  const auto* s = static_cast<const TransposedLeftPack*>(ctx);
+  int64_t base[64], stride[64];
+  for (int64_t p = 0; p * w < xc; ++p) {
+    const int n = static_cast<int>(std::min<int64_t>(w, xc - p * w));
+    for (int i = 0; i < n; ++i) {  // column x of W: its K block and row in the panels
+      const int64_t x = x0 + p * w + i, kb0 = x / kGemmKc * kGemmKc;
+      base[i] = kb0 * s->padded_out + (x - kb0) * s->mr;
+      stride[i] = std::min(kGemmKc, s->depth - kb0) * s->mr;
+    }
+    float* d = dst + p * kc * w;
+    int64_t q = k0 / s->mr, r = k0 % s->mr;  // output channel k0 + kk = q * mr + r
+    for (int64_t kk = 0; kk < kc; ++kk) {
+      float* dk = d + kk * w;
+      for (int i = 0; i < n; ++i) dk[i] = s->data[base[i] + q * stride[i] + r];
+      for (int i = n; i < w; ++i) dk[i] = 0.0f;
+      if (++r == s->mr) {
+        r = 0;
+        ++q;
+      }
+    }
+  }
+}
+
 size_t forward_scratch(const GemmUkernel& uk, const ConvGeometry& g) {
   return gemm_driver_scratch_bytes(uk, g.cout, g.p(), g.k(), true, false, num_threads());
 }
@@ -90,13 +125,11 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
     cv.bias_ = bias;
   }
   if (!ref) {
+    GRASPRT_ASSIGN_OR_RETURN(cv.uk_, gemm_ukernel_for(p));
     const int64_t k = cv.cin_ * cv.kd_ * cv.kh_ * cv.kw_;
     const MatrixView w = MatrixView::row_major(weight.data<float>(), cv.cout_, k);
-    GRASPRT_ASSIGN_OR_RETURN(cv.w_, PackedOperand::pack(w, PackedOperand::Side::kLeft, p));
-    if (precision == WeightPrecision::kBf16 && p == KernelPath::kAvx512 && bf16_gemm_available()) {
-      GRASPRT_ASSIGN_OR_RETURN(cv.w16_, PackedBf16Operand::pack(w, PackedOperand::Side::kLeft));
-      cv.use_bf16_ = true;
-    }
+    cv.use_bf16_ =
+        precision == WeightPrecision::kBf16 && p == KernelPath::kAvx512 && bf16_gemm_available();
     const bool pointwise = k == cv.cin_ && params.stride == 1 && params.padding == 0;
     // 2-D convs take the direct kernel for Cin >= 16: with fewer input
     // channels (the VAE's 4-channel conv_in) the im2col GEMM is faster
@@ -115,13 +148,27 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
         cv.vjp_strided_ = true;
       }
     }
+    // The GEMM packs only where the forward may run the GEMM: the direct
+    // kernel handles every f32 forward it is prepared for, and 3-D bf16 ones
+    // (2-D bf16 outputs at most 8 wide fall back to the bf16 GEMM, see
+    // direct_on()).
+    if (cv.use_bf16_ && !(cv.use_direct_ && cv.spatial_ == 3)) {
+      GRASPRT_ASSIGN_OR_RETURN(cv.w16_, PackedBf16Operand::pack(w, PackedOperand::Side::kLeft));
+    }
+    if (!cv.use_direct_ && !cv.use_bf16_) {
+      GRASPRT_ASSIGN_OR_RETURN(cv.w_, PackedOperand::pack(w, PackedOperand::Side::kLeft, p));
+    }
     const int64_t min_k = std::min({cv.spatial_ == 3 ? cv.kd_ : cv.kh_, cv.kh_, cv.kw_});
     // As a conv the VJP has M = Cin rows: with very few input channels (the
     // VAE's 4-channel conv_in) the MR tile is mostly padding and the im2col
     // of dy (Cout*taps deep) dominates, so those use W^T dy + col2im.
     cv.vjp_by_conv_ =
         params.stride == 1 && params.padding <= min_k - 1 && (cv.cin_ >= 16 || k == cv.cin_);
-    if (with_vjp && cv.vjp_by_conv_) {
+    if (with_vjp && cv.vjp_by_conv_ && cv.use_direct_) {
+      cv.vjp_direct_ = true;  // reads direct_ (Conv3dDirect::run_flipped): nothing to pack
+    } else if (with_vjp && cv.vjp_by_conv_ && k == cv.cin_ && cv.w_.bytes() > 0) {
+      cv.vjp_from_w_ = true;  // pointwise: W^T gathered from w_ per call, nothing to pack
+    } else if (with_vjp && cv.vjp_by_conv_) {
       const int64_t taps = cv.kd_ * cv.kh_ * cv.kw_;
       GRASPRT_ASSIGN_OR_RETURN(
           AlignedBuffer flip,
@@ -135,12 +182,7 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
       GRASPRT_ASSIGN_OR_RETURN(
           cv.wt_, PackedOperand::pack(MatrixView::row_major(f, cv.cin_, cv.cout_ * taps),
                                       PackedOperand::Side::kLeft, p));
-      if (cv.use_direct_) {
-        GRASPRT_ASSIGN_OR_RETURN(cv.direct_vjp_, Conv3dDirect::create(f, cv.cin_, cv.cout_, cv.kd_,
-                                                                      cv.kh_, cv.kw_, false));
-        cv.vjp_direct_ = true;
-      }
-    } else if (with_vjp) {
+    } else if (with_vjp && !cv.vjp_strided_) {
       GRASPRT_ASSIGN_OR_RETURN(cv.wt_,
                                PackedOperand::pack(w.transposed(), PackedOperand::Side::kLeft, p));
     }
@@ -242,16 +284,18 @@ size_t Conv::scratch_bytes(const Shape& input) const {
   else if (use_bf16_)
     fwd = gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads());
   else
-    fwd = forward_scratch(w_.ukernel(), g);
+    fwd = forward_scratch(*uk_, g);
   size_t vjp = 0;
   if (with_vjp_) {
     const ConvGeometry f = flipped(g);
     if (vjp_strided_)
       vjp = vjp_s2_.scratch_bytes(g);
-    else if (vjp_direct_ && direct_on(f, false))
-      vjp = direct_vjp_.scratch_bytes(f);
+    else if (vjp_direct_)
+      vjp = direct_.flipped_scratch_bytes(f);
+    else if (vjp_from_w_)
+      vjp = gemm_driver_scratch_bytes(*uk_, f.cout, f.p(), f.k(), false, false, num_threads());
     else
-      vjp = vjp_by_conv_ ? forward_scratch(w_.ukernel(), f) : vjp_scratch(w_.ukernel(), g);
+      vjp = vjp_by_conv_ ? forward_scratch(*uk_, f) : vjp_scratch(*uk_, g);
   }
   // The arena hands out 64-byte multiples.
   return align64(std::max(fwd, vjp));
@@ -302,7 +346,7 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
     }
     return Status::ok();
   }
-  const GemmUkernel& uk = w_.ukernel();
+  const GemmUkernel& uk = *uk_;
   GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, scratch_ptr(forward_scratch(uk, g), scratch, &own));
   for (int64_t b = 0; b < n; ++b) {
     const float* xb = x.data<float>() + b * g.cin * g.in_plane();
@@ -339,7 +383,7 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
       conv_vjp_ref<float>(dy.data<float>(), weight_.data<float>(), dx.data<float>(), n, g);
     return Status::ok();
   }
-  const GemmUkernel& uk = wt_.ukernel();
+  const GemmUkernel& uk = *uk_;
   AlignedBuffer own;
   if (vjp_strided_) {
     GRASPRT_ASSIGN_OR_RETURN(std::byte * sbuf,
@@ -347,11 +391,30 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
     vjp_s2_.run(dy.data<float>(), dx.data<float>(), n, g, sbuf);
     return Status::ok();
   }
-  if (vjp_direct_ && direct_on(flipped(g), false)) {
+  if (vjp_direct_) {
     const ConvGeometry f = flipped(g);
     GRASPRT_ASSIGN_OR_RETURN(std::byte * vbuf,
-                             scratch_ptr(direct_vjp_.scratch_bytes(f), scratch, &own));
-    direct_vjp_.run(dy.data<float>(), nullptr, dx.data<float>(), n, f, vbuf);
+                             scratch_ptr(direct_.flipped_scratch_bytes(f), scratch, &own));
+    direct_.run_flipped(dy.data<float>(), dx.data<float>(), n, f, vbuf);
+    return Status::ok();
+  }
+  if (vjp_from_w_) {  // pointwise: dx = W^T dy with W^T gathered from w_
+    const ConvGeometry f = flipped(g);
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * pbuf,
+                             scratch_ptr(gemm_driver_scratch_bytes(uk, f.cout, f.p(), f.k(), false,
+                                                                   false, num_threads()),
+                                         scratch, &own));
+    const TransposedLeftPack wsrc{w_.data(), w_.padded_outer(), cin_, uk.mr};
+    // Threads split dx's rows (input channels) so that no two gather all of W^T.
+    const GemmThreadSplit split =
+        gemm_thread_split(uk.mr, uk.nr, f.cout, f.p(), f.k(), false, true);
+    for (int64_t b = 0; b < n; ++b) {
+      const float* dyb = dy.data<float>() + b * f.cin * f.p();
+      StridedX sx;
+      gemm_drive(uk, f.cout, f.p(), f.k(), OperandSource{nullptr, 0, pack_transposed_left, &wsrc},
+                 strided_b(MatrixView::row_major(dyb, f.cin, f.p()), &sx),
+                 GemmOutput{dx.data<float>() + b * f.cout * f.p(), f.p()}, pbuf, split);
+    }
     return Status::ok();
   }
   if (vjp_by_conv_) {

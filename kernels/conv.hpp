@@ -13,14 +13,20 @@
 // K = Cin*kD*kH*kW and P = OD*OH*OW. W is packed once at create(); the im2col
 // matrix is never stored: its panels are gathered from x block by block
 // (1x1/stride-1/pad-0 convs read x directly). The output is written straight
-// into NCHW. VJP (operand packed at create when with_vjp): for stride 1 a
-// forward conv of dY with the flipped, transposed kernel and padding k-1-p;
-// otherwise dcol = W^T dY in column blocks scattered back (col2im) with
-// threads owning input channels.
+// into NCHW. VJP: for stride 1 a forward conv of dY with the flipped,
+// transposed kernel and padding k-1-p; otherwise dcol = W^T dY in column
+// blocks scattered back (col2im) with threads owning input channels.
 //
 // Non-pointwise convs run a direct kernel on AVX-512
 // (kernels/conv3d_direct.hpp; 2-D ones as depth 1 when Cin >= 16, see
 // docs/kernels-conv2d.md), the stride-1 VJP too.
+//
+// VJP weights (docs/kernels.md, "VJP weights"): the stride-1 VJP of a
+// direct-kernel conv (every 3x3 U-Net conv on AVX-512) reads the forward's
+// pack, re-packing the flipped kernel per call into scratch one 8-channel
+// block group at a time, so with_vjp costs no memory there. The other VJPs
+// (pointwise, 2-D stride 2, Cin < 16, 3-D stride 2, AVX2/scalar) keep a
+// resident VJP operand packed at create when with_vjp.
 //
 // Weights may be kept in bf16 (WeightPrecision, see gemm.hpp): forward
 // then uses vdpbf16ps where the CPU has it; the VJP stays f32 with the
@@ -62,6 +68,12 @@ class Conv {
   // True when forward() on `input` runs the direct kernel.
   bool runs_direct(const Shape& input) const;
 
+  // Bytes of packed weights this op keeps resident (forward and VJP operands).
+  size_t packed_bytes() const {
+    return w_.bytes() + w16_.bytes() + wt_.bytes() + direct_.weight_bytes() +
+           vjp_s2_.weight_bytes();
+  }
+
   int spatial_rank() const { return spatial_; }  // 2 or 3
   KernelPath path() const { return path_; }
   Result<Shape> output_shape(const Shape& input) const;
@@ -79,21 +91,27 @@ class Conv {
   ConvParams params_;
   int64_t cout_ = 0, cin_ = 0, kd_ = 1, kh_ = 1, kw_ = 1;
   Tensor weight_, bias_;
-  PackedOperand w_;        // W [Cout, K] as the left operand
-  PackedBf16Operand w16_;  // the same in bf16, when use_bf16_
+  const GemmUkernel* uk_ = nullptr;  // the path's GEMM microkernel
+  // W [Cout, K] as the left operand, only when the forward runs the f32
+  // GEMM (not the direct kernel, not bf16).
+  PackedOperand w_;
+  PackedBf16Operand w16_;  // the same in bf16, when use_bf16_ and the GEMM may run
   bool use_bf16_ = false;
-  // VJP operand. Stride 1 with padding <= k - 1 (every U-Net 3x3/1x1 conv):
-  // the flipped, channel-transposed kernel W'[ci, co, k-1-a, ...] as the
-  // left operand [Cin, Cout*taps], so dx = conv(dy, W', pad k-1-p) runs the
-  // forward implicit GEMM. Otherwise W^T [K, Cout] for dcol = W^T dy + col2im.
+  // Resident VJP operand (not for the direct kernel's stride-1 VJP). Stride
+  // 1 with padding <= k - 1 (1x1 convs; 3x3 ones off AVX-512): the flipped,
+  // channel-transposed kernel W'[ci, co, k-1-a, ...] as the left operand
+  // [Cin, Cout*taps], so dx = conv(dy, W', pad k-1-p) runs the forward
+  // implicit GEMM. Otherwise W^T [K, Cout] for dcol = W^T dy + col2im.
   PackedOperand wt_;
   bool vjp_by_conv_ = false;
+  bool vjp_from_w_ = false;  // pointwise f32 VJP reading w_ (W^T gathered per call)
   bool with_vjp_ = false;
-  // 3-D convs on AVX-512 that are not pointwise (see conv3d_direct.hpp and
-  // docs/kernels-conv3d.md for the rule): the direct kernel, and for the
-  // stride-1 VJP the direct kernel on the flipped weights, for stride 2 its
-  // 8 parity phases (conv3d_direct_vjp.hpp).
-  Conv3dDirect direct_, direct_vjp_;
+  // Convs on AVX-512 that are not pointwise (see conv3d_direct.hpp and
+  // docs/kernels-conv3d.md for the rule): the direct kernel; its stride-1
+  // VJP runs the same kernel on the flipped weights re-packed per call from
+  // direct_ (Conv3dDirect::run_flipped); 3-D stride 2 runs 8 parity phases
+  // (conv3d_direct_vjp.hpp).
+  Conv3dDirect direct_;
   Conv3dStridedVjp vjp_s2_;
   bool use_direct_ = false, vjp_direct_ = false, vjp_strided_ = false;
 };

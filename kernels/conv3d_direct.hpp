@@ -89,6 +89,10 @@ void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64
 // 2c+1 (zero past Cin) as [D][H][ceil(Cin/2)][Wp] (round to nearest even).
 void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, Conv3dRows rows,
                    int64_t d0, int64_t d1, float* dst);
+// dst[c][r] = src[r][c] for an 8 x 8 tile of floats (rows of 8, contiguous):
+// rows r >= src_rows read as 0, only the first dst_rows rows of dst are
+// written. AVX-512.
+void f32_transpose_8x8_avx512(const float* src, int src_rows, float* dst, int dst_rows);
 void bf16_pack_rows_avx512bf16(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w,
                                Conv3dRows rows, int64_t d0, int64_t d1, uint32_t* dst);
 
@@ -101,6 +105,7 @@ class Conv3dDirect {
   static Result<Conv3dDirect> create(const float* w, int64_t cout, int64_t cin, int64_t kd,
                                      int64_t kh, int64_t kw, bool bf16);
   bool bf16() const { return bf16_; }
+  size_t weight_bytes() const { return w_.size(); }  // the resident pack
   // Scratch for one call on geometry g (the repacked image).
   size_t scratch_bytes(const ConvGeometry& g) const;
   // y = conv(x) + bias for n images; scratch of scratch_bytes(g).
@@ -114,11 +119,28 @@ class Conv3dDirect {
   void run_packed(const std::byte* xp, Conv3dRows rows, const float* bias, float* yb,
                   const ConvGeometry& g) const;
 
+  // Input VJP of a stride-1 conv whose forward weights this object packs,
+  // with no second resident copy of them (kernels/conv3d_direct_flip.cpp):
+  // dx = conv(dy, W', padding k-1-p), W'[ci][co][a][b][c] =
+  // W[co][ci][kD-1-a][kH-1-b][kW-1-c], always f32 (a bf16 pack is widened).
+  // `f` is the VJP's geometry (cin = the forward's Cout, cout = its Cin).
+  // Each thread re-packs W' for the group of 8-channel dx blocks it is
+  // working on (taps x Cout x 8 floats per block, see flip_group_blocks)
+  // into its own slab of scratch and runs this kernel on it; every dx
+  // element keeps one owner and the same summation order, so dx is
+  // bit-identical to running the kernel on a resident flipped pack.
+  size_t flipped_scratch_bytes(const ConvGeometry& f) const;
+  void run_flipped(const float* dy, float* dx, int64_t n, const ConvGeometry& f,
+                   std::byte* scratch) const;
+
  private:
   static int64_t tiles(const ConvGeometry& g);
   static int64_t cob_chunk(const ConvGeometry& g);
   // Output rows per vector in lane-rows mode, or 0 (see Conv3dDirectJob).
   int64_t lane_rows(const ConvGeometry& g) const;
+  // dx blocks per re-packed group in run_flipped (1 on few-tile planes).
+  int64_t flip_group_blocks(const ConvGeometry& f) const;
+  void repack_flipped(int64_t b0, int64_t b1, float* slab) const;
   AlignedBuffer w_;
   int64_t cout_ = 0, cin_ = 0, taps_ = 0;
   bool bf16_ = false;

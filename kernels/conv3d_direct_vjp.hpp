@@ -23,6 +23,11 @@ class Conv3dStridedVjp {
   // w [Cout, Cin, kD, kH, kW] f32; stride 2, padding >= 0.
   static Result<Conv3dStridedVjp> create(const float* w, int64_t cout, int64_t cin, int64_t kd,
                                          int64_t kh, int64_t kw, int padding);
+  size_t weight_bytes() const {  // the phases' resident packs
+    size_t b = 0;
+    for (const Conv3dDirect& p : phase_) b += p.weight_bytes();
+    return b;
+  }
   // g: the forward geometry. Scratch for one call: one dx image.
   size_t scratch_bytes(const ConvGeometry& g) const;
   // dx [n, Cin, D, H, W] from dy [n, Cout, OD, OH, OW].

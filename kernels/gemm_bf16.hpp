@@ -45,6 +45,7 @@ class PackedBf16Operand {
   int64_t padded_outer() const { return padded_outer_; }
   int64_t outer() const { return outer_; }
   int64_t depth() const { return depth_; }
+  size_t bytes() const { return buf_.size(); }
 
  private:
   AlignedBuffer buf_;

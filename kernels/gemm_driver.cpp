@@ -160,14 +160,20 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
 
 void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
                 const OperandSource& b, const GemmOutput& c, std::byte* scratch) {
+  gemm_drive(
+      uk, m, n, k, a, b, c, scratch,
+      gemm_thread_split(uk.mr, uk.nr, m, n, k, a.prepacked != nullptr, b.prepacked != nullptr));
+}
+
+void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
+                const OperandSource& b, const GemmOutput& c, std::byte* scratch,
+                const GemmThreadSplit& split) {
   const GemmBlocking bl = gemm_blocking(uk);
   const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
   const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), uk.mr));
   const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
   const size_t a_bytes = a.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(mc * kc));
   const size_t b_bytes = b.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(nc * kc));
-  const GemmThreadSplit split =
-      gemm_thread_split(uk.mr, uk.nr, m, n, k, a.prepacked != nullptr, b.prepacked != nullptr);
   gemm_for_each_thread(
       split, uk.mr, uk.nr, m, n, [&](int64_t t, int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
         std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);

@@ -108,6 +108,11 @@ size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, in
 // num_threads()) bytes, 64-byte aligned.
 void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
                 const OperandSource& b, const GemmOutput& c, std::byte* scratch);
+// Same with the thread split given (e.g. over M when A is gathered per call
+// at a cost that no two threads should both pay); same scratch.
+void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
+                const OperandSource& b, const GemmOutput& c, std::byte* scratch,
+                const GemmThreadSplit& split);
 
 // Same, single-threaded over C rows [m0, m1) and columns [n0, n1) (m0 a
 // multiple of MR and n0 a multiple of NR when that operand is prepacked).

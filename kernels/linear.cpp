@@ -45,6 +45,39 @@ Status ref_vjp(const Tensor& dy, const Tensor& w, Tensor& dx, int64_t rows) {
                   BasicGemmOutput<T>{dx.data<T>(), in});
 }
 
+// The VJP's B operand W [out, in] read from the forward's pack of W^T (a
+// right operand: K = in in blocks of kGemmKc, panels of nr output features),
+// so no second copy of W is resident. X(i, o) = W[o, i]: each nr x nr tile
+// of the pack ([in rows][out columns]) is transposed into the B panel.
+struct TransposedRightPack {
+  const float* data;
+  int64_t padded_out;  // the pack's padded outer (out rounded up to nr)
+  int64_t in;          // the pack's depth
+  int nr;              // its panel width (the same microkernel, so == w)
+};
+
+void pack_transposed_right(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                           float* dst) {
+  const auto* s = static_cast<const TransposedRightPack*>(ctx);
+  const int nr = s->nr;  // == w; x0 and k0 are multiples of it, kGemmKc of k0
+  for (int64_t p = 0; p * w < xc; ++p) {
+    const int64_t i0 = x0 + p * w;  // one K block of the pack holds [i0, i0 + w)
+    const int n = static_cast<int>(std::min<int64_t>(w, xc - p * w));
+    const int64_t kb0 = i0 / kGemmKc * kGemmKc;
+    const int64_t kcb = std::min(kGemmKc, s->in - kb0);
+    float* d = dst + p * kc * w;
+    for (int64_t o = k0; o < k0 + kc; o += nr) {
+      const float* tile = s->data + kb0 * s->padded_out + (o / nr) * kcb * nr + (i0 - kb0) * nr;
+      const int rows = static_cast<int>(std::min<int64_t>(nr, k0 + kc - o));
+      for (int j = 0; j < rows; ++j) {
+        float* dk = d + (o - k0 + j) * w;
+        for (int i = 0; i < n; ++i) dk[i] = tile[i * nr + j];
+        for (int i = n; i < w; ++i) dk[i] = 0.0f;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 Result<Linear> Linear::create(const Tensor& weight_in, const Tensor& bias, KernelPath path,
@@ -76,9 +109,6 @@ Result<Linear> Linear::create(const Tensor& weight_in, const Tensor& bias, Kerne
     const MatrixView w = MatrixView::row_major(weight.data<float>(), l.out_, l.in_);
     GRASPRT_ASSIGN_OR_RETURN(l.wt_,
                              PackedOperand::pack(w.transposed(), PackedOperand::Side::kRight, p));
-    if (with_vjp) {
-      GRASPRT_ASSIGN_OR_RETURN(l.w_, PackedOperand::pack(w, PackedOperand::Side::kRight, p));
-    }
     if (precision == WeightPrecision::kBf16 && p == KernelPath::kAvx512 && bf16_gemm_available()) {
       GRASPRT_ASSIGN_OR_RETURN(
           l.wt16_, PackedBf16Operand::pack(w.transposed(), PackedOperand::Side::kRight));
@@ -92,7 +122,9 @@ size_t Linear::scratch_bytes(int64_t rows) const {
   if (path_ == KernelPath::kReference) return 0;
   const size_t f = use_bf16_ ? gemm_bf16_scratch_bytes(rows, out_, in_, false, true, num_threads())
                              : gemm_scratch_bytes(rows, out_, in_, false, true, path_);
-  const size_t b = gemm_scratch_bytes(rows, in_, out_, false, true, path_);
+  const size_t b = with_vjp_ ? gemm_driver_scratch_bytes(wt_.ukernel(), rows, in_, out_, false,
+                                                         false, num_threads())
+                             : 0;
   return f > b ? f : b;
 }
 
@@ -146,8 +178,26 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
     if (dy.dtype() == DType::kF64) return ref_vjp<double>(dy, weight_, dx, rows);
     return ref_vjp<float>(dy, weight_, dx, rows);
   }
-  return gemm(MatrixView::row_major(dy.data<float>(), rows, out_), w_,
-              GemmOutput{dx.data<float>(), in_}, scratch);
+  const GemmUkernel& uk = wt_.ukernel();
+  const size_t need = gemm_driver_scratch_bytes(uk, rows, in_, out_, false, false, num_threads());
+  AlignedBuffer own;
+  std::byte* buf = nullptr;
+  if (scratch) {
+    buf = scratch->take(std::max<size_t>(need, 1));
+    if (buf == nullptr)
+      return make_error(ErrorCode::kInvalidArgument, "linear: scratch arena too small: need " +
+                                                         std::to_string(need) + " more bytes");
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
+    buf = own.data();
+  }
+  StridedX sx;
+  const TransposedRightPack src{wt_.data(), wt_.padded_outer(), in_, uk.nr};
+  gemm_drive(uk, rows, in_, out_,
+             strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx),
+             OperandSource{nullptr, 0, pack_transposed_right, &src},
+             GemmOutput{dx.data<float>(), in_}, buf);
+  return Status::ok();
 }
 
 }  // namespace grasprt::kernels

@@ -6,8 +6,10 @@
 // all contiguous. Fast paths: f32. kReference also takes f64 (all tensors
 // the same dtype) and multiplies with Eigen.
 //
-// create() packs W^T (forward) and, when with_vjp, W (input VJP) once; the
-// weight and bias views are kept for the reference path, so borrowed
+// create() packs W^T once (the forward's right operand); the input VJP reads
+// that same pack, transposing its tiles into the GEMM's B panels per call
+// (scratch, no second resident copy of W: docs/kernels.md "VJP weights").
+// The weight and bias views are kept for the reference path, so borrowed
 // weights must outlive the Linear. forward()/vjp_input() do not allocate
 // when given a ScratchArena of scratch_bytes(rows).
 // WeightPrecision::kBf16 rounds W to bf16 at create(); the forward then
@@ -38,6 +40,8 @@ class Linear {
   int64_t out_features() const { return out_; }
   KernelPath path() const { return path_; }
   size_t scratch_bytes(int64_t rows) const;
+  // Bytes of packed weights this op keeps resident.
+  size_t packed_bytes() const { return wt_.bytes() + wt16_.bytes(); }
 
   Status forward(const Tensor& x, Tensor& y, ScratchArena* scratch = nullptr) const;
   // dx [..., in] = dy [..., out] W.
@@ -47,8 +51,7 @@ class Linear {
   KernelPath path_ = KernelPath::kReference;
   int64_t in_ = 0, out_ = 0;
   Tensor weight_, bias_;
-  PackedOperand wt_;        // W^T as the right operand: K = in, N = out
-  PackedOperand w_;         // W as the right operand: K = out, N = in
+  PackedOperand wt_;        // W^T as the right operand: K = in, N = out (also read by the VJP)
   PackedBf16Operand wt16_;  // W^T in bf16, when use_bf16_
   bool use_bf16_ = false;
   bool with_vjp_ = false;

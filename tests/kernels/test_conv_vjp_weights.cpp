@@ -1,0 +1,112 @@
+// VJP weights (docs/kernels.md "VJP weights"): with_vjp adds no resident
+// packed weights for the direct conv's stride-1 VJP, pointwise convs and
+// linear, and the
+// per-call re-pack paths they use instead are right in the regimes the
+// harness cases do not reach (grouped dx blocks on many-tile planes).
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "engine/threads.hpp"
+#include "kernels/conv.hpp"
+#include "kernels/linear.hpp"
+#include "tests/common/op_harness.hpp"
+#include "tests/common/test_util.hpp"
+#include "tests/kernels/conv_case_ops.hpp"
+
+namespace grasprt::testing {
+namespace {
+
+using kernels::KernelPath;
+
+TEST(VjpWeights, DirectConvVjpKeepsNoSecondPack) {
+  const Tensor w = case_input({40, 24, 3, 3}, 11, 0.2f), b = case_input({40}, 12);
+  auto fwd = kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, false).value();
+  auto vjp = kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, true).value();
+  if (avx512()) {
+    EXPECT_TRUE(vjp.vjp_uses_direct());
+    EXPECT_EQ(vjp.packed_bytes(), fwd.packed_bytes());
+    // One copy: the direct pack of 40 (5 blocks of 8) x 24 x 9 floats.
+    EXPECT_EQ(fwd.packed_bytes(), sizeof(float) * 5 * 8 * 24 * 9);
+  }
+  auto b16 =
+      kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, true, kernels::WeightPrecision::kBf16)
+          .value();
+  auto b16f =
+      kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, false, kernels::WeightPrecision::kBf16)
+          .value();
+  if (avx512()) {
+    EXPECT_EQ(b16.packed_bytes(), b16f.packed_bytes());
+  }
+}
+
+// A pointwise conv's VJP gathers W^T from the forward's GEMM pack per call
+// (threads split dx's channels): no second pack, the reference's result, and
+// the same bits at 1 and 2 threads.
+TEST(VjpWeights, PointwiseConvVjpReadsTheForwardPack) {
+  const Tensor w = case_input({44, 270, 1, 1}, 18, 0.1f), x = case_input({2, 270, 9, 13}, 19);
+  auto fwd = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kBest, false).value();
+  auto fast = kernels::Conv::create(w, Tensor(), {1, 0}).value();
+  auto ref = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kReference).value();
+  EXPECT_EQ(fast.packed_bytes(), fwd.packed_bytes());
+  const Tensor dy = case_input(fast.output_shape(x.shape()).value(), 20);
+  Tensor d1 = Tensor::empty(x.shape(), DType::kF32).value();
+  Tensor d2 = Tensor::empty(x.shape(), DType::kF32).value();
+  Tensor dr = Tensor::empty(x.shape(), DType::kF32).value();
+  ASSERT_TRUE(ref.vjp_input(dy, dr).is_ok());
+  const int saved = num_threads();
+  set_num_threads(1);
+  ScratchArena a1(fast.scratch_bytes(x.shape()));
+  ASSERT_TRUE(fast.vjp_input(dy, d1, &a1).is_ok());
+  set_num_threads(2);
+  ScratchArena a2(fast.scratch_bytes(x.shape()));
+  ASSERT_TRUE(fast.vjp_input(dy, d2, &a2).is_ok());
+  set_num_threads(saved);
+  EXPECT_LE(rel_l2(d1, dr), 1e-5);
+  EXPECT_EQ(std::memcmp(d1.raw(), d2.raw(), sizeof(float) * static_cast<size_t>(d1.numel())), 0);
+}
+
+TEST(VjpWeights, LinearVjpKeepsNoSecondPack) {
+  const Tensor w = case_input({70, 300}, 13, 0.1f), b = case_input({70}, 14);
+  auto fwd = kernels::Linear::create(w, b, KernelPath::kBest, false).value();
+  auto vjp = kernels::Linear::create(w, b, KernelPath::kBest, true).value();
+  EXPECT_EQ(vjp.packed_bytes(), fwd.packed_bytes());
+  EXPECT_GE(fwd.packed_bytes(), sizeof(float) * 70 * 300);
+}
+
+// Many tiles (34x36: 36 tiles per plane >= 32) and a reduction of 300
+// channels: an 8-channel block of the flipped kernel is 9 x 300 x 8 floats
+// (86 KiB), so the 20 dx channels run as groups of 2 blocks + 1 partial
+// block, each re-packed per call; against the reference, bit-identical at 1
+// and 2 threads, and an exactly sized arena suffices.
+TEST(VjpWeights, GroupedFlippedRepackMatchesReference) {
+  const Tensor w = case_input({300, 20, 3, 3}, 15, 0.05f);
+  const Tensor x = case_input({2, 20, 34, 36}, 16);
+  auto fast = kernels::Conv::create(w, Tensor(), {1, 1}).value();
+  auto ref = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kReference).value();
+  const Shape os = fast.output_shape(x.shape()).value();
+  const Tensor dy = case_input(os, 17);
+  Tensor d1 = Tensor::empty(x.shape(), DType::kF32).value();
+  Tensor d2 = Tensor::empty(x.shape(), DType::kF32).value();
+  Tensor dr = Tensor::empty(x.shape(), DType::kF32).value();
+  ASSERT_TRUE(ref.vjp_input(dy, dr).is_ok());
+  const int saved = num_threads();
+  set_num_threads(1);
+  {
+    ScratchArena arena(fast.scratch_bytes(x.shape()));
+    const Status st = fast.vjp_input(dy, d1, &arena);
+    ASSERT_TRUE(st.is_ok()) << st.message();
+  }
+  set_num_threads(2);
+  {
+    ScratchArena arena(fast.scratch_bytes(x.shape()));
+    const Status st = fast.vjp_input(dy, d2, &arena);
+    ASSERT_TRUE(st.is_ok()) << st.message();
+  }
+  set_num_threads(saved);
+  EXPECT_LE(rel_l2(d1, dr), 1e-5);
+  EXPECT_EQ(std::memcmp(d1.raw(), d2.raw(), sizeof(float) * static_cast<size_t>(d1.numel())), 0);
+}
+
+}  // namespace
+}  // namespace grasprt::testing
