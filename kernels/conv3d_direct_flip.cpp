@@ -16,7 +16,7 @@ namespace {
 // scattered reads (one 256-byte run per 8-channel block, tap and output
 // block, each in a different page), so groups of blocks read longer runs.
 constexpr size_t kFlipSlabBytes = size_t{256} << 10;
-constexpr size_t kFewTileSlabBytes = size_t{768} << 10;
+constexpr size_t kFewTileSlabBytes = size_t{3} << 20;
 
 size_t align64(size_t b) {
   return (b + 63) / 64 * 64;
@@ -60,18 +60,35 @@ int64_t Conv3dDirect::flip_group_blocks(const ConvGeometry& f) const {
   // small images) and every block per tile otherwise; here as many blocks
   // as fit the slab.
   const size_t block = sizeof(float) * static_cast<size_t>(taps_ * f.cin * kConv3dCb);
-  const size_t target = f.od * plane_tiles(f) < 32 ? kFewTileSlabBytes : kFlipSlabBytes;
-  return std::clamp<int64_t>(static_cast<int64_t>(target / block), 1, ncob);
+  const bool few = f.od * plane_tiles(f) < 32;
+  const size_t target = few ? kFewTileSlabBytes : kFlipSlabBytes;
+  // Few tiles: keep >= 4 groups per thread, or the split is uneven.
+  const int64_t cap = few ? std::max<int64_t>(1, ncob / (4 * std::max(num_threads(), 1))) : ncob;
+  return std::clamp<int64_t>(static_cast<int64_t>(target / block), 1, cap);
 }
 
 void Conv3dDirect::repack_flipped(int64_t b0, int64_t b1, float* slab) const {
   // slab[b - b0][t'][co][c] = W[co][8b + c][taps - 1 - t'] (0 past Cin).
   const int64_t ncb = (cout_ + kConv3dCb - 1) / kConv3dCb;
   const int64_t steps = bf16_ ? (cin_ + 1) / 2 : cin_;
-  // Blocks innermost: the group's source is one contiguous run per (tap, cb).
+  // Blocks innermost: the group's source is one contiguous run per (tap, cb),
+  // each in another page; the hardware prefetchers do not follow that
+  // stride, so the run kPrefetchAhead steps ahead is requested now.
+  constexpr int64_t kPrefetchAhead = 8;
+  const int64_t run_bytes = (bf16_ ? 2 : 4) * (b1 - b0) * kConv3dCb * kConv3dCb;
+  auto run_start = [&](int64_t step) {  // step = t * ncb + cb
+    const int64_t t = step / ncb, cb = step % ncb;
+    const int64_t at =
+        ((cb * taps_ + taps_ - 1 - t) * steps + (bf16_ ? b0 * 4 : b0 * 8)) * kConv3dCb;
+    return reinterpret_cast<const char*>(w_.data()) + 4 * at;  // f32, or a bf16 pair
+  };
   for (int64_t t = 0; t < taps_; ++t) {
     const int64_t ft = taps_ - 1 - t;  // the forward's tap
     for (int64_t cb = 0; cb < ncb; ++cb) {
+      if (const int64_t ahead = t * ncb + cb + kPrefetchAhead; ahead < taps_ * ncb) {
+        const char* p = run_start(ahead);
+        for (int64_t o = 0; o < run_bytes; o += 64) __builtin_prefetch(p + o, 0, 3);
+      }
       const int dst_rows = static_cast<int>(std::min<int64_t>(kConv3dCb, cout_ - cb * kConv3dCb));
       for (int64_t b = b0; b < b1; ++b) {
         const int src_rows = static_cast<int>(std::min<int64_t>(kConv3dCb, cin_ - b * kConv3dCb));
