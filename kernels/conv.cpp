@@ -87,7 +87,8 @@ size_t vjp_scratch(const GemmUkernel& uk, const ConvGeometry& g) {
 }  // namespace
 
 Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParams params,
-                          KernelPath path, bool with_vjp, WeightPrecision precision) {
+                          KernelPath path, bool with_vjp, WeightPrecision precision,
+                          VjpWeights vjp_weights) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight_in, kOp, "weight", ref));
@@ -164,9 +165,11 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
     // of dy (Cout*taps deep) dominates, so those use W^T dy + col2im.
     cv.vjp_by_conv_ =
         params.stride == 1 && params.padding <= min_k - 1 && (cv.cin_ >= 16 || k == cv.cin_);
-    if (with_vjp && cv.vjp_by_conv_ && cv.use_direct_) {
+    const bool resident =
+        resident_vjp(vjp_weights, sizeof(float) * static_cast<size_t>(k * cv.cout_));
+    if (with_vjp && cv.vjp_by_conv_ && cv.use_direct_ && !resident) {
       cv.vjp_direct_ = true;  // reads direct_ (Conv3dDirect::run_flipped): nothing to pack
-    } else if (with_vjp && cv.vjp_by_conv_ && k == cv.cin_ && cv.w_.bytes() > 0) {
+    } else if (with_vjp && cv.vjp_by_conv_ && k == cv.cin_ && cv.w_.bytes() > 0 && !resident) {
       cv.vjp_from_w_ = true;  // pointwise: W^T gathered from w_ per call, nothing to pack
     } else if (with_vjp && cv.vjp_by_conv_) {
       const int64_t taps = cv.kd_ * cv.kh_ * cv.kw_;
@@ -179,9 +182,15 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
         for (int64_t ci = 0; ci < cv.cin_; ++ci)
           for (int64_t t = 0; t < taps; ++t)  // reversing the tap index flips every axis
             f[(ci * cv.cout_ + co) * taps + (taps - 1 - t)] = src[(co * cv.cin_ + ci) * taps + t];
-      GRASPRT_ASSIGN_OR_RETURN(
-          cv.wt_, PackedOperand::pack(MatrixView::row_major(f, cv.cin_, cv.cout_ * taps),
-                                      PackedOperand::Side::kLeft, p));
+      if (cv.use_direct_) {
+        GRASPRT_ASSIGN_OR_RETURN(cv.direct_vjp_, Conv3dDirect::create(f, cv.cin_, cv.cout_, cv.kd_,
+                                                                      cv.kh_, cv.kw_, false));
+        cv.vjp_resident_direct_ = true;
+      } else {
+        GRASPRT_ASSIGN_OR_RETURN(
+            cv.wt_, PackedOperand::pack(MatrixView::row_major(f, cv.cin_, cv.cout_ * taps),
+                                        PackedOperand::Side::kLeft, p));
+      }
     } else if (with_vjp && !cv.vjp_strided_) {
       GRASPRT_ASSIGN_OR_RETURN(cv.wt_,
                                PackedOperand::pack(w.transposed(), PackedOperand::Side::kLeft, p));
@@ -292,6 +301,8 @@ size_t Conv::scratch_bytes(const Shape& input) const {
       vjp = vjp_s2_.scratch_bytes(g);
     else if (vjp_direct_)
       vjp = direct_.flipped_scratch_bytes(f);
+    else if (vjp_resident_direct_)
+      vjp = direct_vjp_.scratch_bytes(f);
     else if (vjp_from_w_)
       vjp = gemm_driver_scratch_bytes(*uk_, f.cout, f.p(), f.k(), false, false, num_threads());
     else
@@ -396,6 +407,13 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
     GRASPRT_ASSIGN_OR_RETURN(std::byte * vbuf,
                              scratch_ptr(direct_.flipped_scratch_bytes(f), scratch, &own));
     direct_.run_flipped(dy.data<float>(), dx.data<float>(), n, f, vbuf);
+    return Status::ok();
+  }
+  if (vjp_resident_direct_) {
+    const ConvGeometry f = flipped(g);
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * rbuf,
+                             scratch_ptr(direct_vjp_.scratch_bytes(f), scratch, &own));
+    direct_vjp_.run(dy.data<float>(), nullptr, dx.data<float>(), n, f, rbuf);
     return Status::ok();
   }
   if (vjp_from_w_) {  // pointwise: dx = W^T dy with W^T gathered from w_

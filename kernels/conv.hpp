@@ -56,7 +56,8 @@ class Conv {
   Conv() = default;
   static Result<Conv> create(const Tensor& weight, const Tensor& bias, ConvParams params,
                              KernelPath path = KernelPath::kBest, bool with_vjp = true,
-                             WeightPrecision precision = WeightPrecision::kF32);
+                             WeightPrecision precision = WeightPrecision::kF32,
+                             VjpWeights vjp_weights = VjpWeights::kAuto);
   // True when forward() runs the vdpbf16ps path.
   bool uses_bf16() const { return use_bf16_; }
   // True when the direct kernel (conv3d_direct.hpp) is prepared for
@@ -64,14 +65,14 @@ class Conv {
   // 16). With bf16 weights, 2-D outputs at most 8 wide keep the GEMM, see
   // runs_direct().
   bool uses_direct() const { return use_direct_; }
-  bool vjp_uses_direct() const { return vjp_direct_ || vjp_strided_; }
+  bool vjp_uses_direct() const { return vjp_direct_ || vjp_resident_direct_ || vjp_strided_; }
   // True when forward() on `input` runs the direct kernel.
   bool runs_direct(const Shape& input) const;
 
   // Bytes of packed weights this op keeps resident (forward and VJP operands).
   size_t packed_bytes() const {
     return w_.bytes() + w16_.bytes() + wt_.bytes() + direct_.weight_bytes() +
-           vjp_s2_.weight_bytes();
+           direct_vjp_.weight_bytes() + vjp_s2_.weight_bytes();
   }
 
   int spatial_rank() const { return spatial_; }  // 2 or 3
@@ -111,9 +112,10 @@ class Conv {
   // VJP runs the same kernel on the flipped weights re-packed per call from
   // direct_ (Conv3dDirect::run_flipped); 3-D stride 2 runs 8 parity phases
   // (conv3d_direct_vjp.hpp).
-  Conv3dDirect direct_;
+  // direct_vjp_: the resident flipped pack instead (VjpWeights::kResident).
+  Conv3dDirect direct_, direct_vjp_;
   Conv3dStridedVjp vjp_s2_;
-  bool use_direct_ = false, vjp_direct_ = false, vjp_strided_ = false;
+  bool use_direct_ = false, vjp_direct_ = false, vjp_resident_direct_ = false, vjp_strided_ = false;
 };
 
 }  // namespace grasprt::kernels

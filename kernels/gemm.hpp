@@ -37,6 +37,20 @@ inline constexpr int64_t kGemmKc = 256;  // K block; packed operands use the sam
 // elsewhere the bf16-rounded weights run the f32 path.
 enum class WeightPrecision { kF32, kBf16 };
 
+// Where an op's input VJP finds its weights (docs/kernels.md "VJP weights").
+// kFromForward: it reads the forward's pack, re-packing what it needs per
+// call into scratch (no second resident copy). kResident: a VJP operand is
+// packed once at create (the pre-session-4 behaviour). kAuto: kResident for
+// weights of at most kResidentVjpMaxBytes, where the copy costs little
+// memory and the per-call re-pack is mostly fixed cost (measured on the
+// small diffusion config's guided step), kFromForward above.
+enum class VjpWeights { kAuto, kFromForward, kResident };
+inline constexpr size_t kResidentVjpMaxBytes = size_t{1} << 20;
+inline bool resident_vjp(VjpWeights v, size_t weight_bytes) {
+  return v == VjpWeights::kResident ||
+         (v == VjpWeights::kAuto && weight_bytes <= kResidentVjpMaxBytes);
+}
+
 template <typename T>
 struct BasicMatrixView {
   const T* data = nullptr;

@@ -81,7 +81,7 @@ void pack_transposed_right(const void* ctx, int64_t x0, int64_t xc, int64_t k0, 
 }  // namespace
 
 Result<Linear> Linear::create(const Tensor& weight_in, const Tensor& bias, KernelPath path,
-                              bool with_vjp, WeightPrecision precision) {
+                              bool with_vjp, WeightPrecision precision, VjpWeights vjp_weights) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight_in, kOp, "weight", ref));
@@ -109,6 +109,10 @@ Result<Linear> Linear::create(const Tensor& weight_in, const Tensor& bias, Kerne
     const MatrixView w = MatrixView::row_major(weight.data<float>(), l.out_, l.in_);
     GRASPRT_ASSIGN_OR_RETURN(l.wt_,
                              PackedOperand::pack(w.transposed(), PackedOperand::Side::kRight, p));
+    if (with_vjp &&
+        resident_vjp(vjp_weights, sizeof(float) * static_cast<size_t>(l.in_ * l.out_))) {
+      GRASPRT_ASSIGN_OR_RETURN(l.w_, PackedOperand::pack(w, PackedOperand::Side::kRight, p));
+    }
     if (precision == WeightPrecision::kBf16 && p == KernelPath::kAvx512 && bf16_gemm_available()) {
       GRASPRT_ASSIGN_OR_RETURN(
           l.wt16_, PackedBf16Operand::pack(w.transposed(), PackedOperand::Side::kRight));
@@ -122,9 +126,11 @@ size_t Linear::scratch_bytes(int64_t rows) const {
   if (path_ == KernelPath::kReference) return 0;
   const size_t f = use_bf16_ ? gemm_bf16_scratch_bytes(rows, out_, in_, false, true, num_threads())
                              : gemm_scratch_bytes(rows, out_, in_, false, true, path_);
-  const size_t b = with_vjp_ ? gemm_driver_scratch_bytes(wt_.ukernel(), rows, in_, out_, false,
-                                                         false, num_threads())
-                             : 0;
+  size_t b = 0;
+  if (with_vjp_ && w_.bytes() > 0)
+    b = gemm_scratch_bytes(rows, in_, out_, false, true, path_);
+  else if (with_vjp_)
+    b = gemm_driver_scratch_bytes(wt_.ukernel(), rows, in_, out_, false, false, num_threads());
   return f > b ? f : b;
 }
 
@@ -178,6 +184,9 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
     if (dy.dtype() == DType::kF64) return ref_vjp<double>(dy, weight_, dx, rows);
     return ref_vjp<float>(dy, weight_, dx, rows);
   }
+  if (w_.bytes() > 0)  // VjpWeights::kResident
+    return gemm(MatrixView::row_major(dy.data<float>(), rows, out_), w_,
+                GemmOutput{dx.data<float>(), in_}, scratch);
   const GemmUkernel& uk = wt_.ukernel();
   const size_t need = gemm_driver_scratch_bytes(uk, rows, in_, out_, false, false, num_threads());
   AlignedBuffer own;

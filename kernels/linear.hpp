@@ -32,7 +32,8 @@ class Linear {
   Linear() = default;
   static Result<Linear> create(const Tensor& weight, const Tensor& bias,
                                KernelPath path = KernelPath::kBest, bool with_vjp = true,
-                               WeightPrecision precision = WeightPrecision::kF32);
+                               WeightPrecision precision = WeightPrecision::kF32,
+                               VjpWeights vjp_weights = VjpWeights::kAuto);
   // True when forward() runs the vdpbf16ps path.
   bool uses_bf16() const { return use_bf16_; }
 
@@ -41,7 +42,7 @@ class Linear {
   KernelPath path() const { return path_; }
   size_t scratch_bytes(int64_t rows) const;
   // Bytes of packed weights this op keeps resident.
-  size_t packed_bytes() const { return wt_.bytes() + wt16_.bytes(); }
+  size_t packed_bytes() const { return wt_.bytes() + w_.bytes() + wt16_.bytes(); }
 
   Status forward(const Tensor& x, Tensor& y, ScratchArena* scratch = nullptr) const;
   // dx [..., in] = dy [..., out] W.
@@ -52,6 +53,7 @@ class Linear {
   int64_t in_ = 0, out_ = 0;
   Tensor weight_, bias_;
   PackedOperand wt_;        // W^T as the right operand: K = in, N = out (also read by the VJP)
+  PackedOperand w_;         // W as the right operand (K = out, N = in), resident VJP only
   PackedBf16Operand wt16_;  // W^T in bf16, when use_bf16_
   bool use_bf16_ = false;
   bool with_vjp_ = false;

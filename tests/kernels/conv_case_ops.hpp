@@ -32,8 +32,12 @@ inline void set_conv_ops(OpCase& c, const kernels::ConvParams& params, bool bf16
   }
   c.vjp = [params](std::span<const Tensor> in, std::span<const Tensor>, std::span<const Tensor> cot,
                    std::span<Tensor> g, KernelPath p) {
+    // The per-call re-pack path (what large layers run); the small cases
+    // would otherwise keep a resident VJP pack (VjpWeights::kAuto).
     GRASPRT_ASSIGN_OR_RETURN(
-        auto conv, kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p));
+        auto conv,
+        kernels::Conv::create(in[1], in.size() > 2 ? in[2] : Tensor(), params, p, true,
+                              kernels::WeightPrecision::kF32, kernels::VjpWeights::kFromForward));
     return conv.vjp_input(cot[0], g[0]);
   };
 }

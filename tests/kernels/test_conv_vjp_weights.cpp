@@ -1,6 +1,7 @@
-// VJP weights (docs/kernels.md "VJP weights"): with_vjp adds no resident
-// packed weights for the direct conv's stride-1 VJP, pointwise convs and
-// linear, and the
+// VJP weights (docs/kernels.md "VJP weights"): with VjpWeights::kFromForward
+// (kAuto above 1 MiB of weights) with_vjp adds no resident packed weights
+// for the direct conv's stride-1 VJP, pointwise convs and linear, the result
+// equals the resident pack's bit for bit, and the
 // per-call re-pack paths they use instead are right in the regimes the
 // harness cases do not reach (grouped dx blocks on many-tile planes).
 #include <gtest/gtest.h>
@@ -18,20 +19,41 @@ namespace grasprt::testing {
 namespace {
 
 using kernels::KernelPath;
+using kernels::VjpWeights;
+using kernels::WeightPrecision;
+constexpr VjpWeights kFromForward = VjpWeights::kFromForward;
+
+template <class Op>
+void expect_same_vjp(const Op& a, const Op& b, const Tensor& dy, const Shape& xs) {
+  Tensor da = Tensor::empty(xs, DType::kF32).value(), db = Tensor::empty(xs, DType::kF32).value();
+  ASSERT_TRUE(a.vjp_input(dy, da).is_ok());
+  ASSERT_TRUE(b.vjp_input(dy, db).is_ok());
+  EXPECT_EQ(std::memcmp(da.raw(), db.raw(), sizeof(float) * static_cast<size_t>(da.numel())), 0);
+}
 
 TEST(VjpWeights, DirectConvVjpKeepsNoSecondPack) {
   const Tensor w = case_input({40, 24, 3, 3}, 11, 0.2f), b = case_input({40}, 12);
   auto fwd = kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, false).value();
-  auto vjp = kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, true).value();
+  auto vjp = kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, true, WeightPrecision::kF32,
+                                   kFromForward)
+                 .value();
+  auto res = kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, true, WeightPrecision::kF32,
+                                   VjpWeights::kResident)
+                 .value();
+  auto dflt = kernels::Conv::create(w, b, {1, 1}).value();  // 34 KiB: kAuto keeps it resident
+  EXPECT_EQ(dflt.packed_bytes(), res.packed_bytes());
+  EXPECT_GT(res.packed_bytes(), fwd.packed_bytes());
+  const Tensor x = case_input({1, 24, 9, 10}, 21);
+  expect_same_vjp(vjp, res, case_input(vjp.output_shape(x.shape()).value(), 22), x.shape());
   if (avx512()) {
     EXPECT_TRUE(vjp.vjp_uses_direct());
     EXPECT_EQ(vjp.packed_bytes(), fwd.packed_bytes());
     // One copy: the direct pack of 40 (5 blocks of 8) x 24 x 9 floats.
     EXPECT_EQ(fwd.packed_bytes(), sizeof(float) * 5 * 8 * 24 * 9);
   }
-  auto b16 =
-      kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, true, kernels::WeightPrecision::kBf16)
-          .value();
+  auto b16 = kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, true, WeightPrecision::kBf16,
+                                   kFromForward)
+                 .value();
   auto b16f =
       kernels::Conv::create(w, b, {1, 1}, KernelPath::kBest, false, kernels::WeightPrecision::kBf16)
           .value();
@@ -46,7 +68,12 @@ TEST(VjpWeights, DirectConvVjpKeepsNoSecondPack) {
 TEST(VjpWeights, PointwiseConvVjpReadsTheForwardPack) {
   const Tensor w = case_input({44, 270, 1, 1}, 18, 0.1f), x = case_input({2, 270, 9, 13}, 19);
   auto fwd = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kBest, false).value();
-  auto fast = kernels::Conv::create(w, Tensor(), {1, 0}).value();
+  auto fast = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kBest, true,
+                                    WeightPrecision::kF32, kFromForward)
+                  .value();
+  auto res = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kBest, true,
+                                   WeightPrecision::kF32, VjpWeights::kResident)
+                 .value();
   auto ref = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kReference).value();
   EXPECT_EQ(fast.packed_bytes(), fwd.packed_bytes());
   const Tensor dy = case_input(fast.output_shape(x.shape()).value(), 20);
@@ -54,6 +81,7 @@ TEST(VjpWeights, PointwiseConvVjpReadsTheForwardPack) {
   Tensor d2 = Tensor::empty(x.shape(), DType::kF32).value();
   Tensor dr = Tensor::empty(x.shape(), DType::kF32).value();
   ASSERT_TRUE(ref.vjp_input(dy, dr).is_ok());
+  expect_same_vjp(fast, res, dy, x.shape());
   const int saved = num_threads();
   set_num_threads(1);
   ScratchArena a1(fast.scratch_bytes(x.shape()));
@@ -69,8 +97,18 @@ TEST(VjpWeights, PointwiseConvVjpReadsTheForwardPack) {
 TEST(VjpWeights, LinearVjpKeepsNoSecondPack) {
   const Tensor w = case_input({70, 300}, 13, 0.1f), b = case_input({70}, 14);
   auto fwd = kernels::Linear::create(w, b, KernelPath::kBest, false).value();
-  auto vjp = kernels::Linear::create(w, b, KernelPath::kBest, true).value();
+  auto vjp =
+      kernels::Linear::create(w, b, KernelPath::kBest, true, WeightPrecision::kF32, kFromForward)
+          .value();
+  auto res = kernels::Linear::create(w, b, KernelPath::kBest, true).value();  // kAuto: 82 KiB
   EXPECT_EQ(vjp.packed_bytes(), fwd.packed_bytes());
+  EXPECT_GT(res.packed_bytes(), fwd.packed_bytes());
+  // Above kResidentVjpMaxBytes kAuto reads the forward's pack.
+  const Tensor big = case_input({600, 480}, 23, 0.1f);  // 1.1 MiB
+  EXPECT_EQ(
+      kernels::Linear::create(big, Tensor()).value().packed_bytes(),
+      kernels::Linear::create(big, Tensor(), KernelPath::kBest, false).value().packed_bytes());
+  expect_same_vjp(vjp, res, case_input({37, 70}, 24), Shape{37, 300});
   EXPECT_GE(fwd.packed_bytes(), sizeof(float) * 70 * 300);
 }
 
@@ -82,7 +120,9 @@ TEST(VjpWeights, LinearVjpKeepsNoSecondPack) {
 TEST(VjpWeights, GroupedFlippedRepackMatchesReference) {
   const Tensor w = case_input({300, 20, 3, 3}, 15, 0.05f);
   const Tensor x = case_input({2, 20, 34, 36}, 16);
-  auto fast = kernels::Conv::create(w, Tensor(), {1, 1}).value();
+  auto fast = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kBest, true,
+                                    WeightPrecision::kF32, kFromForward)
+                  .value();
   auto ref = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kReference).value();
   const Shape os = fast.output_shape(x.shape()).value();
   const Tensor dy = case_input(os, 17);

@@ -53,8 +53,11 @@ GRASPRT_OP_CASES(linear_cases) {
     };
     c.vjp = [](std::span<const Tensor> in, std::span<const Tensor>, std::span<const Tensor> cot,
                std::span<Tensor> g, KernelPath p) {
-      GRASPRT_ASSIGN_OR_RETURN(auto lin,
-                               kernels::Linear::create(in[1], in.size() > 2 ? in[2] : Tensor(), p));
+      // The VJP reading the forward's pack (large layers; small ones default to a resident W).
+      GRASPRT_ASSIGN_OR_RETURN(
+          auto lin, kernels::Linear::create(in[1], in.size() > 2 ? in[2] : Tensor(), p, true,
+                                            kernels::WeightPrecision::kF32,
+                                            kernels::VjpWeights::kFromForward));
       return lin.vjp_input(cot[0], g[0]);
     };
     v.push_back(std::move(c));
