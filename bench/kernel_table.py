@@ -67,6 +67,8 @@ def load_anchors():
     optional CHOSEN dict names the torch call picked per shape)."""
     anchors, modules = {}, []
     here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "anchors")
+    if here not in sys.path:  # anchors import their siblings (torch_diffusion_models)
+        sys.path.insert(0, here)
     for path in sorted(glob.glob(os.path.join(here, "torch_*.py"))):
         spec = importlib.util.spec_from_file_location("anchor_" + os.path.basename(path)[:-3], path)
         mod = importlib.util.module_from_spec(spec)

@@ -202,10 +202,17 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
   }
   StridedX sx;
   const TransposedRightPack src{wt_.data(), wt_.padded_outer(), in_, uk.nr};
+  // Both operands are packed per call: a split over N makes every thread pack
+  // all of dy (rows x out), one over M makes every thread transpose all of W
+  // (out x in, about twice the cost per element). Split the side that
+  // duplicates less (1024 x 320 x 2560: M; 64 x 1280 x 1280: N).
+  const bool over_m = rows > 2 * in_;
+  const GemmThreadSplit split = gemm_thread_split(uk.mr, uk.nr, rows, in_, out_,
+                                                  /*a_prepacked=*/!over_m, /*b_prepacked=*/over_m);
   gemm_drive(uk, rows, in_, out_,
              strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx),
              OperandSource{nullptr, 0, pack_transposed_right, &src},
-             GemmOutput{dx.data<float>(), in_}, buf);
+             GemmOutput{dx.data<float>(), in_}, buf, split);
   return Status::ok();
 }
 
