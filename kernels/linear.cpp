@@ -45,10 +45,43 @@ Status ref_vjp(const Tensor& dy, const Tensor& w, Tensor& dx, int64_t rows) {
                   BasicGemmOutput<T>{dx.data<T>(), in});
 }
 
+// The VJP's B operand W [out, in] read from the forward's pack of W^T (a
+// right operand: K = in in blocks of kGemmKc, panels of nr output features),
+// so no second copy of W is resident. X(i, o) = W[o, i]: each nr x nr tile
+// of the pack ([in rows][out columns]) is transposed into the B panel.
+struct TransposedRightPack {
+  const float* data;
+  int64_t padded_out;  // the pack's padded outer (out rounded up to nr)
+  int64_t in;          // the pack's depth
+  int nr;              // its panel width (the same microkernel, so == w)
+};
+
+void pack_transposed_right(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
+                           float* dst) {
+  const auto* s = static_cast<const TransposedRightPack*>(ctx);
+  const int nr = s->nr;  // == w; x0 and k0 are multiples of it, kGemmKc of k0
+  for (int64_t p = 0; p * w < xc; ++p) {
+    const int64_t i0 = x0 + p * w;  // one K block of the pack holds [i0, i0 + w)
+    const int n = static_cast<int>(std::min<int64_t>(w, xc - p * w));
+    const int64_t kb0 = i0 / kGemmKc * kGemmKc;
+    const int64_t kcb = std::min(kGemmKc, s->in - kb0);
+    float* d = dst + p * kc * w;
+    for (int64_t o = k0; o < k0 + kc; o += nr) {
+      const float* tile = s->data + kb0 * s->padded_out + (o / nr) * kcb * nr + (i0 - kb0) * nr;
+      const int rows = static_cast<int>(std::min<int64_t>(nr, k0 + kc - o));
+      for (int j = 0; j < rows; ++j) {
+        float* dk = d + (o - k0 + j) * w;
+        for (int i = 0; i < n; ++i) dk[i] = tile[i * nr + j];
+        for (int i = n; i < w; ++i) dk[i] = 0.0f;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 Result<Linear> Linear::create(const Tensor& weight_in, const Tensor& bias, KernelPath path,
-                              bool with_vjp, WeightPrecision precision) {
+                              bool with_vjp, WeightPrecision precision, VjpWeights vjp_weights) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, resolve_path(path));
   const bool ref = p == KernelPath::kReference;
   GRASPRT_RETURN_IF_ERROR(check_float_tensor(weight_in, kOp, "weight", ref));
@@ -76,7 +109,8 @@ Result<Linear> Linear::create(const Tensor& weight_in, const Tensor& bias, Kerne
     const MatrixView w = MatrixView::row_major(weight.data<float>(), l.out_, l.in_);
     GRASPRT_ASSIGN_OR_RETURN(l.wt_,
                              PackedOperand::pack(w.transposed(), PackedOperand::Side::kRight, p));
-    if (with_vjp) {
+    if (with_vjp &&
+        resident_vjp(vjp_weights, sizeof(float) * static_cast<size_t>(l.in_ * l.out_))) {
       GRASPRT_ASSIGN_OR_RETURN(l.w_, PackedOperand::pack(w, PackedOperand::Side::kRight, p));
     }
     if (precision == WeightPrecision::kBf16 && p == KernelPath::kAvx512 && bf16_gemm_available()) {
@@ -92,7 +126,11 @@ size_t Linear::scratch_bytes(int64_t rows) const {
   if (path_ == KernelPath::kReference) return 0;
   const size_t f = use_bf16_ ? gemm_bf16_scratch_bytes(rows, out_, in_, false, true, num_threads())
                              : gemm_scratch_bytes(rows, out_, in_, false, true, path_);
-  const size_t b = gemm_scratch_bytes(rows, in_, out_, false, true, path_);
+  size_t b = 0;
+  if (with_vjp_ && w_.bytes() > 0)
+    b = gemm_scratch_bytes(rows, in_, out_, false, true, path_);
+  else if (with_vjp_)
+    b = gemm_driver_scratch_bytes(wt_.ukernel(), rows, in_, out_, false, false, num_threads());
   return f > b ? f : b;
 }
 
@@ -146,8 +184,36 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
     if (dy.dtype() == DType::kF64) return ref_vjp<double>(dy, weight_, dx, rows);
     return ref_vjp<float>(dy, weight_, dx, rows);
   }
-  return gemm(MatrixView::row_major(dy.data<float>(), rows, out_), w_,
-              GemmOutput{dx.data<float>(), in_}, scratch);
+  if (w_.bytes() > 0)  // VjpWeights::kResident
+    return gemm(MatrixView::row_major(dy.data<float>(), rows, out_), w_,
+                GemmOutput{dx.data<float>(), in_}, scratch);
+  const GemmUkernel& uk = wt_.ukernel();
+  const size_t need = gemm_driver_scratch_bytes(uk, rows, in_, out_, false, false, num_threads());
+  AlignedBuffer own;
+  std::byte* buf = nullptr;
+  if (scratch) {
+    buf = scratch->take(std::max<size_t>(need, 1));
+    if (buf == nullptr)
+      return make_error(ErrorCode::kInvalidArgument, "linear: scratch arena too small: need " +
+                                                         std::to_string(need) + " more bytes");
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
+    buf = own.data();
+  }
+  StridedX sx;
+  const TransposedRightPack src{wt_.data(), wt_.padded_outer(), in_, uk.nr};
+  // Both operands are packed per call: a split over N makes every thread pack
+  // all of dy (rows x out), one over M makes every thread transpose all of W
+  // (out x in, about twice the cost per element). Split the side that
+  // duplicates less (1024 x 320 x 2560: M; 64 x 1280 x 1280: N).
+  const bool over_m = rows > 2 * in_;
+  const GemmThreadSplit split = gemm_thread_split(uk.mr, uk.nr, rows, in_, out_,
+                                                  /*a_prepacked=*/!over_m, /*b_prepacked=*/over_m);
+  gemm_drive(uk, rows, in_, out_,
+             strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx),
+             OperandSource{nullptr, 0, pack_transposed_right, &src},
+             GemmOutput{dx.data<float>(), in_}, buf, split);
+  return Status::ok();
 }
 
 }  // namespace grasprt::kernels
