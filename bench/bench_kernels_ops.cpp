@@ -48,9 +48,15 @@ void group_norm(int64_t c, int64_t d, int64_t h, int64_t w) {
       auto x = rnd(s, 1), y = rnd(s, 2), g = rnd({c}, 3), b = rnd({c}, 4);
       return std::function<void()>([=] { (void)k::group_norm(*x, *g, *b, gp, *y); });
     });
+    // with the forward's saved [mean, rstd] per group, as the tape (and the
+    // torch anchor's autograd graph) keep them
     reg("group_norm_vjp", ps, 0, 3 * n, [=] {
       auto x = rnd(s, 1), dy = rnd(s, 2), dx = rnd(s, 5), g = rnd({c}, 3), b = rnd({c}, 4);
-      return std::function<void()>([=] { (void)k::group_norm_vjp(*x, *g, *b, gp, *dy, *dx); });
+      auto st = rnd({32, 2}, 6);
+      (void)k::group_norm(*x, *g, *b, gp, *dx, k::KernelPath::kBest, st.get());
+      return std::function<void()>([=] {
+        (void)k::group_norm_vjp(*x, *g, *b, gp, *dy, *dx, k::KernelPath::kBest, st.get());
+      });
     });
   }
 }

@@ -27,8 +27,9 @@ Status geglu_bwd(BackwardContext& c) {
 Status group_norm_bwd(BackwardContext& c) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor dx, c.grad_input(0));
   const GroupNormParams p{static_cast<int64_t>(c.param(1)), c.param(2), c.param(3) != 0};
+  // saved: 0 = x, 1 = gamma, 2 = beta, 3 = the forward's per-group [mean, rstd]
   return kernels::group_norm_vjp(c.saved(0), c.saved(1), c.saved(2), p, c.grad_output(0), dx,
-                                 path_of(c, 0));
+                                 path_of(c, 0), &c.saved(3));
 }
 Status layer_norm_bwd(BackwardContext& c) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor dx, c.grad_input(0));
@@ -130,15 +131,22 @@ Result<Var> geglu(Tape& tape, const Var& x, Tensor out, KernelPath path) {
 
 Result<Var> group_norm(Tape& tape, const Var& x, const Tensor& gamma, const Tensor& beta,
                        const GroupNormParams& p, Tensor out, KernelPath path) {
-  GRASPRT_RETURN_IF_ERROR(kernels::group_norm(x.value, gamma, beta, p, out, path));
   Var y = Var::constant(out);
-  if (TapeNode* n =
-          tape.record(p.silu ? "group_norm_silu" : "group_norm", group_norm_bwd, {&x}, {&y})) {
-    n->params = {path_param(path), static_cast<double>(p.groups), p.eps, p.silu ? 1.0 : 0.0};
-    GRASPRT_RETURN_IF_ERROR(tape.save(n, x.value));
-    GRASPRT_RETURN_IF_ERROR(tape.save_borrowed(n, gamma));
-    GRASPRT_RETURN_IF_ERROR(tape.save_borrowed(n, beta));
+  TapeNode* n = tape.record(p.silu ? "group_norm_silu" : "group_norm", group_norm_bwd, {&x}, {&y});
+  if (n == nullptr) {
+    GRASPRT_RETURN_IF_ERROR(kernels::group_norm(x.value, gamma, beta, p, out, path));
+    return y;
   }
+  // the forward writes its statistics straight into the arena, so the VJP
+  // skips its statistics pass (8 bytes per group)
+  n->params = {path_param(path), static_cast<double>(p.groups), p.eps, p.silu ? 1.0 : 0.0};
+  GRASPRT_RETURN_IF_ERROR(tape.save(n, x.value));
+  GRASPRT_RETURN_IF_ERROR(tape.save_borrowed(n, gamma));
+  GRASPRT_RETURN_IF_ERROR(tape.save_borrowed(n, beta));
+  // a bad x / groups gets group_norm's own error below; the slot just must not be negative
+  const int64_t rows = x.value.rank() >= 2 && p.groups > 0 ? x.value.dim(0) * p.groups : 0;
+  GRASPRT_ASSIGN_OR_RETURN(Tensor stats, tape.alloc_saved(n, Shape{rows, 2}, x.value.dtype()));
+  GRASPRT_RETURN_IF_ERROR(kernels::group_norm(x.value, gamma, beta, p, out, path, &stats));
   return y;
 }
 

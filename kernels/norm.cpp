@@ -14,7 +14,7 @@ namespace {
 // tensor's precision with double accumulation.
 template <typename T>
 void ref_rows(const T* x, T* y, const T* gamma, const T* beta, int64_t r0, int64_t r1,
-              int64_t groups, int64_t cg, int64_t s, double eps, bool silu) {
+              int64_t groups, int64_t cg, int64_t s, double eps, bool silu, T* stats) {
   const int64_t m = cg * s;
   for (int64_t r = r0; r < r1; ++r) {
     const T* xr = x + r * m;
@@ -23,6 +23,10 @@ void ref_rows(const T* x, T* y, const T* gamma, const T* beta, int64_t r0, int64
     const double mean = sum / static_cast<double>(m);
     for (int64_t i = 0; i < m; ++i) sq += (xr[i] - mean) * (xr[i] - mean);
     const double rstd = 1.0 / std::sqrt(sq / static_cast<double>(m) + eps);
+    if (stats) {
+      stats[2 * r] = static_cast<T>(mean);
+      stats[2 * r + 1] = static_cast<T>(rstd);
+    }
     const int64_t c0 = (r % groups) * cg;
     for (int64_t c = 0; c < cg; ++c) {
       const double g = gamma ? static_cast<double>(gamma[c0 + c]) : 1.0,
@@ -93,9 +97,11 @@ const T* opt_ptr(const Tensor& t) {
   return t.defined() && t.raw() != nullptr ? t.data<T>() : nullptr;
 }
 
+// stats_out: the forward's per-row [mean, rstd]; stats_in: the VJP's saved
+// ones (the reference paths recompute).
 Status run_norm(const char* op, const Layout& l, const Tensor& x, const Tensor& gamma,
                 const Tensor& beta, double eps, bool silu, const Tensor* dy, Tensor& out,
-                KernelPath path) {
+                KernelPath path, Tensor* stats_out = nullptr, const Tensor* stats_in = nullptr) {
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, detail::path_for(x.dtype(), path));
   (void)op;
   const int64_t grain = std::max<int64_t>(1, 4096 / std::max<int64_t>(1, l.cg * l.s));
@@ -106,9 +112,12 @@ Status run_norm(const char* op, const Layout& l, const Tensor& x, const Tensor& 
                    silu);
     else
       ref_rows(x.data<double>(), out.data<double>(), opt_ptr<double>(gamma), opt_ptr<double>(beta),
-               0, l.rows, l.groups, l.cg, l.s, eps, silu);
+               0, l.rows, l.groups, l.cg, l.s, eps, silu,
+               stats_out ? stats_out->data<double>() : nullptr);
     return Status::ok();
   }
+  float* so = stats_out ? stats_out->data<float>() : nullptr;
+  const float* si = stats_in ? stats_in->data<float>() : nullptr;
   const float* xp = x.data<float>();
   const float* g = opt_ptr<float>(gamma);
   const float* b = opt_ptr<float>(beta);
@@ -126,20 +135,21 @@ Status run_norm(const char* op, const Layout& l, const Tensor& x, const Tensor& 
         if (d)
           ref_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, eps, silu);
         else
-          ref_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, eps, silu);
+          ref_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, eps, silu, so);
         break;
       case KernelPath::kAvx2:
         if (d)
-          x86::avx2::norm_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream);
+          x86::avx2::norm_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream,
+                                   si);
         else
-          x86::avx2::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream);
+          x86::avx2::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream, so);
         break;
       default:
         if (d)
           x86::avx512::norm_rows_vjp(xp, g, b, d, o, r0, r1, l.groups, l.cg, l.s, epsf, silu,
-                                     stream);
+                                     stream, si);
         else
-          x86::avx512::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream);
+          x86::avx512::norm_rows(xp, o, g, b, r0, r1, l.groups, l.cg, l.s, epsf, silu, stream, so);
         break;
     }
   };
@@ -181,24 +191,35 @@ Result<Layout> ln_layout(const Tensor& x, const Tensor& gamma, const Tensor& bet
   return Layout{x.numel() / c, 1, c, 1};
 }
 
+Status check_stats(const Tensor& x, const Tensor& stats, const Layout& l, bool out) {
+  GRASPRT_RETURN_IF_ERROR(detail::check_float("group_norm", "stats", stats, out));
+  GRASPRT_RETURN_IF_ERROR(detail::check_shape("group_norm", "stats", stats, Shape{l.rows, 2}));
+  if (stats.dtype() != x.dtype())
+    return make_error(ErrorCode::kInvalidArgument, "group_norm: 'stats' dtype differs from 'x'");
+  return Status::ok();
+}
+
 }  // namespace
 
 Status group_norm(const Tensor& x, const Tensor& gamma, const Tensor& beta,
-                  const GroupNormParams& p, Tensor& y, KernelPath path) {
+                  const GroupNormParams& p, Tensor& y, KernelPath path, Tensor* stats) {
   GRASPRT_ASSIGN_OR_RETURN(const Layout l, gn_layout(x, gamma, beta, p));
   GRASPRT_RETURN_IF_ERROR(detail::check_float("group_norm", "y", y, true));
   GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("group_norm", "x", x, "y", y));
-  return run_norm("group_norm", l, x, gamma, beta, p.eps, p.silu, nullptr, y, path);
+  if (stats) GRASPRT_RETURN_IF_ERROR(check_stats(x, *stats, l, true));
+  return run_norm("group_norm", l, x, gamma, beta, p.eps, p.silu, nullptr, y, path, stats);
 }
 
 Status group_norm_vjp(const Tensor& x, const Tensor& gamma, const Tensor& beta,
-                      const GroupNormParams& p, const Tensor& dy, Tensor& dx, KernelPath path) {
+                      const GroupNormParams& p, const Tensor& dy, Tensor& dx, KernelPath path,
+                      const Tensor* stats) {
   GRASPRT_ASSIGN_OR_RETURN(const Layout l, gn_layout(x, gamma, beta, p));
   GRASPRT_RETURN_IF_ERROR(detail::check_float("group_norm", "dy", dy));
   GRASPRT_RETURN_IF_ERROR(detail::check_float("group_norm", "dx", dx, true));
   GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("group_norm", "x", x, "dy", dy));
   GRASPRT_RETURN_IF_ERROR(detail::check_same_shape("group_norm", "x", x, "dx", dx));
-  return run_norm("group_norm", l, x, gamma, beta, p.eps, p.silu, &dy, dx, path);
+  if (stats) GRASPRT_RETURN_IF_ERROR(check_stats(x, *stats, l, false));
+  return run_norm("group_norm", l, x, gamma, beta, p.eps, p.silu, &dy, dx, path, nullptr, stats);
 }
 
 Status layer_norm(const Tensor& x, const Tensor& gamma, const Tensor& beta, double eps, Tensor& y,

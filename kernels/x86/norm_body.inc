@@ -73,11 +73,12 @@ inline void row_stats(const float* x, int64_t m, float eps, float* mean, float* 
   *rstd = static_cast<float>(1.0 / std::sqrt(m2 / static_cast<double>(m) + static_cast<double>(eps)));
 }
 
-// SiLU and its derivative with the divide-free sigmoid (vec_math: a few
-// ulp): the exp + divide per element made GN+SiLU compute-bound.
-inline Simd::V silu_v(Simd::V z) { return Simd::mul(z, Simd::sigmoid_fast(z)); }
+// SiLU and its derivative with the lean sigmoid (vec_math: exp2 by
+// vreduceps + scalef, rcp14 + Newton; ~1e-7..1e-6 relative): the sigmoid's
+// op count is what GN+SiLU's time follows.
+inline Simd::V silu_v(Simd::V z) { return Simd::mul(z, Simd::sigmoid_lean(z)); }
 inline Simd::V silu_grad_v(Simd::V z) {
-  const Simd::V s = Simd::sigmoid_fast(z), one = Simd::set1(1.0f);
+  const Simd::V s = Simd::sigmoid_lean(z), one = Simd::set1(1.0f);
   return Simd::mul(s, Simd::fmadd(z, Simd::sub(one, s), one));
 }
 
@@ -131,7 +132,7 @@ inline void affine_channels(const float* x, float* y, const float* gamma, const 
 // outputs. Long rows (> kBlockElems) one at a time, so the second read of a
 // row still hits L2.
 void norm_rows(const float* x, float* y, const float* gamma, const float* beta, int64_t r0, int64_t r1, int64_t groups, int64_t cg,
-               int64_t s, float eps, bool silu, bool stream) {
+               int64_t s, float eps, bool silu, bool stream, float* stats) {
   constexpr int64_t kBlock = 4, kBlockElems = 8192;
   const int64_t m = cg * s;
   const int64_t block = m <= kBlockElems ? kBlock : 1;
@@ -139,6 +140,11 @@ void norm_rows(const float* x, float* y, const float* gamma, const float* beta, 
     const int64_t nb = std::min(block, r1 - rb);
     float mean[kBlock], rstd[kBlock];
     for (int64_t j = 0; j < nb; ++j) row_stats(x + (rb + j) * m, m, eps, &mean[j], &rstd[j]);
+    if (stats)
+      for (int64_t j = 0; j < nb; ++j) {
+        stats[2 * (rb + j)] = mean[j];
+        stats[2 * (rb + j) + 1] = rstd[j];
+      }
     for (int64_t j = 0; j < nb; ++j) {
       const int64_t r = rb + j;
       const float* xr = x + r * m;
@@ -149,7 +155,12 @@ void norm_rows(const float* x, float* y, const float* gamma, const float* beta, 
                         rstd[j], silu);
         continue;
       }
-      for (int64_t c = 0; c < cg; ++c) {
+      // channels last to first: the statistics pass just read them first to
+      // last, so the last ones are still in L2 when a group outgrows it (the
+      // VAE's 1-MiB groups); in order, LRU would have evicted each one just
+      // before it is needed
+      for (int64_t cr = 0; cr < cg; ++cr) {
+        const int64_t c = cg - 1 - cr;
         const float a = (gamma ? gamma[c0 + c] : 1.0f) * rstd[j];
         const float b = (beta ? beta[c0 + c] : 0.0f) - mean[j] * a;
         if (stream)
@@ -223,17 +234,58 @@ inline VjpSums plain_vjp_sums(const float* xr, const float* dyr, const float* ga
   return {mu, m2, a, bx};
 }
 
+// The plain VJP's sums when the forward's mean is given: A = sum gamma dy
+// and B = sum gamma dy (x - mean) in one pass over x and dy (no chunk mean,
+// no M2), f32 vector accumulators per chunk of kStatChunk merged in f64.
+struct GivenSums {
+  double a, bc;  // bc = sum gamma dy (x - mean)
+};
+
+inline GivenSums plain_vjp_sums_given(const float* xr, const float* dyr, const float* gamma, int64_t c0,
+                                      int64_t cg, int64_t s, float mean) {
+  constexpr int W = Simd::kW;
+  const int64_t span = s == 1 ? cg : s, spans = s == 1 ? 1 : cg;
+  const Simd::V mv = Simd::set1(mean);
+  double a = 0, bc = 0;
+  Simd::V sa = Simd::zero(), sb0 = Simd::zero(), sb1 = Simd::zero();
+  int64_t pending = 0;  // elements in the f32 accumulators
+  for (int64_t c = 0; c < spans; ++c) {
+    const float* xc = xr + c * s;
+    const float* dc = dyr + c * s;
+    const Simd::V gb = Simd::set1(s == 1 || !gamma ? 1.0f : gamma[c0 + c]);
+    for (int64_t i = 0; i < span; i += W) {
+      const int64_t left = std::min<int64_t>(W, span - i);
+      // masked lanes: x loads the mean (deviation 0), dy loads 0
+      const Simd::V dv = Simd::sub(Simd::load_fill(xc + i, left, mean), mv);
+      const Simd::V g = s == 1 && gamma ? Simd::load(gamma + c0 + i, left) : gb;
+      const Simd::V gd = Simd::mul(g, Simd::load(dc + i, left));
+      sa = Simd::add(sa, gd);
+      if (i & W) sb1 = Simd::fmadd(gd, dv, sb1);
+      else sb0 = Simd::fmadd(gd, dv, sb0);
+      if ((pending += W) >= kStatChunk || (c + 1 == spans && i + W >= span)) {
+        a += static_cast<double>(Simd::hsum(sa));
+        bc += static_cast<double>(Simd::hsum(Simd::add(sb0, sb1)));
+        sa = sb0 = sb1 = Simd::zero();
+        pending = 0;
+      }
+    }
+  }
+  return {a, bc};
+}
+
 }  // namespace
 
 // dx for rows [r0, r1): with xhat = (x - mean) rstd, z = gamma xhat + beta,
 // g = dy * act'(z) * gamma: dx = rstd (g - mean(g) - xhat mean(g xhat)),
 // applied as dx = rstd g + kx x + k0 (kx, k0 per row).
-// Plain: one fused statistics + sums pass (plain_vjp_sums), then the final
-// pass reads x and dy again (3 reads + 1 write of the row in total).
-// SiLU: g needs the statistics first, so: statistics; pass 1 writes g into
-// dx and sums; the final pass turns dx into the result in place.
+// Plain: one fused statistics + sums pass (plain_vjp_sums; with saved
+// stats, plain_vjp_sums_given), then the final pass reads x and dy again
+// (2 reads, then 2 reads + 1 write of the row).
+// SiLU: g needs the statistics first, so: statistics (skipped with saved
+// stats); pass 1 writes g into dx and sums; the final pass turns dx into the
+// result in place.
 void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const float* dy, float* dx, int64_t r0, int64_t r1,
-                   int64_t groups, int64_t cg, int64_t s, float eps, bool silu, bool stream) {
+                   int64_t groups, int64_t cg, int64_t s, float eps, bool silu, bool stream, const float* stats) {
   constexpr int W = Simd::kW;
   const int64_t m = cg * s;
   const double inv_m = 1.0 / static_cast<double>(m);
@@ -245,7 +297,13 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
     float* dxr = dx + r * m;
     const int64_t c0 = (r % groups) * cg;
     double mean_d, rstd_d, mg, mgxh;  // mean(g), mean(g xhat)
-    if (!silu) {
+    if (!silu && stats) {
+      const GivenSums t = plain_vjp_sums_given(xr, dyr, gamma, c0, cg, s, stats[2 * r]);
+      mean_d = stats[2 * r];
+      rstd_d = stats[2 * r + 1];
+      mg = t.a * inv_m;
+      mgxh = t.bc * rstd_d * inv_m;
+    } else if (!silu) {
       const VjpSums t = plain_vjp_sums(xr, dyr, gamma, c0, cg, s);
       mean_d = t.mean;
       rstd_d = 1.0 / std::sqrt(t.m2 * inv_m + static_cast<double>(eps));
@@ -253,7 +311,12 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
       mgxh = (t.bx - t.mean * t.a) * rstd_d * inv_m;
     } else {
       float mean, rstd;
-      row_stats(xr, m, eps, &mean, &rstd);
+      if (stats) {
+        mean = stats[2 * r];
+        rstd = stats[2 * r + 1];
+      } else {
+        row_stats(xr, m, eps, &mean, &rstd);
+      }
       const Simd::V mv = Simd::set1(mean), rv = Simd::set1(rstd);
       Simd::V sg = Simd::zero(), sgx = Simd::zero();
       for (int64_t c = 0; c < spans; ++c) {
@@ -283,20 +346,25 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
     const Simd::V k0 = Simd::set1(static_cast<float>(-rstd_d * mg));
     const Simd::V mv = Simd::set1(static_cast<float>(mean_d));
     const float rstd = static_cast<float>(rstd_d);
+    // the final pass goes over the spans last to first (see norm_rows)
     if (silu) {
       const Simd::V rv = Simd::set1(rstd);
-      for (int64_t i = 0; i < m; i += W) {
-        const int64_t left = std::min<int64_t>(W, m - i);
-        const Simd::V t = Simd::fmadd(Simd::sub(Simd::load(xr + i, left), mv), kx, k0);
-        const Simd::V v = Simd::fmadd(Simd::load(dxr + i, left), rv, t);
-        if (stream && left == W && reinterpret_cast<uintptr_t>(dxr + i) % 64 == 0)
-          Simd::store_stream(dxr + i, v);
-        else
-          Simd::store(dxr + i, v, left);
+      for (int64_t cr = 0; cr < spans; ++cr) {
+        const int64_t c = spans - 1 - cr;
+        for (int64_t i = c * span; i < (c + 1) * span; i += W) {
+          const int64_t left = std::min<int64_t>(W, (c + 1) * span - i);
+          const Simd::V t = Simd::fmadd(Simd::sub(Simd::load(xr + i, left), mv), kx, k0);
+          const Simd::V v = Simd::fmadd(Simd::load(dxr + i, left), rv, t);
+          if (stream && left == W && reinterpret_cast<uintptr_t>(dxr + i) % 64 == 0)
+            Simd::store_stream(dxr + i, v);
+          else
+            Simd::store(dxr + i, v, left);
+        }
       }
       continue;
     }
-    for (int64_t c = 0; c < spans; ++c) {
+    for (int64_t cr = 0; cr < spans; ++cr) {
+      const int64_t c = spans - 1 - cr;
       const Simd::V ab = Simd::set1(rstd * (s == 1 || !gamma ? 1.0f : gamma[c0 + c]));
       const Simd::V rv = Simd::set1(rstd);
       for (int64_t i = 0; i < span; i += W) {

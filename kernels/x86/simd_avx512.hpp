@@ -40,8 +40,39 @@ struct Simd {
   static GRASPRT_AVX512 V exp(V v) { return exp512(v); }
   static GRASPRT_AVX512 V sigmoid(V v) { return sigmoid512(v); }
   static GRASPRT_AVX512 V sigmoid_fast(V v) { return sigmoid_rcp512(v); }
+  // cheapest sigmoid within ~1e-6 relative (GN + SiLU); -Inf -> ~6e-39
+  static GRASPRT_AVX512 V sigmoid_lean(V v) { return sigmoid_exp2_512(v); }
   static GRASPRT_AVX512 V erf(V v) { return erf512(v); }
   static GRASPRT_AVX512 V tanh(V v) { return tanh512(v); }
+  // 2^v (exp2_512: vreduceps + degree 5 + scalef; no clamps needed).
+  static GRASPRT_AVX512 V exp2(V v) { return exp2_512(v); }
+  // a * b on the first n lanes, `fill` on the others (one masked multiply).
+  static GRASPRT_AVX512 V mul_fill(V a, V b, int64_t n, float fill) {
+    return _mm512_mask_mul_ps(_mm512_set1_ps(fill), mask(n), a, b);
+  }
+  // Horizontal max / sum of four vectors at once (4 rows' reductions in 9
+  // ops instead of 4 x ~8 with far shorter latency): 128-bit block j of the
+  // result holds the reduction of input j in all four of its lanes. Fixed
+  // order: halves, then quarters, then pairs of lanes. NaN propagates.
+  static GRASPRT_AVX512 V hmax4(V a, V b, V c, V d) {
+    const V ab = max512(_mm512_shuffle_f32x4(a, b, 0x44), _mm512_shuffle_f32x4(a, b, 0xEE));
+    const V cd = max512(_mm512_shuffle_f32x4(c, d, 0x44), _mm512_shuffle_f32x4(c, d, 0xEE));
+    V v = max512(_mm512_shuffle_f32x4(ab, cd, 0x88), _mm512_shuffle_f32x4(ab, cd, 0xDD));
+    v = max512(v, _mm512_permute_ps(v, 0x4E));
+    return max512(v, _mm512_permute_ps(v, 0xB1));
+  }
+  static GRASPRT_AVX512 V hsum4(V a, V b, V c, V d) {
+    const V ab = _mm512_add_ps(_mm512_shuffle_f32x4(a, b, 0x44), _mm512_shuffle_f32x4(a, b, 0xEE));
+    const V cd = _mm512_add_ps(_mm512_shuffle_f32x4(c, d, 0x44), _mm512_shuffle_f32x4(c, d, 0xEE));
+    V v = _mm512_add_ps(_mm512_shuffle_f32x4(ab, cd, 0x88), _mm512_shuffle_f32x4(ab, cd, 0xDD));
+    v = _mm512_add_ps(v, _mm512_permute_ps(v, 0x4E));
+    return _mm512_add_ps(v, _mm512_permute_ps(v, 0xB1));
+  }
+  // Block j (0..3) of v broadcast to every lane (the reduce4 results).
+  template <int J>
+  static GRASPRT_AVX512 V bcast4(V v) {
+    return _mm512_shuffle_f32x4(v, v, J * 0x55);
+  }
   // Lanes past n become `fill` (for max reductions over partial vectors).
   static GRASPRT_AVX512 V load_fill(const float* p, int64_t n, float fill) {
     return _mm512_mask_loadu_ps(_mm512_set1_ps(fill), mask(n), p);

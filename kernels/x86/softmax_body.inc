@@ -77,6 +77,63 @@ inline void softmax_rows_reg(const float* x, float* y, int64_t r0, int64_t r1, i
   }
 }
 
+// AVX-512 rows of up to 5 vectors (n <= 80: CLIP's 77 tokens), four at a
+// time: the per-row horizontal max and sum, which dominated such short rows,
+// become one 4-row reduction each (S::hmax4 / hsum4), and 1/sum one vector
+// divide for the four. exp as 2^t: log2 e is folded into the scale, so
+// t - max(t) goes straight into exp2 (no range reduction by ln 2). Rows past
+// r1 in the last block repeat row r1 - 1 and are not stored, so every row
+// sees the same operation order wherever it falls (S: dependent, so the
+// AVX2 build never looks these members up).
+template <int NV, typename S = Simd>
+inline void softmax_rows4_reg(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, float scale) {
+  using V = typename S::V;
+  constexpr int W = S::kW;
+  const int64_t tail = n - (NV - 1) * W;  // 1..W lanes in the last vector
+  const V sv = S::set1(static_cast<float>(static_cast<double>(scale) * 1.4426950408889634));
+  const float ninf = -__builtin_inff();
+  for (int64_t rb = r0; rb < r1; rb += 4) {
+    V v[4][NV], mx[4], sm[4];
+#pragma GCC unroll 4
+    for (int j = 0; j < 4; ++j) {
+      const float* xr = x + std::min<int64_t>(rb + j, r1 - 1) * n;
+#pragma GCC unroll 16
+      for (int k = 0; k + 1 < NV; ++k) v[j][k] = S::mul(S::load(xr + k * W), sv);
+      // lanes past the end hold -inf (exp2 gives 0 there), whatever the sign of scale
+      v[j][NV - 1] = S::mul_fill(S::load(xr + (NV - 1) * W, tail), sv, tail, ninf);
+      mx[j] = v[j][0];
+#pragma GCC unroll 16
+      for (int k = 1; k < NV; ++k) mx[j] = S::max(mx[j], v[j][k]);
+    }
+    // A NaN input needs no scan: 2^(NaN - m) makes the sum, and so every
+    // output of the row, NaN, whatever the max came out as.
+    const V m4 = S::hmax4(mx[0], mx[1], mx[2], mx[3]);
+    const V mb[4] = {S::template bcast4<0>(m4), S::template bcast4<1>(m4), S::template bcast4<2>(m4),
+                     S::template bcast4<3>(m4)};
+#pragma GCC unroll 4
+    for (int j = 0; j < 4; ++j) {
+      sm[j] = S::zero();
+#pragma GCC unroll 16
+      for (int k = 0; k < NV; ++k) {
+        v[j][k] = S::exp2(S::sub(v[j][k], mb[j]));
+        sm[j] = S::add(sm[j], v[j][k]);
+      }
+    }
+    const V i4 = S::div(S::set1(1.0f), S::hsum4(sm[0], sm[1], sm[2], sm[3]));
+    const V ib[4] = {S::template bcast4<0>(i4), S::template bcast4<1>(i4), S::template bcast4<2>(i4),
+                     S::template bcast4<3>(i4)};
+    const int64_t rows = std::min<int64_t>(4, r1 - rb);
+#pragma GCC unroll 4
+    for (int j = 0; j < 4; ++j) {
+      if (j >= rows) break;
+      float* yr = y + (rb + j) * n;
+#pragma GCC unroll 16
+      for (int k = 0; k + 1 < NV; ++k) S::store(yr + k * W, S::mul(v[j][k], ib[j]));
+      S::store(yr + (NV - 1) * W, S::mul(v[j][NV - 1], ib[j]), tail);
+    }
+  }
+}
+
 // Rows of any length: max pass, exp pass (stored), scale pass.
 inline void softmax_rows_long(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, float scale) {
 
@@ -117,6 +174,14 @@ void softmax_rows(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, f
   constexpr int W = Simd::kW;
   // rows of up to 8 vectors (128 floats with AVX-512, 64 with AVX2) in
   // registers, in pairs
+  if constexpr (W == 16) switch ((n + W - 1) / W) {
+      case 1: return softmax_rows4_reg<1>(x, y, r0, r1, n, scale);
+      case 2: return softmax_rows4_reg<2>(x, y, r0, r1, n, scale);
+      case 3: return softmax_rows4_reg<3>(x, y, r0, r1, n, scale);
+      case 4: return softmax_rows4_reg<4>(x, y, r0, r1, n, scale);
+      case 5: return softmax_rows4_reg<5>(x, y, r0, r1, n, scale);
+      default: break;
+    }
   switch ((n + W - 1) / W) {
     case 1: return softmax_rows_reg<1>(x, y, r0, r1, n, scale);
     case 2: return softmax_rows_reg<2>(x, y, r0, r1, n, scale);

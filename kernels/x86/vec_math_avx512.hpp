@@ -94,6 +94,40 @@ GRASPRT_AVX512 __m512 sigmoid_rcp512(__m512 x) {
   return _mm512_mask_mul_ps(r, neg, r, e);
 }
 
+// 2^t for any t with 4 vector ops + the polynomial: f = t - floor(t) in
+// [0, 1] by vreduceps, p(f) ~ 2^f (degree 5, relative-error fit on [0, 1] in
+// f64, rounded to f32: max relative error 9e-8 before the f32 evaluation
+// rounding), and scalef multiplies by 2^floor(t). No clamps: vreduceps maps
+// +-Inf to 0 and scalef then gives Inf / 0; overflow gives Inf, underflow
+// 0 (through the denormals); NaN propagates.
+GRASPRT_AVX512 __m512 exp2_512(__m512 t) {
+  const __m512 f = _mm512_maskz_reduce_ps(kAll16, t, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+  __m512 p = _mm512_set1_ps(0.00187757669f);
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.00898934063f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.0558263175f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.240153611f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.693153083f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.99999994f));
+  return _mm512_maskz_scalef_ps(kAll16, p, t);
+}
+
+// sigmoid(x) = 1 / (1 + 2^(-x log2 e)) with exp2_512 and rcp14 + one Newton
+// step, for the kernels where the sigmoid is the bottleneck (GN + SiLU): 13
+// vector ops where sigmoid_rcp512 takes 17. The exponent is clamped to 126
+// so that 1 + e stays finite (x < -87.3 gives ~6e-39 instead of e^x, both
+// 0 to f32 precision of any sum they enter). Accuracy: the rounding of
+// -x log2 e costs |x| * 6e-8 relative on e, so the relative error is
+// ~1e-7 (|x| <= 1) to ~6e-7 (|x| = 10), ~1e-6 near the clamp. x = +Inf
+// gives 1, x = -Inf gives ~6e-39 (not 0), NaN propagates.
+GRASPRT_AVX512 __m512 sigmoid_exp2_512(__m512 x) {
+  const __m512 one = _mm512_set1_ps(1.0f);
+  const __m512 t =
+      min512(_mm512_set1_ps(126.0f), _mm512_mul_ps(x, _mm512_set1_ps(-1.44269504088896341f)));
+  const __m512 d = _mm512_add_ps(one, exp2_512(t));
+  const __m512 r = _mm512_rcp14_ps(d);
+  return _mm512_fmadd_ps(r, _mm512_fnmadd_ps(d, r, one), r);
+}
+
 GRASPRT_AVX512 __m512 tanh512(__m512 x) {
   const __m512 one = _mm512_set1_ps(1.0f), two = _mm512_set1_ps(2.0f);
   return _mm512_sub_ps(one, _mm512_div_ps(two, _mm512_add_ps(exp512(_mm512_mul_ps(two, x)), one)));

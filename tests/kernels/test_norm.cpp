@@ -1,6 +1,7 @@
 // Harness cases for kernels/norm.hpp plus argument-error checks.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <vector>
 
@@ -8,6 +9,7 @@
 #include "kernels/norm.hpp"
 #include "kernels/x86/norm_x86.hpp"
 #include "tests/common/op_harness.hpp"
+#include "tests/common/test_util.hpp"
 
 namespace grasprt::testing {
 namespace {
@@ -101,9 +103,10 @@ GRASPRT_OP_CASES(layer_norm_cases) {
 // whole vectors (s = 48) and with partial tails (s = 37), outputs 64-byte
 // aligned (streamed) and 4 bytes off (the unaligned prologue / plain stores).
 using NormRowsFn = void (*)(const float*, float*, const float*, const float*, int64_t, int64_t,
-                            int64_t, int64_t, int64_t, float, bool, bool);
+                            int64_t, int64_t, int64_t, float, bool, bool, float*);
 using NormRowsVjpFn = void (*)(const float*, const float*, const float*, const float*, float*,
-                               int64_t, int64_t, int64_t, int64_t, int64_t, float, bool, bool);
+                               int64_t, int64_t, int64_t, int64_t, int64_t, float, bool, bool,
+                               const float*);
 
 void expect_streaming_matches(NormRowsFn fwd, NormRowsVjpFn vjp, const char* isa) {
   const int64_t groups = 3, cg = 2, rows = 2 * groups;
@@ -117,10 +120,12 @@ void expect_streaming_matches(NormRowsFn fwd, NormRowsVjpFn vjp, const char* isa
         for (int k = 0; k < 4; ++k) o.push_back(case_input({n + 16}, 20 + k));
         auto at = [&](int k) { return o[k].data<float>() + off; };
         const float *xp = x.data<float>(), *gp = g.data<float>(), *bp = b.data<float>();
-        fwd(xp, at(0), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, false);
-        fwd(xp, at(1), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, true);
-        vjp(xp, gp, bp, dy.data<float>(), at(2), 0, rows, groups, cg, s, 1e-5f, silu, false);
-        vjp(xp, gp, bp, dy.data<float>(), at(3), 0, rows, groups, cg, s, 1e-5f, silu, true);
+        fwd(xp, at(0), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, false, nullptr);
+        fwd(xp, at(1), gp, bp, 0, rows, groups, cg, s, 1e-5f, silu, true, nullptr);
+        vjp(xp, gp, bp, dy.data<float>(), at(2), 0, rows, groups, cg, s, 1e-5f, silu, false,
+            nullptr);
+        vjp(xp, gp, bp, dy.data<float>(), at(3), 0, rows, groups, cg, s, 1e-5f, silu, true,
+            nullptr);
         const std::string what = std::string(isa) + " s " + std::to_string(s) + " off " +
                                  std::to_string(off) + " silu " + std::to_string(silu);
         EXPECT_EQ(0, std::memcmp(at(0), at(1), n * sizeof(float))) << what;
@@ -136,6 +141,61 @@ TEST(Norm, StreamingStoresWriteTheSameBits) {
   if (cpu_features().best < Isa::kAvx512) GTEST_SKIP() << "no AVX-512: avx2 path checked only";
   expect_streaming_matches(kernels::x86::avx512::norm_rows, kernels::x86::avx512::norm_rows_vjp,
                            "avx512");
+}
+
+// Saved statistics (what the tape keeps): the forward's [mean, rstd] per
+// group agree with the reference's; the VJP given them is bit-identical to
+// recomputing (GN+SiLU: the same row_stats) or within f32 rounding (plain:
+// f32 saved stats vs its fused f64 ones), on every path, including a group
+// past the 4096-element chunk and 1-channel groups.
+TEST(Norm, SavedStatisticsGiveTheSameVjp) {
+  struct G {
+    Shape x;
+    int64_t groups;
+  };
+  for (const G& g : std::vector<G>{{{2, 6, 7, 5}, 3}, {{1, 2, 70, 70}, 2}, {{1, 8, 3, 3}, 8}})
+    for (bool silu : {false, true})
+      for (KernelPath k :
+           {KernelPath::kReference, KernelPath::kScalar, KernelPath::kAvx2, KernelPath::kAvx512}) {
+        if (!kernels::resolve_path(k).is_ok()) continue;  // above this CPU / GRASPRT_ISA
+        const int64_t ch = g.x[1], rows = g.x[0] * g.groups;
+        Tensor x = case_input(g.x, 31, 2.0f), dy = case_input(g.x, 32), ga = case_input({ch}, 33),
+               be = case_input({ch}, 34);
+        for (int64_t i = 0; i < x.numel(); ++i) x.data<float>()[i] += 1.5f;
+        Tensor y = Tensor::empty(g.x, DType::kF32).value();
+        Tensor st = Tensor::empty({rows, 2}, DType::kF32).value();
+        Tensor st_ref = Tensor::empty({rows, 2}, DType::kF32).value();
+        const kernels::GroupNormParams p{g.groups, 1e-5, silu};
+        ASSERT_TRUE(kernels::group_norm(x, ga, be, p, y, k, &st).is_ok());
+        ASSERT_TRUE(kernels::group_norm(x, ga, be, p, y, KernelPath::kReference, &st_ref).is_ok());
+        const std::string what = dims(g.x) + " silu " + std::to_string(silu) + " path " +
+                                 std::to_string(static_cast<int>(k));
+        for (int64_t r = 0; r < 2 * rows; ++r)
+          EXPECT_NEAR(st.data<float>()[r], st_ref.data<float>()[r],
+                      2e-6 * std::abs(st_ref.data<float>()[r]))
+              << what << " stat " << r;
+        Tensor dx0 = Tensor::empty(g.x, DType::kF32).value();
+        Tensor dx1 = Tensor::empty(g.x, DType::kF32).value();
+        ASSERT_TRUE(kernels::group_norm_vjp(x, ga, be, p, dy, dx0, k).is_ok());
+        ASSERT_TRUE(kernels::group_norm_vjp(x, ga, be, p, dy, dx1, k, &st).is_ok());
+        if (silu || k == KernelPath::kReference || k == KernelPath::kScalar)
+          EXPECT_EQ(0, std::memcmp(dx0.raw(), dx1.raw(), x.numel() * sizeof(float))) << what;
+        else
+          EXPECT_LT(rel_l2(dx1, dx0), 1e-6) << what;
+      }
+}
+
+TEST(Norm, RejectsStatisticsOfTheWrongShape) {
+  Tensor x = case_input({2, 8, 3, 3}, 1), y = case_input({2, 8, 3, 3}, 2);
+  Tensor st = Tensor::empty({4, 2}, DType::kF32).value();  // 2 x 4 groups = 8 rows
+  const Status st1 =
+      kernels::group_norm(x, Tensor(), Tensor(), {4, 1e-5, false}, y, KernelPath::kBest, &st);
+  EXPECT_EQ(st1.code(), ErrorCode::kShapeMismatch);
+  EXPECT_NE(st1.message().find("'stats' has shape [4, 2], expected [8, 2]"), std::string::npos)
+      << st1.message();
+  const Status st2 = kernels::group_norm_vjp(x, Tensor(), Tensor(), {4, 1e-5, false}, x, y,
+                                             KernelPath::kBest, &st);
+  EXPECT_EQ(st2.code(), ErrorCode::kShapeMismatch);
 }
 
 TEST(Norm, RejectsGroupsThatDoNotDivideChannels) {
