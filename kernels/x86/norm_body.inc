@@ -5,6 +5,12 @@
 
 namespace {
 
+// Software prefetch distance (floats: 2 KiB) for the passes that read a
+// group from memory first (presumably the hardware prefetchers restart at
+// every 4-KiB page): measured A/B at the VAE size, the GN+SiLU VJP's first
+// pass with it took the VJP from ~5.0 to ~3.0 ms.
+constexpr int64_t kPrefetchAhead = 512;
+
 // Sum of n floats with 4 independent accumulators.
 inline float vsum(const float* p, int64_t n) {
   using V = Simd::V;
@@ -12,6 +18,8 @@ inline float vsum(const float* p, int64_t n) {
   V a0 = Simd::zero(), a1 = Simd::zero(), a2 = Simd::zero(), a3 = Simd::zero();
   int64_t i = 0;
   for (; i + 4 * W <= n; i += 4 * W) {
+#pragma GCC unroll 4
+    for (int64_t k = 0; k < 4 * W; k += 16) __builtin_prefetch(p + i + k + kPrefetchAhead);
     a0 = Simd::add(a0, Simd::load(p + i));
     a1 = Simd::add(a1, Simd::load(p + i + W));
     a2 = Simd::add(a2, Simd::load(p + i + 2 * W));
@@ -175,6 +183,13 @@ void norm_rows(const float* x, float* y, const float* gamma, const float* beta, 
 
 namespace {
 
+// One vector of the SiLU VJP's g = dy * silu'(gamma xhat + beta) * gamma,
+// and xhat = (x - mean) rstd.
+inline Simd::V silu_vjp_g(Simd::V xv, Simd::V dyv, Simd::V mv, Simd::V rv, Simd::V g, Simd::V b, Simd::V* xh) {
+  *xh = Simd::mul(Simd::sub(xv, mv), rv);
+  return Simd::mul(Simd::mul(dyv, silu_grad_v(Simd::fmadd(*xh, g, b))), g);
+}
+
 // Per-row sums of the plain (no SiLU) VJP, fused with the statistics so
 // x and dy are each read from memory once before the final pass: chunk by
 // chunk (one channel's span, at most kStatChunk elements, L1-resident), the
@@ -209,6 +224,7 @@ inline VjpSums plain_vjp_sums(const float* xr, const float* dyr, const float* ga
         const Simd::V gb = Simd::set1(s == 1 || !gamma ? 1.0f : gamma[c0 + c + j]);
         for (int64_t i = 0; i < clen; i += W) {
           const int64_t left = std::min<int64_t>(W, clen - i);
+          __builtin_prefetch(dc + i + kPrefetchAhead);  // x: prefetched by vsum
           // masked lanes: x loads mc (deviation 0), dy loads 0
           const Simd::V dv = Simd::sub(Simd::load_fill(xc + i, left, mc), mv);
           Simd::V g = gb;
@@ -255,6 +271,8 @@ inline GivenSums plain_vjp_sums_given(const float* xr, const float* dyr, const f
     const Simd::V gb = Simd::set1(s == 1 || !gamma ? 1.0f : gamma[c0 + c]);
     for (int64_t i = 0; i < span; i += W) {
       const int64_t left = std::min<int64_t>(W, span - i);
+      __builtin_prefetch(xc + i + kPrefetchAhead);
+      __builtin_prefetch(dc + i + kPrefetchAhead);
       // masked lanes: x loads the mean (deviation 0), dy loads 0
       const Simd::V dv = Simd::sub(Simd::load_fill(xc + i, left, mean), mv);
       const Simd::V g = s == 1 && gamma ? Simd::load(gamma + c0 + i, left) : gb;
@@ -325,11 +343,13 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
         for (int64_t i = 0; i < span; i += W) {
           const int64_t left = std::min<int64_t>(W, span - i);
           const int64_t off = c * s + i;
+          __builtin_prefetch(xr + off + kPrefetchAhead);
+          __builtin_prefetch(dyr + off + kPrefetchAhead);
           const Simd::V g = s == 1 ? (gamma ? Simd::load(gamma + c0 + i, left) : Simd::set1(1.0f)) : gb;
           const Simd::V b = s == 1 ? (beta ? Simd::load(beta + c0 + i, left) : Simd::zero()) : bb;
-          const Simd::V xh = Simd::mul(Simd::sub(Simd::load(xr + off, left), mv), rv);
-          Simd::V d = Simd::mul(Simd::load(dyr + off, left), silu_grad_v(Simd::fmadd(xh, g, b)));
-          d = Simd::mul(d, g);  // lanes past `left` are 0 (masked loads)
+          Simd::V xh;
+          // lanes past `left` are 0 (masked loads)
+          const Simd::V d = silu_vjp_g(Simd::load(xr + off, left), Simd::load(dyr + off, left), mv, rv, g, b, &xh);
           sg = Simd::add(sg, d);
           sgx = Simd::fmadd(d, xh, sgx);
           Simd::store(dxr + off, d, left);

@@ -6,11 +6,20 @@ namespace {
 // registers: one load, max, exp, sum, scale, one store. Short rows (CLIP's
 // 77 tokens) spend most of their time in the two horizontal reductions, so
 // rows are done in pairs to overlap one row's reductions with the other's.
-template <int NV>
+// kExp2 (AVX-512): log2 e folded into the scale and exp taken as S::exp2,
+// as in softmax_rows4_reg below.
+template <bool kExp2, typename S = Simd>
+inline typename S::V exp_or_exp2(typename S::V v) {
+  if constexpr (kExp2) return S::exp2(v);
+  else return S::exp(v);
+}
+
+template <int NV, bool kExp2 = false>
 inline void softmax_rows_reg(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, float scale) {
   constexpr int W = Simd::kW;
   const int64_t tail = n - (NV - 1) * W;  // 1..W lanes in the last vector
-  const Simd::V sv = Simd::set1(scale);
+  const Simd::V sv =
+      Simd::set1(kExp2 ? static_cast<float>(static_cast<double>(scale) * 1.4426950408889634) : scale);
   int64_t r = r0;
   // pairs only while both rows fit the 32 (AVX-512) / 16 (AVX2) registers
   for (; NV * Simd::kW <= 128 && NV <= 8 && r + 2 <= r1; r += 2) {
@@ -37,8 +46,8 @@ inline void softmax_rows_reg(const float* x, float* y, int64_t r0, int64_t r1, i
 #pragma GCC unroll 16
     for (int k = 0; k < NV; ++k) {
       // lanes past the end hold -inf: exp gives 0 there, so the sum is exact
-      a[k] = Simd::exp(Simd::sub(a[k], mva));
-      b[k] = Simd::exp(Simd::sub(b[k], mvb));
+      a[k] = exp_or_exp2<kExp2>(Simd::sub(a[k], mva));
+      b[k] = exp_or_exp2<kExp2>(Simd::sub(b[k], mvb));
       sa = Simd::add(sa, a[k]);
       sb = Simd::add(sb, b[k]);
     }
@@ -66,7 +75,7 @@ inline void softmax_rows_reg(const float* x, float* y, int64_t r0, int64_t r1, i
     Simd::V sa = Simd::zero();
 #pragma GCC unroll 16
     for (int k = 0; k < NV; ++k) {
-      a[k] = Simd::exp(Simd::sub(a[k], mva));
+      a[k] = exp_or_exp2<kExp2>(Simd::sub(a[k], mva));
       sa = Simd::add(sa, a[k]);
     }
     const Simd::V ia = Simd::set1(1.0f / Simd::hsum(sa));
@@ -183,26 +192,26 @@ void softmax_rows(const float* x, float* y, int64_t r0, int64_t r1, int64_t n, f
       default: break;
     }
   switch ((n + W - 1) / W) {
-    case 1: return softmax_rows_reg<1>(x, y, r0, r1, n, scale);
-    case 2: return softmax_rows_reg<2>(x, y, r0, r1, n, scale);
-    case 3: return softmax_rows_reg<3>(x, y, r0, r1, n, scale);
-    case 4: return softmax_rows_reg<4>(x, y, r0, r1, n, scale);
-    case 5: return softmax_rows_reg<5>(x, y, r0, r1, n, scale);
-    case 6: return softmax_rows_reg<6>(x, y, r0, r1, n, scale);
-    case 7: return softmax_rows_reg<7>(x, y, r0, r1, n, scale);
-    case 8: return softmax_rows_reg<8>(x, y, r0, r1, n, scale);
+    case 1: return softmax_rows_reg<1, W == 16>(x, y, r0, r1, n, scale);
+    case 2: return softmax_rows_reg<2, W == 16>(x, y, r0, r1, n, scale);
+    case 3: return softmax_rows_reg<3, W == 16>(x, y, r0, r1, n, scale);
+    case 4: return softmax_rows_reg<4, W == 16>(x, y, r0, r1, n, scale);
+    case 5: return softmax_rows_reg<5, W == 16>(x, y, r0, r1, n, scale);
+    case 6: return softmax_rows_reg<6, W == 16>(x, y, r0, r1, n, scale);
+    case 7: return softmax_rows_reg<7, W == 16>(x, y, r0, r1, n, scale);
+    case 8: return softmax_rows_reg<8, W == 16>(x, y, r0, r1, n, scale);
     default: break;
   }
   // single rows of up to 16 vectors (256 floats: SD's 16x16 attention rows)
   if constexpr (W == 16) switch ((n + W - 1) / W) {
-      case 9: return softmax_rows_reg<9>(x, y, r0, r1, n, scale);
-      case 10: return softmax_rows_reg<10>(x, y, r0, r1, n, scale);
-      case 11: return softmax_rows_reg<11>(x, y, r0, r1, n, scale);
-      case 12: return softmax_rows_reg<12>(x, y, r0, r1, n, scale);
-      case 13: return softmax_rows_reg<13>(x, y, r0, r1, n, scale);
-      case 14: return softmax_rows_reg<14>(x, y, r0, r1, n, scale);
-      case 15: return softmax_rows_reg<15>(x, y, r0, r1, n, scale);
-      case 16: return softmax_rows_reg<16>(x, y, r0, r1, n, scale);
+      case 9: return softmax_rows_reg<9, W == 16>(x, y, r0, r1, n, scale);
+      case 10: return softmax_rows_reg<10, W == 16>(x, y, r0, r1, n, scale);
+      case 11: return softmax_rows_reg<11, W == 16>(x, y, r0, r1, n, scale);
+      case 12: return softmax_rows_reg<12, W == 16>(x, y, r0, r1, n, scale);
+      case 13: return softmax_rows_reg<13, W == 16>(x, y, r0, r1, n, scale);
+      case 14: return softmax_rows_reg<14, W == 16>(x, y, r0, r1, n, scale);
+      case 15: return softmax_rows_reg<15, W == 16>(x, y, r0, r1, n, scale);
+      case 16: return softmax_rows_reg<16, W == 16>(x, y, r0, r1, n, scale);
       default: break;
     }
   softmax_rows_long(x, y, r0, r1, n, scale);
