@@ -60,6 +60,8 @@ Fixture& fixture() {
     x.ctx = grasprt::read_npy(kRef + "fwd_context.npy").value().to(grasprt::DType::kF32).value();
     x.sample = gd::unet_sample(x.z, x.cond).value();
     // PyTorch anchor at its best: its own process, OpenBLAS tuning unset, big malloc pad.
+    // GRASPRT_BENCH_NO_ANCHOR=1 skips it (profiling runs).
+    if (std::getenv("GRASPRT_BENCH_NO_ANCHOR") != nullptr) return x;
     const std::string cmd =
         "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE MALLOC_TOP_PAD_=536870912 /usr/bin/python3 " +
         anchor_script() + " 5";
@@ -166,12 +168,22 @@ void BM_DdimRun(benchmark::State& st) {
   const gd::GuidanceSpec g = spec();
   gd::DdimRunOptions opt;
   if (st.range(0)) opt.guidance = &g;
-  for (auto _ : st) benchmark::DoNotOptimize(gd::ddim_run(*f.unet, sched, f.z, f.cond, f.ctx, opt));
+  // reused:1 keeps one DdimMemory across runs (warmed by an untimed run):
+  // what a caller sampling many times pays; reused:0 is the one-shot
+  // ddim_run, whose first plain and first guided step record their plans.
+  gd::DdimMemory mem;
+  if (st.range(1))
+    benchmark::DoNotOptimize(gd::ddim_run(*f.unet, sched, f.z, f.cond, f.ctx, opt, mem));
+  for (auto _ : st) {
+    if (st.range(1))
+      benchmark::DoNotOptimize(gd::ddim_run(*f.unet, sched, f.z, f.cond, f.ctx, opt, mem));
+    else
+      benchmark::DoNotOptimize(gd::ddim_run(*f.unet, sched, f.z, f.cond, f.ctx, opt));
+  }
 }
 BENCHMARK(BM_DdimRun)
-    ->Arg(0)
-    ->Arg(1)
-    ->ArgName("guided")
+    ->ArgsProduct({{0, 1}, {1, 0}})
+    ->ArgNames({"guided", "reused"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)
     ->UseRealTime();

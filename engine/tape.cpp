@@ -123,6 +123,7 @@ Result<std::byte*> Tape::arena_take(size_t bytes) {
 }
 
 Status Tape::save(TapeNode* node, const Tensor& t) {
+  if (borrow_saves_) return save_borrowed(node, t);
   if (node == nullptr || node->n_saved >= kTapeMaxSaved)
     return make_error(ErrorCode::kInternal, "tape: save() on a null node or more than " +
                                                 std::to_string(kTapeMaxSaved) + " saved tensors");

@@ -23,9 +23,9 @@
 //  - Forward outputs live wherever the caller put them (its own workspace);
 //    a node keeps only what its VJP reads, copied into the tape's saved-tensor
 //    arena with save() (or borrowed with save_borrowed() for tensors the
-//    caller keeps alive, e.g. weights). The arena is a bump allocator: after
-//    the first pass (warm-up) it is one block of the high-water size and
-//    later passes of the same graph allocate nothing.
+//    caller keeps alive, e.g. weights; set_borrow_saves() borrows them all). The arena is a bump
+//    allocator: after the first pass (warm-up) it is one block of the high-water size and later
+//    passes of the same graph allocate nothing.
 //  - Backward memory is planned like the forward's: each gradient buffer is
 //    live from the backward step of its last consumer to the step of its
 //    producer; WorkspacePlanner packs them into one block, cached while the
@@ -126,8 +126,18 @@ class Tape {
   // save what its VJP needs.
   TapeNode* record(const char* name, BackwardFn vjp, std::initializer_list<const Var*> in,
                    std::initializer_list<Var*> out);
-  // Copies `t` into the saved-tensor arena and keeps the copy on `node`.
+  // Copies `t` into the saved-tensor arena and keeps the copy on `node`; in
+  // borrowing mode (set_borrow_saves) keeps a view instead, as save_borrowed.
   Status save(TapeNode* node, const Tensor& t);
+  // Borrowing mode (off by default; kept across begin()): the caller promises
+  // that every tensor an op saves stays alive and unchanged until backward()
+  // returns (a pass whose every buffer is written once, e.g. the U-Net's
+  // planned or per-op buffers: a saved view keeps its buffer out of reuse).
+  // Then save() copies nothing; the gradients are the same bits either way.
+  // At the 16x16 U-Net the copies were ~5 MB a guided pass, 12% of its
+  // taped forward.
+  void set_borrow_saves(bool on) { borrow_saves_ = on; }
+  bool borrow_saves() const { return borrow_saves_; }
   // Keeps a view of `t` on `node` without copying: the caller keeps the
   // memory alive and unchanged until backward() returns.
   Status save_borrowed(TapeNode* node, const Tensor& t);
@@ -165,6 +175,7 @@ class Tape {
   Result<Tensor> grad_tensor(int32_t id);
 
   bool recording_ = true;
+  bool borrow_saves_ = false;
   std::vector<TapeNode> nodes_;
   std::vector<VarInfo> vars_;
   // saved-tensor arena

@@ -13,6 +13,15 @@ int num_threads() {
   return omp_get_max_threads();
 }
 
+namespace detail {
+int team_rank() {
+  return omp_get_thread_num();
+}
+int team_size() {
+  return omp_get_num_threads();
+}
+}  // namespace detail
+
 bool pin_to_cores(int cores) {
   cpu_set_t have;
   CPU_ZERO(&have);

@@ -22,8 +22,22 @@ inline Range static_chunk(int64_t total, int chunk, int chunks) {
   return {total * chunk / chunks, total * (chunk + 1) / chunks};
 }
 
+namespace detail {
+// This thread's rank in the current parallel team and the team's size (0 and
+// 1 outside a region).
+int team_rank();
+int team_size();
+}  // namespace detail
+
 // Runs fn(begin, end) on disjoint static chunks of [0, total) in parallel.
-// `min_grain` keeps tiny ranges on fewer threads.
+// `min_grain` keeps tiny ranges on fewer threads (one thread: fn runs inline
+// on the caller, no parallel region). Chunk c of t is static_chunk(total, c,
+// t), run by team thread c (c mod the team size when the team is smaller,
+// e.g. nested inside another region: then one thread runs every chunk in
+// order), so what each chunk computes never depends on timing.
+// One barrier per call (the region's end): a parallel region costs a few
+// microseconds here (2-core EPYC VM, libgomp), which a U-Net pass at 16x16
+// pays ~250 times; the former `omp for` inside the region added a second.
 template <typename Fn>
 void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
   if (total <= 0) return;
@@ -36,8 +50,8 @@ void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
   }
 #pragma omp parallel num_threads(t)
   {
-#pragma omp for schedule(static, 1)
-    for (int c = 0; c < t; ++c) {
+    const int team = detail::team_size();
+    for (int c = detail::team_rank(); c < t; c += team) {
       const Range r = static_chunk(total, c, t);
       if (r.begin < r.end) fn(r.begin, r.end);
     }

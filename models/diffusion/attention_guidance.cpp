@@ -18,34 +18,83 @@ Result<Tensor> unet_sample(const Tensor& z, const Tensor& cond) {
 
 namespace {
 
-// Head-weighted mean of the captured maps [first, first + count).
-Result<Var> mean_maps(Tape& tape, ActivationPlan* plan, const AttentionCapture& cap, size_t first,
-                      size_t count) {
+// Head-weighted mean of the captured maps [first, first + count) into a
+// buffer of the pass: a value the loss reads, computed off the tape (the
+// gradient enters each captured map directly, inject_cotangent below).
+// Same float operations, in the same order, as a chain of scale and add ops.
+Result<Tensor> mean_maps(ActivationPlan* plan, const AttentionCapture& cap, size_t first,
+                         size_t count) {
   int total = 0;
   for (size_t i = first; i < first + count; ++i) total += cap.heads[i];
-  Var acc;
+  GRASPRT_ASSIGN_OR_RETURN(Tensor acc, layers::buffer(plan, cap.maps[first].value.shape()));
+  float* a = acc.data<float>();
+  const int64_t n = acc.numel();
   for (size_t i = first; i < first + count; ++i) {
-    GRASPRT_ASSIGN_OR_RETURN(Tensor sb, layers::buffer(plan, cap.maps[i].value.shape()));
-    GRASPRT_ASSIGN_OR_RETURN(Var s, ad::scale(tape, cap.maps[i], double(cap.heads[i]) / total, sb));
+    const Tensor& m = cap.maps[i].value;
+    if (m.shape() != acc.shape())
+      return make_error(ErrorCode::kInternal, "attention guidance: captured maps " +
+                                                  m.shape().to_string() + " and " +
+                                                  acc.shape().to_string() + " differ");
+    const float c = static_cast<float>(double(cap.heads[i]) / total);
+    const float* p = m.data<float>();
     if (i == first) {
-      acc = s;
+      for (int64_t k = 0; k < n; ++k) a[k] = c * p[k];
     } else {
-      GRASPRT_ASSIGN_OR_RETURN(Tensor ab, layers::buffer(plan, s.value.shape()));
-      GRASPRT_ASSIGN_OR_RETURN(acc, ad::binary(tape, kernels::BinaryOp::kAdd, acc, s, ab));
+      for (int64_t k = 0; k < n; ++k) a[k] = a[k] + c * p[k];
     }
   }
   return acc;
 }
 
-// sum(x * w) for a constant w (the loss's gradient on the maps), so the tape
-// backpropagates exactly dL/dmaps from one scalar.
-Result<Var> dot_const(Tape& tape, ActivationPlan* plan, const Var& x, const Tensor& w) {
-  GRASPRT_ASSIGN_OR_RETURN(Tensor mb, layers::buffer(plan, x.value.shape()));
-  GRASPRT_ASSIGN_OR_RETURN(Var m,
-                           ad::binary(tape, kernels::BinaryOp::kMul, x, Var::constant(w), mb));
-  GRASPRT_ASSIGN_OR_RETURN(Var flat, ad::reshape(tape, m, Shape{m.value.numel()}));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor rb, layers::buffer(plan, Shape{1}));
-  return ad::reduce(tape, kernels::ReduceOp::kSum, flat, 0, rb);
+// A node whose VJP hands the captured map P the fixed cotangent c * w (w =
+// dL/dA or dL/dSA from attention_loss, c = the map's weight in the mean),
+// times the incoming scalar gradient: the backward root is the sum of these
+// nodes' outputs, so the tape computes dL/dz = sum over maps of
+// (dP/dz)^T c w. The node's scalar value is not a loss and is never read
+// (0); the loss values come from attention_loss. This replaces the taped
+// mean (scale + add per map), mul, reshape and reduce and their VJPs.
+// params: 0 = c; saved: 0 = w (borrowed: the pass's buffer).
+Status inject_bwd(BackwardContext& ctx) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor dp, ctx.grad_input(0));
+  const float g = ctx.grad_output(0).data<float>()[0];
+  const auto c = static_cast<float>(ctx.param(0));
+  const float* w = ctx.saved(0).data<float>();
+  float* d = dp.data<float>();
+  const int64_t n = dp.numel();
+  for (int64_t k = 0; k < n; ++k) d[k] = c * (g * w[k]);
+  return Status::ok();
+}
+
+Result<Var> inject_cotangent(Tape& tape, ActivationPlan* plan, const Var& map, double c,
+                             const Tensor& w) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor out, layers::buffer(plan, Shape{1}));
+  out.data<float>()[0] = 0.0f;
+  Var y = Var::constant(out);
+  if (TapeNode* n = tape.record("inject_cotangent", inject_bwd, {&map}, {&y})) {
+    n->params[0] = c;
+    GRASPRT_RETURN_IF_ERROR(tape.save_borrowed(n, w));
+  }
+  return y;
+}
+
+// The backward root: the sum of one injection per captured map.
+Result<Var> injection_root(Tape& tape, ActivationPlan* plan, const AttentionCapture& cap, size_t nc,
+                           const Tensor& dA, const Tensor& dSA) {
+  int heads_c = 0, heads_s = 0;
+  for (size_t i = 0; i < cap.maps.size(); ++i) (i < nc ? heads_c : heads_s) += cap.heads[i];
+  Var root;
+  for (size_t i = 0; i < cap.maps.size(); ++i) {
+    const double c = double(cap.heads[i]) / (i < nc ? heads_c : heads_s);
+    GRASPRT_ASSIGN_OR_RETURN(Var s,
+                             inject_cotangent(tape, plan, cap.maps[i], c, i < nc ? dA : dSA));
+    if (i == 0) {
+      root = s;
+    } else {
+      GRASPRT_ASSIGN_OR_RETURN(Tensor rb, layers::buffer(plan, Shape{1}));
+      GRASPRT_ASSIGN_OR_RETURN(root, ad::binary(tape, kernels::BinaryOp::kAdd, root, s, rb));
+    }
+  }
+  return root;
 }
 
 // The shared body: `memory` null is the unplanned path (fresh tape state is
@@ -57,6 +106,9 @@ Result<GuidanceGrad> guidance_pass(const UNet2DConditionModel& unet, Tape& tape,
                                    const GuidanceSpec& spec) {
   ActivationPlan* plan = memory ? &memory->plan : nullptr;
   tape.set_recording(true);
+  // Every buffer of the pass is written once and lives to the end of the
+  // pass (planned, or allocated per op): the tape can keep views of them.
+  tape.set_borrow_saves(true);
   tape.begin();
   const Var zv = tape.input(z);
   Var sample = zv;
@@ -70,26 +122,23 @@ Result<GuidanceGrad> guidance_pass(const UNet2DConditionModel& unet, Tape& tape,
                                                 std::to_string(cap.names.size()) + " layers");
   }
   const size_t nc = gl.cross_attention.size(), ns = gl.self_attention.size();
-  GRASPRT_ASSIGN_OR_RETURN(Var A, mean_maps(tape, plan, cap, 0, nc));
-  GRASPRT_ASSIGN_OR_RETURN(Var SA, mean_maps(tape, plan, cap, nc, ns));
-  const int n = static_cast<int>(A.value.dim(2));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor dA, layers::buffer(plan, A.value.shape()));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor dSA, layers::buffer(plan, SA.value.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor A, mean_maps(plan, cap, 0, nc));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor SA, mean_maps(plan, cap, nc, ns));
+  const int n = static_cast<int>(A.dim(2));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor dA, layers::buffer(plan, A.shape()));
+  GRASPRT_ASSIGN_OR_RETURN(Tensor dSA, layers::buffer(plan, SA.shape()));
   GuidanceGrad g;
   g.cross_layers = static_cast<int>(nc);
   g.self_layers = static_cast<int>(ns);
-  g.cross_map = A.value;
-  g.self_map = SA.value;
+  g.cross_map = A;
+  g.self_map = SA;
   GRASPRT_ASSIGN_OR_RETURN(
-      g.loss, attention_loss({A.value.data<float>(), static_cast<size_t>(A.value.numel())}, n,
-                             {SA.value.data<float>(), static_cast<size_t>(SA.value.numel())},
-                             spec.key_tokens, spec.corner_cells, spec.loss,
+      g.loss, attention_loss({A.data<float>(), static_cast<size_t>(A.numel())}, n,
+                             {SA.data<float>(), static_cast<size_t>(SA.numel())}, spec.key_tokens,
+                             spec.corner_cells, spec.loss,
                              {dA.data<float>(), static_cast<size_t>(dA.numel())},
                              {dSA.data<float>(), static_cast<size_t>(dSA.numel())}));
-  GRASPRT_ASSIGN_OR_RETURN(Var l1, dot_const(tape, plan, A, dA));
-  GRASPRT_ASSIGN_OR_RETURN(Var l2, dot_const(tape, plan, SA, dSA));
-  GRASPRT_ASSIGN_OR_RETURN(Tensor lb, layers::buffer(plan, Shape{1}));
-  GRASPRT_ASSIGN_OR_RETURN(Var total, ad::binary(tape, kernels::BinaryOp::kAdd, l1, l2, lb));
+  GRASPRT_ASSIGN_OR_RETURN(Var total, injection_root(tape, plan, cap, nc, dA, dSA));
   if (grad_out) {
     g.grad = *grad_out;
   } else {

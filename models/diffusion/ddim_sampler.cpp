@@ -126,6 +126,14 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
                         const Tensor& z0, const Tensor& cond, const Tensor& context,
                         const DdimRunOptions& opt, std::vector<Tensor>* trajectory,
                         std::vector<GuidedStepRecord>* records) {
+  DdimMemory memory;
+  return ddim_run(unet, sched, z0, cond, context, opt, memory, trajectory, records);
+}
+
+Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& sched,
+                        const Tensor& z0, const Tensor& cond, const Tensor& context,
+                        const DdimRunOptions& opt, DdimMemory& mem, std::vector<Tensor>* trajectory,
+                        std::vector<GuidedStepRecord>* records) {
   const bool has_cond = cond.defined() && cond.numel() > 0;
   GRASPRT_ASSIGN_OR_RETURN(CfgMode mode, cfg_mode(opt, has_cond));
   const int in_channels = unet.config().in_channels;
@@ -143,8 +151,8 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
   std::vector<float> noise(opt.eta > 0 ? n : 0);
   GRASPRT_ASSIGN_OR_RETURN(Branches br,
                            make_branches(mode, z, cond, context, opt.uncond_context, in_channels));
-  UNetMemory memory;
-  GuidanceMemory guided;
+  UNetMemory& memory = mem.unet;
+  GuidanceMemory& guided = mem.guided;
   const int steps = sched.num_inference_steps();
   for (int i = 0; i < steps; ++i) {
     const int t = sched.timesteps()[static_cast<size_t>(i)];

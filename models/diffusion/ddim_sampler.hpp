@@ -20,7 +20,8 @@
 // or undefined; context / uncond_context (1, n, D). Returns the final
 // latent; `trajectory` (optional) receives z after every step, `records`
 // the loss values of every guided step. After the first step every step
-// runs from planned memory (activation_plan.hpp).
+// runs from planned memory (activation_plan.hpp); a DdimMemory kept by the
+// caller carries the plans over to later runs.
 #pragma once
 
 #include <string>
@@ -64,6 +65,24 @@ std::vector<std::string> ddim_dump_names(int steps, const GuidanceSpec* guidance
 enum class CfgMode { kNone, kText, kPix2Pix };
 Result<CfgMode> cfg_mode(const DdimRunOptions& options, bool has_cond);
 
+// What a run reuses from step to step, and from run to run when the caller
+// keeps it (many samples with one model): the plain steps' U-Net plan and
+// the guided step's plan and tape. The first run at a signature records
+// both plans (a recording pass costs ~1.7x a planned one at the 16x16
+// U-Net); later runs with the same shapes and guidance layers allocate no
+// activation memory. Results are bit-identical to fresh memory. Not shared
+// between threads; use one per concurrent run.
+struct DdimMemory {
+  UNetMemory unet;
+  GuidanceMemory guided;
+};
+
+Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& sched,
+                        const Tensor& z0, const Tensor& cond, const Tensor& context,
+                        const DdimRunOptions& options, DdimMemory& memory,
+                        std::vector<Tensor>* trajectory = nullptr,
+                        std::vector<GuidedStepRecord>* records = nullptr);
+// One-shot: the same with memory of its own.
 Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& sched,
                         const Tensor& z0, const Tensor& cond, const Tensor& context,
                         const DdimRunOptions& options, std::vector<Tensor>* trajectory = nullptr,

@@ -1,5 +1,6 @@
 #include "models/diffusion/taped_layers.hpp"
 
+#include <algorithm>
 #include <bit>
 #include <cstdint>
 #include <cstring>
@@ -58,17 +59,37 @@ Status upsample_bwd(BackwardContext& c) {
   return kernels::upsample_nearest2x_vjp(c.grad_output(0), dx);
 }
 
-// y[n, j, i] = x[n, i, j] for x (N, R, C) viewed as planes.
+}  // namespace
+
+// y[n, j, i] = x[n, i, j] for x (N, R, C) viewed as planes. Rows in blocks of
+// kTransposeBlock so that the strided writes of a block stay within a few
+// cache lines per column; below kTransposeGrain elements per thread the
+// copy runs inline (a parallel region costs more than a 16x16 U-Net
+// layout change: 8192 elements).
 void transpose_planes(const float* x, float* y, int64_t n, int64_t rows, int64_t cols) {
-  parallel_for(n * rows, [&](int64_t lo, int64_t hi) {
-    for (int64_t nr = lo; nr < hi; ++nr) {
-      const int64_t b = nr / rows, r = nr % rows;
-      const float* src = x + nr * cols;
-      float* dst = y + b * rows * cols + r;
-      for (int64_t q = 0; q < cols; ++q) dst[q * rows] = src[q];
-    }
-  });
+  constexpr int64_t kTransposeBlock = 16;
+  const int64_t row_blocks = (rows + kTransposeBlock - 1) / kTransposeBlock;
+  const int64_t grain =
+      std::max<int64_t>(1, kTransposeGrain / std::max<int64_t>(1, kTransposeBlock * cols));
+  parallel_for(
+      n * row_blocks,
+      [&](int64_t lo, int64_t hi) {
+        for (int64_t w = lo; w < hi; ++w) {
+          const int64_t b = w / row_blocks, r0 = (w % row_blocks) * kTransposeBlock;
+          const int64_t r1 = std::min(rows, r0 + kTransposeBlock);
+          const float* src = x + b * rows * cols;
+          float* dst = y + b * rows * cols;
+          for (int64_t q0 = 0; q0 < cols; q0 += kTransposeBlock) {
+            const int64_t q1 = std::min(cols, q0 + kTransposeBlock);
+            for (int64_t r = r0; r < r1; ++r)
+              for (int64_t q = q0; q < q1; ++q) dst[q * rows + r] = src[r * cols + q];
+          }
+        }
+      },
+      grain);
 }
+
+namespace {
 // params: 0 = n, 1 = rows, 2 = cols of the forward's input planes
 Status transpose_bwd(BackwardContext& c) {
   GRASPRT_ASSIGN_OR_RETURN(Tensor dx, c.grad_input(0));

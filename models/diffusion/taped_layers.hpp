@@ -35,4 +35,10 @@ Result<Var> upsample2x(Tape& tape, ActivationPlan* plan, const Var& x);
 Result<Var> nchw_to_tokens(Tape& tape, ActivationPlan* plan, const Var& x);
 Result<Var> tokens_to_nchw(Tape& tape, ActivationPlan* plan, const Var& x, int64_t h, int64_t w);
 
+// The copy behind nchw_to_tokens / tokens_to_nchw: y[b, j, i] = x[b, i, j]
+// for x (n, rows, cols). Runs on one thread below kTransposeGrain elements
+// per thread; the result does not depend on the split (exposed for tests).
+inline constexpr int64_t kTransposeGrain = int64_t{1} << 15;
+void transpose_planes(const float* x, float* y, int64_t n, int64_t rows, int64_t cols);
+
 }  // namespace grasprt::diffusion::layers

@@ -177,5 +177,51 @@ TEST(UNetReference, GuidanceGradIsDeterministicAndNeedsA16x16Layer) {
   EXPECT_NE(bad.status().message().find("16x16"), std::string::npos) << bad.status().message();
 }
 
+// A DdimMemory kept across runs (what a caller sampling many times does)
+// gives the bits of fresh memory, and the later run records no plan.
+TEST(UNetReference, ReusedDdimMemoryIsBitIdenticalToFreshMemory) {
+  RefUnet& r = ref_unet();
+  ASSERT_TRUE(r.unet);
+  auto cfg = diffusion::parse_ddim_config(load_json(kDiffusersRef + "meta.json")["ddim"].dump());
+  ASSERT_TRUE(cfg.is_ok());
+  auto sched = diffusion::DdimScheduler::create(cfg.value(), 8);
+  ASSERT_TRUE(sched.is_ok());
+  const Tensor z0 = load_npy_f32(kDiffusersRef + "ddim_init_latent.npy");
+  const Tensor cond = load_npy_f32(kDiffusersRef + "fwd_cond.npy");
+  const Tensor ctx = load_npy_f32(kDiffusersRef + "fwd_context.npy");
+  diffusion::GuidanceSpec spec = reference_guidance();
+  spec.steps = {0, 3};
+  diffusion::DdimRunOptions opt;
+  opt.guidance = &spec;
+  std::vector<diffusion::GuidedStepRecord> rec_fresh, rec_a, rec_b;
+  auto fresh = diffusion::ddim_run(*r.unet, sched.value(), z0, cond, ctx, opt, nullptr, &rec_fresh);
+  diffusion::DdimMemory mem;
+  auto a = diffusion::ddim_run(*r.unet, sched.value(), z0, cond, ctx, opt, mem, nullptr, &rec_a);
+  ASSERT_TRUE(fresh.is_ok() && a.is_ok()) << fresh.status().to_string();
+  const int64_t unet_rec = mem.unet.plan.recordings(),
+                guided_rec = mem.guided.unet.plan.recordings();
+  const int64_t tape_allocs = mem.guided.tape.allocations();
+  auto b = diffusion::ddim_run(*r.unet, sched.value(), z0, cond, ctx, opt, mem, nullptr, &rec_b);
+  ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+  EXPECT_EQ(std::memcmp(a->raw(), fresh->raw(), fresh->nbytes()), 0);
+  EXPECT_EQ(std::memcmp(b->raw(), fresh->raw(), fresh->nbytes()), 0);
+  ASSERT_EQ(rec_b.size(), 2u);
+  for (size_t i = 0; i < 2; ++i) {
+    EXPECT_EQ(std::memcmp(rec_b[i].grad.raw(), rec_fresh[i].grad.raw(), rec_fresh[i].grad.nbytes()),
+              0);
+    EXPECT_EQ(rec_b[i].loss.loss, rec_fresh[i].loss.loss);
+  }
+  EXPECT_EQ(unet_rec, 1);
+  EXPECT_EQ(guided_rec, 1);
+  EXPECT_EQ(mem.unet.plan.recordings(), unet_rec);
+  EXPECT_EQ(mem.guided.unet.plan.recordings(), guided_rec);
+  EXPECT_EQ(mem.guided.tape.allocations(), tape_allocs);
+  // the guidance moved the result: the comparison is not between two no-ops
+  diffusion::DdimRunOptions plain;
+  auto unguided = diffusion::ddim_run(*r.unet, sched.value(), z0, cond, ctx, plain, mem);
+  ASSERT_TRUE(unguided.is_ok());
+  EXPECT_GT(rel_l2(b.value(), unguided.value()), 1e-5);
+}
+
 }  // namespace
 }  // namespace grasprt::testing
