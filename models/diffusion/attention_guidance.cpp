@@ -103,12 +103,12 @@ Result<GuidanceGrad> guidance_pass(const UNet2DConditionModel& unet, Tape& tape,
                                    AttentionCapture& cap, const GridAttentionLayers& gl,
                                    UNetMemory* memory, Tensor* grad_out, const Tensor& z,
                                    const Tensor& cond, double t, const Tensor& context,
-                                   const GuidanceSpec& spec) {
+                                   const GuidanceSpec& spec, bool borrow_saves) {
   ActivationPlan* plan = memory ? &memory->plan : nullptr;
   tape.set_recording(true);
   // Every buffer of the pass is written once and lives to the end of the
-  // pass (planned, or allocated per op): the tape can keep views of them.
-  tape.set_borrow_saves(true);
+  // pass (planned, or allocated per op): the tape may keep views of them.
+  tape.set_borrow_saves(borrow_saves);
   tape.begin();
   const Var zv = tape.input(z);
   Var sample = zv;
@@ -179,7 +179,7 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet, T
   GRASPRT_RETURN_IF_ERROR(check_guidance_inputs(gl, z, grid));
   AttentionCapture cap;
   set_capture_names(cap, gl);
-  return guidance_pass(unet, tape, cap, gl, nullptr, nullptr, z, cond, t, context, spec);
+  return guidance_pass(unet, tape, cap, gl, nullptr, nullptr, z, cond, t, context, spec, false);
 }
 
 Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet,
@@ -200,11 +200,13 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet,
   const bool has_cond = cond.defined() && cond.numel() > 0;
   const Shape sample{z.dim(0), z.dim(1) + (has_cond ? cond.dim(1) : 0), z.dim(2), z.dim(3)};
   UNet2DConditionModel::PlanKey key{};
+  // The saving mode changes buffer lifetimes: it is part of the plan's key.
   const size_t nk = UNet2DConditionModel::plan_key(
-      sample, context.shape(), static_cast<int64_t>(memory.capture.names.size()), key);
+      sample, context.shape(),
+      2 * static_cast<int64_t>(memory.capture.names.size()) + (memory.borrow_saves ? 1 : 0), key);
   GRASPRT_RETURN_IF_ERROR(memory.unet.plan.begin({key.data(), nk}));
   auto g = guidance_pass(unet, memory.tape, memory.capture, memory.layers, &memory.unet,
-                         &memory.grad, z, cond, t, context, spec);
+                         &memory.grad, z, cond, t, context, spec, memory.borrow_saves);
   if (!g) return g.status();
   // The tape's nodes hold views of the pass's buffers; they end with the pass.
   memory.tape.begin();

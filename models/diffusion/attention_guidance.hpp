@@ -38,6 +38,13 @@ struct GuidanceGrad {
 // capture list and the gradient. After the first step at a latent size a
 // step allocates only the loss value's small vectors (attention_loss).
 struct GuidanceMemory {
+  // The tape keeps views of the pass's buffers instead of copying what the
+  // VJPs read (Tape::set_borrow_saves): planned steps are ~13% faster at the
+  // 16x16 U-Net, but the recording step keeps every saved buffer alive and
+  // costs ~3x more (fresh pages: 64-69 ms against 18-21 ms measured). Worth
+  // it when the memory is reused for many steps or runs (DdimMemory); the
+  // one-shot ddim_run turns it off. Same gradients either way.
+  bool borrow_saves = true;
   UNetMemory unet;
   Tape tape;
   AttentionCapture capture;

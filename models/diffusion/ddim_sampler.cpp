@@ -127,6 +127,9 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
                         const DdimRunOptions& opt, std::vector<Tensor>* trajectory,
                         std::vector<GuidedStepRecord>* records) {
   DdimMemory memory;
+  // Used for this run only: a borrowing plan's recording step would cost
+  // more than its 2 planned guided steps save (attention_guidance.hpp).
+  memory.guided.borrow_saves = false;
   return ddim_run(unet, sched, z0, cond, context, opt, memory, trajectory, records);
 }
 
