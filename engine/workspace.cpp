@@ -91,6 +91,21 @@ ScratchArena::ScratchArena(size_t bytes) {
   if (b.is_ok()) buffer_ = std::move(b).value();
 }
 
+Result<std::byte*> take_scratch(ScratchArena* arena, size_t need, AlignedBuffer* own,
+                                const char* op) {
+  if (arena != nullptr) {
+    const size_t have = arena->capacity() - arena->used();
+    std::byte* p = arena->take(need);  // take(0) is a valid, empty slice
+    if (p == nullptr)
+      return make_error(ErrorCode::kInvalidArgument,
+                        std::string(op) + ": scratch arena too small: need " +
+                            std::to_string(need) + " more bytes, have " + std::to_string(have));
+    return p;
+  }
+  GRASPRT_ASSIGN_OR_RETURN(*own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
+  return own->data();
+}
+
 std::byte* ScratchArena::take(size_t bytes) {
   const size_t size = align_up(bytes);
   if (size > buffer_.size() - used_) return nullptr;

@@ -77,4 +77,11 @@ class ScratchArena {
   size_t high_ = 0;
 };
 
+// Scratch for one kernel call: `need` bytes from `arena` when the caller
+// planned one (no allocation), else a fresh buffer owned by `*own` (the
+// unplanned path). kInvalidArgument "<op>: scratch arena too small: need N
+// more bytes, have M" when the arena cannot hold it.
+Result<std::byte*> take_scratch(ScratchArena* arena, size_t need, AlignedBuffer* own,
+                                const char* op);
+
 }  // namespace grasprt

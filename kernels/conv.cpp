@@ -26,16 +26,7 @@ int64_t vjp_block(const ConvGeometry& g, int nr) {
 
 // Takes `need` bytes from the arena, or allocates them into `own`.
 Result<std::byte*> scratch_ptr(size_t need, ScratchArena* arena, AlignedBuffer* own) {
-  if (arena) {
-    std::byte* p = arena->take(std::max<size_t>(need, 1));
-    if (p == nullptr)
-      return make_error(ErrorCode::kInvalidArgument, std::string(kOp) +
-                                                         ": scratch arena too small: need " +
-                                                         std::to_string(need) + " more bytes");
-    return p;
-  }
-  GRASPRT_ASSIGN_OR_RETURN(*own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
-  return own->data();
+  return take_scratch(arena, need, own, kOp);
 }
 
 // The VJP's A operand W^T (X(x, co) = W[co][x]) gathered per call from the

@@ -36,18 +36,9 @@ Status run_driver(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const 
                   const OperandSource& b, const GemmOutput& c, ScratchArena* arena) {
   const size_t need = gemm_driver_scratch_bytes(uk, m, n, k, a.prepacked != nullptr,
                                                 b.prepacked != nullptr, num_threads());
-  if (arena != nullptr) {
-    std::byte* p = need ? arena->take(need) : nullptr;
-    if (need && p == nullptr)
-      return make_error(ErrorCode::kInvalidArgument,
-                        "gemm: scratch arena too small: need " + std::to_string(need) +
-                            " more bytes, have " +
-                            std::to_string(arena->capacity() - arena->used()));
-    gemm_drive(uk, m, n, k, a, b, c, p);
-    return Status::ok();
-  }
-  GRASPRT_ASSIGN_OR_RETURN(AlignedBuffer buf, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
-  gemm_drive(uk, m, n, k, a, b, c, buf.data());
+  AlignedBuffer own;
+  GRASPRT_ASSIGN_OR_RETURN(std::byte * p, take_scratch(arena, need, &own, "gemm"));
+  gemm_drive(uk, m, n, k, a, b, c, p);
   return Status::ok();
 }
 

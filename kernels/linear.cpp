@@ -151,16 +151,7 @@ Status Linear::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const 
   if (use_bf16_) {
     const size_t need = gemm_bf16_scratch_bytes(rows, out_, in_, false, true, num_threads());
     AlignedBuffer own;
-    std::byte* buf = nullptr;
-    if (scratch) {
-      buf = scratch->take(std::max<size_t>(need, 1));
-      if (buf == nullptr)
-        return make_error(ErrorCode::kInvalidArgument, "linear: scratch arena too small: need " +
-                                                           std::to_string(need) + " more bytes");
-    } else {
-      GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
-      buf = own.data();
-    }
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, take_scratch(scratch, need, &own, kOp));
     StridedX sx{x.data<float>(), in_, 1};  // X(row, k) = x[row, k]
     gemm_drive_bf16(rows, out_, in_, Bf16OperandSource{nullptr, 0, pack_strided, &sx},
                     Bf16OperandSource{wt16_.data(), wt16_.padded_outer()}, c, buf);
@@ -190,16 +181,7 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
   const GemmUkernel& uk = wt_.ukernel();
   const size_t need = gemm_driver_scratch_bytes(uk, rows, in_, out_, false, false, num_threads());
   AlignedBuffer own;
-  std::byte* buf = nullptr;
-  if (scratch) {
-    buf = scratch->take(std::max<size_t>(need, 1));
-    if (buf == nullptr)
-      return make_error(ErrorCode::kInvalidArgument, "linear: scratch arena too small: need " +
-                                                         std::to_string(need) + " more bytes");
-  } else {
-    GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
-    buf = own.data();
-  }
+  GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, take_scratch(scratch, need, &own, kOp));
   StridedX sx;
   const TransposedRightPack src{wt_.data(), wt_.padded_outer(), in_, uk.nr};
   // Both operands are packed per call: a split over N makes every thread pack

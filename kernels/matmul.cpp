@@ -80,17 +80,7 @@ Status run(const Operand<T>& a, const Operand<T>& b, T* out, int64_t batch, Kern
     GRASPRT_ASSIGN_OR_RETURN(const GemmUkernel* uk, gemm_ukernel_for(path));
     const size_t need = gemm_driver_scratch_bytes(*uk, m, n, k, false, false, num_threads());
     AlignedBuffer own;
-    std::byte* p = nullptr;
-    if (arena) {
-      p = arena->take(need);
-      if (p == nullptr)
-        return make_error(ErrorCode::kInvalidArgument, std::string(kOp) +
-                                                           ": scratch arena too small: need " +
-                                                           std::to_string(need) + " more bytes");
-    } else {
-      GRASPRT_ASSIGN_OR_RETURN(own, AlignedBuffer::allocate(std::max<size_t>(need, 64)));
-      p = own.data();
-    }
+    GRASPRT_ASSIGN_OR_RETURN(std::byte * p, take_scratch(arena, need, &own, kOp));
     const int threads = num_threads();
     if (threads > 1 && (batch % threads == 0 || batch >= 4 * threads) &&
         batch * m * n * k >= (int64_t{1} << 18)) {
