@@ -35,8 +35,7 @@ struct Simd {
   static GRASPRT_AVX2 float hmax(V v) { return hmax256(v); }
   static GRASPRT_AVX2 V exp(V v) { return exp256(v); }
   static GRASPRT_AVX2 V sigmoid(V v) { return sigmoid256(v); }
-  static GRASPRT_AVX2 V sigmoid_fast(V v) { return sigmoid_rcp256(v); }
-  // AVX2 has no vreduceps/vscalefps: the lean sigmoid is sigmoid_fast there
+  // AVX2 has no vreduceps/vscalefps: the lean sigmoid is the rcp one there
   static GRASPRT_AVX2 V sigmoid_lean(V v) { return sigmoid_rcp256(v); }
   static GRASPRT_AVX2 V erf(V v) { return erf256(v); }
   static GRASPRT_AVX2 V tanh(V v) { return tanh256(v); }

@@ -39,7 +39,6 @@ struct Simd {
   static GRASPRT_AVX512 float hmax(V v) { return hmax512(v); }
   static GRASPRT_AVX512 V exp(V v) { return exp512(v); }
   static GRASPRT_AVX512 V sigmoid(V v) { return sigmoid512(v); }
-  static GRASPRT_AVX512 V sigmoid_fast(V v) { return sigmoid_rcp512(v); }
   // cheapest sigmoid within ~1e-6 relative (GN + SiLU); -Inf -> ~6e-39
   static GRASPRT_AVX512 V sigmoid_lean(V v) { return sigmoid_exp2_512(v); }
   static GRASPRT_AVX512 V erf(V v) { return erf512(v); }

@@ -35,8 +35,8 @@ GRASPRT_AVX2 __m256 sigmoid256(__m256 x) {
   return _mm256_div_ps(one, _mm256_add_ps(one, exp256(_mm256_sub_ps(_mm256_setzero_ps(), x))));
 }
 
-// sigmoid without a divide (see sigmoid_rcp512): rcp_ps (12 bits) plus one
-// Newton step on 1 + exp(-|x|) in (1, 2], e/(1+e) for negative x.
+// sigmoid without a divide (GN + SiLU): rcp_ps (12 bits) plus one Newton
+// step on 1 + exp(-|x|) in (1, 2], e/(1+e) for negative x.
 GRASPRT_AVX2 __m256 sigmoid_rcp256(__m256 x) {
   const __m256 one = _mm256_set1_ps(1.0f);
   const __m256 e = exp256(_mm256_or_ps(x, _mm256_set1_ps(-0.0f)));  // -|x|

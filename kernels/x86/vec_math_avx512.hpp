@@ -56,44 +56,6 @@ GRASPRT_AVX512 __m512 sigmoid512(__m512 x) {
   return _mm512_div_ps(one, _mm512_add_ps(one, exp512(_mm512_sub_ps(_mm512_setzero_ps(), x))));
 }
 
-// exp for x <= 0 (and NaN) with fewer operations than exp512, for the
-// sigmoid below: no upper clamp, and a degree-5 polynomial (relative-error
-// minimax on [-ln2/2, ln2/2], fitted in f64 and rounded to f32; measured max
-// relative error 1.7e-7 with separate roundings) instead of Cephes' degree 7.
-// Below -104 the clamp keeps -Inf from turning into NaN; scalef underflows.
-GRASPRT_AVX512 __m512 exp_nonpos512(__m512 x) {
-  __m512 v = max512(_mm512_set1_ps(-104.0f), x);
-  const __m512 n =
-      _mm512_maskz_roundscale_ps(kAll16, _mm512_mul_ps(v, _mm512_set1_ps(1.44269504088896341f)),
-                                 _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-  v = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693359375f), v);
-  v = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.12194440e-4f), v);
-  __m512 p = _mm512_set1_ps(0.008290315046906471f);
-  p = _mm512_fmadd_ps(p, v, _mm512_set1_ps(0.04189793020486832f));
-  p = _mm512_fmadd_ps(p, v, _mm512_set1_ps(0.1666763573884964f));
-  p = _mm512_fmadd_ps(p, v, _mm512_set1_ps(0.4999915063381195f));
-  p = _mm512_fmadd_ps(p, v, _mm512_set1_ps(0.9999997019767761f));
-  p = _mm512_fmadd_ps(p, v, _mm512_set1_ps(1.0f));
-  return _mm512_maskz_scalef_ps(kAll16, p, n);
-}
-
-// sigmoid without a divide, for the kernels where it is the bottleneck
-// (group norm + SiLU): e = exp(-|x|) in (0, 1], so 1 + e in (1, 2] and its
-// reciprocal is rcp14 plus one Newton step (relative error ~2^-28 before
-// rounding, a few ulp after); sigmoid(x) = 1/(1+e) for x >= 0 and e/(1+e)
-// below. No overflow: x = -Inf gives exactly 0 (as 1/(1+exp(Inf)) does),
-// +Inf gives 1, NaN propagates.
-GRASPRT_AVX512 __m512 sigmoid_rcp512(__m512 x) {
-  const __m512 one = _mm512_set1_ps(1.0f);
-  const __m512 e = exp_nonpos512(_mm512_castsi512_ps(_mm512_or_si512(
-      _mm512_castps_si512(x), _mm512_set1_epi32(static_cast<int>(0x80000000u)))));  // -|x|
-  const __m512 d = _mm512_add_ps(one, e);
-  __m512 r = _mm512_rcp14_ps(d);
-  r = _mm512_fmadd_ps(r, _mm512_fnmadd_ps(d, r, one), r);
-  const __mmask16 neg = _mm512_cmp_ps_mask(x, _mm512_setzero_ps(), _CMP_LT_OQ);
-  return _mm512_mask_mul_ps(r, neg, r, e);
-}
-
 // 2^t for any t with 4 vector ops + the polynomial: f = t - floor(t) in
 // [0, 1] by vreduceps, p(f) ~ 2^f (degree 5, relative-error fit on [0, 1] in
 // f64, rounded to f32: max relative error 9e-8 before the f32 evaluation
@@ -113,7 +75,7 @@ GRASPRT_AVX512 __m512 exp2_512(__m512 t) {
 
 // sigmoid(x) = 1 / (1 + 2^(-x log2 e)) with exp2_512 and rcp14 + one Newton
 // step, for the kernels where the sigmoid is the bottleneck (GN + SiLU): 13
-// vector ops where sigmoid_rcp512 takes 17. The exponent is clamped to 126
+// vector ops (exp(-|x|) with the reciprocal took 17). The exponent is clamped to 126
 // so that 1 + e stays finite (x < -87.3 gives ~6e-39 instead of e^x, both
 // 0 to f32 precision of any sum they enter). Accuracy: the rounding of
 // -x log2 e costs |x| * 6e-8 relative on e, so the relative error is

@@ -5,6 +5,8 @@
 // test that decides whether the direct conv kernels may run.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include "engine/cpu_features.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
@@ -14,6 +16,18 @@ namespace grasprt::testing {
 // The direct conv kernels run on the AVX-512 path only.
 inline bool avx512() {
   return cpu_features().best == Isa::kAvx512;
+}
+
+// Runs one forward with an arena of exactly conv.scratch_bytes(x): the
+// arena hands out 64-byte multiples, so scratch_bytes() must cover the
+// rounding of every piece it takes.
+inline void expect_forward_fits_exact_arena(const Tensor& w, const Tensor& x, int stride) {
+  auto conv = kernels::Conv::create(w, Tensor(), {stride, 1}, kernels::KernelPath::kBest, false);
+  ASSERT_TRUE(conv.is_ok()) << conv.status().message();
+  ScratchArena arena(conv->scratch_bytes(x.shape()));
+  Tensor y = Tensor::empty(conv->output_shape(x.shape()).value(), DType::kF32).value();
+  const Status st = conv->forward(x, y, &arena);
+  EXPECT_TRUE(st.is_ok()) << st.message();
 }
 
 inline void set_conv_ops(OpCase& c, const kernels::ConvParams& params, bool bf16,

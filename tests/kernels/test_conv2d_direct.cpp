@@ -141,12 +141,8 @@ TEST(Conv2dDirect, BitIdenticalAcrossThreadCounts) {
 // The arena hands out 64-byte multiples: scratch_bytes() must cover that
 // for sizes whose repack is not one (4 channels x 34-float rows).
 TEST(Conv2dDirect, ExactScratchArenaSuffices) {
-  const Tensor w = case_input({24, 4, 3, 3}, 7, 0.2f), x = case_input({1, 4, 9, 30}, 8);
-  auto conv = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kBest, false).value();
-  ScratchArena arena(conv.scratch_bytes(x.shape()));
-  Tensor y = Tensor::empty(conv.output_shape(x.shape()).value(), DType::kF32).value();
-  const Status st = conv.forward(x, y, &arena);
-  EXPECT_TRUE(st.is_ok()) << st.message();
+  expect_forward_fits_exact_arena(case_input({24, 4, 3, 3}, 7, 0.2f), case_input({1, 4, 9, 30}, 8),
+                                  1);
 }
 
 }  // namespace

@@ -102,13 +102,7 @@ TEST(ConvDirectParity, ExactScratchArenaSuffices) {
   for (const auto& [xs, ws, stride] :
        {std::tuple{Shape{1, 7, 3, 5, 9}, Shape{16, 7, 3, 3, 3}, 2},
         std::tuple{Shape{2, 5, 4, 6, 7}, Shape{16, 5, 3, 3, 3}, 2}}) {
-    const Tensor w = case_input(ws, 7, 0.2f), x = case_input(xs, 8);
-    auto conv =
-        kernels::Conv::create(w, Tensor(), {stride, 1}, kernels::KernelPath::kBest, false).value();
-    ScratchArena arena(conv.scratch_bytes(x.shape()));
-    Tensor y = Tensor::empty(conv.output_shape(x.shape()).value(), DType::kF32).value();
-    const Status st = conv.forward(x, y, &arena);
-    EXPECT_TRUE(st.is_ok()) << st.message();
+    expect_forward_fits_exact_arena(case_input(ws, 7, 0.2f), case_input(xs, 8), stride);
   }
 }
 
