@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "bench/common/guidance_case.hpp"
 #include "engine/npy.hpp"
 #include "engine/threads.hpp"
 #include "kernels/concat.hpp"
@@ -77,14 +78,6 @@ Fixture& fixture() {
   return f;
 }
 
-gd::GuidanceSpec spec() {
-  gd::GuidanceSpec g;
-  g.key_tokens = {1, 3, 4, 9};
-  g.corner_cells = {0, 37, 128, 255};
-  g.loss.lambda = 0.6;
-  return g;
-}
-
 void report_torch(benchmark::State& st, const char* key) {
   const Fixture& f = fixture();
   if (!f.torch.is_object() || !f.torch.contains(key)) return;
@@ -115,7 +108,7 @@ BENCHMARK(BM_UNetForwardPlanned)->Unit(benchmark::kMillisecond)->MinTime(0.5)->U
 void BM_GuidedStep(benchmark::State& st) {
   Fixture& f = fixture();
   grasprt::Tape tape;
-  const gd::GuidanceSpec g = spec();
+  const gd::GuidanceSpec g = grasprt::bench::guidance_case();
   for (auto _ : st)
     benchmark::DoNotOptimize(
         gd::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, g));
@@ -126,7 +119,7 @@ BENCHMARK(BM_GuidedStep)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTi
 void BM_GuidedStepPlanned(benchmark::State& st) {
   Fixture& f = fixture();
   gd::GuidanceMemory mem;
-  const gd::GuidanceSpec g = spec();
+  const gd::GuidanceSpec g = grasprt::bench::guidance_case();
   for (auto _ : st)
     benchmark::DoNotOptimize(gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g));
   report_torch(st, "guided_step_s");
@@ -137,7 +130,7 @@ BENCHMARK(BM_GuidedStepPlanned)->Unit(benchmark::kMillisecond)->MinTime(0.5)->Us
 // ddim_run costs (it records the plan).
 void BM_GuidedStepRecording(benchmark::State& st) {
   Fixture& f = fixture();
-  const gd::GuidanceSpec g = spec();
+  const gd::GuidanceSpec g = grasprt::bench::guidance_case();
   for (auto _ : st) {
     gd::GuidanceMemory mem;
     benchmark::DoNotOptimize(gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g));
@@ -165,7 +158,7 @@ void BM_DdimRun(benchmark::State& st) {
   cfg.set_alpha_to_one = false;
   cfg.clip_sample = false;
   const auto sched = gd::DdimScheduler::create(cfg, 50).value();
-  const gd::GuidanceSpec g = spec();
+  const gd::GuidanceSpec g = grasprt::bench::guidance_case();
   gd::DdimRunOptions opt;
   if (st.range(0)) opt.guidance = &g;
   // reused:1 keeps one DdimMemory across runs (warmed by an untimed run):

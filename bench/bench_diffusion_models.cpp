@@ -41,6 +41,7 @@
 #include <sstream>
 #include <string>
 
+#include "bench/common/guidance_case.hpp"
 #include "engine/npy.hpp"
 #include "engine/rng.hpp"
 #include "engine/threads.hpp"
@@ -195,14 +196,6 @@ Tensor load_f32(const std::string& p) {
   return ok(ok(grasprt::read_npy(p), p.c_str()).to(grasprt::DType::kF32), "f32");
 }
 
-gd::GuidanceSpec guidance_spec() {
-  gd::GuidanceSpec g;
-  g.key_tokens = {1, 3, 4, 9};
-  g.corner_cells = {0, 37, 128, 255};
-  g.loss.lambda = 0.6;
-  return g;
-}
-
 // One model loaded and ready to run one pass kind repeatedly (planned where
 // the model has a plan).
 struct Runner {
@@ -215,7 +208,7 @@ struct Runner {
   gd::GuidanceMemory gmem;
   gd::VaeMemory vmem;
   gd::TextEncoderMemory tmem;
-  gd::GuidanceSpec spec = guidance_spec();
+  gd::GuidanceSpec spec = grasprt::bench::guidance_case();
   std::string kind;
 
   Runner(const std::string& kind_, const std::string& dir, bool inference_only) : kind(kind_) {

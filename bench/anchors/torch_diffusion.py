@@ -20,6 +20,9 @@ import safetensors_io  # noqa: E402
 import unet as unet_mod  # noqa: E402
 
 REF = os.path.join(ROOT, "..", "shared", "reference", "diffusers", "")
+# The guidance case of both diffusion benches (bench/common/guidance_case.hpp):
+# key tokens, corner cells, lambda.
+GUIDANCE_CASE = ([1, 3, 4, 9], [0, 37, 128, 255], 0.6)
 
 
 def median_time(fn, reps):
@@ -50,7 +53,7 @@ def main():
     layers = guidance.guidance_layers(m, 16, 16)
 
     def guided():
-        guidance.guidance_grad(m, z, cond, t, ctx, [1, 3, 4, 9], [0, 37, 128, 255], 0.6, 16, layers=layers)
+        guidance.guidance_grad(m, z, cond, t, ctx, *GUIDANCE_CASE, 16, layers=layers)
 
     out = {"unet_forward_s": median_time(fwd, reps), "guided_step_s": median_time(guided, reps),
            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}

@@ -33,7 +33,7 @@ import clip_text  # noqa: E402
 import guidance  # noqa: E402
 import unet as unet_mod  # noqa: E402
 import vae as vae_mod  # noqa: E402
-from torch_diffusion import median_time  # noqa: E402
+from torch_diffusion import GUIDANCE_CASE, median_time  # noqa: E402
 
 
 def vm_hwm_mib():
@@ -89,8 +89,7 @@ def main():
             layers = guidance.guidance_layers(m, z.shape[-1], 16)
 
             def run():
-                out["y"] = guidance.guidance_grad(m, z, cond, t, ctx, [1, 3, 4, 9], [0, 37, 128, 255], 0.6,
-                                                  16, layers=layers)[1]
+                out["y"] = guidance.guidance_grad(m, z, cond, t, ctx, *GUIDANCE_CASE, 16, layers=layers)[1]
     elif kind == "vae":
         with torch.no_grad():
             m = vae_mod.AutoencoderKL(cfg)

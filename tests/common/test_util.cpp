@@ -4,12 +4,15 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 
 #include "engine/rng.hpp"
+#include "engine/threads.hpp"
 
 namespace grasprt::testing {
 
@@ -67,6 +70,25 @@ int run_python(const std::string& script, const std::vector<std::string>& args, 
 
 bool have_torch() {
   return run_command(std::string(GRASPRT_PYTHON) + " -c 'import torch'") == 0;
+}
+
+std::vector<Tensor> expect_same_bits_at_1_and_2_threads(
+    const std::function<std::vector<Tensor>()>& run) {
+  const int saved = num_threads();
+  set_num_threads(1);
+  std::vector<Tensor> one = run();
+  set_num_threads(2);
+  const std::vector<Tensor> two = run();
+  set_num_threads(saved);
+  EXPECT_EQ(one.size(), two.size());
+  for (size_t i = 0; i < std::min(one.size(), two.size()); ++i) {
+    EXPECT_EQ(one[i].nbytes(), two[i].nbytes()) << "output " << i;
+    if (one[i].nbytes() == two[i].nbytes()) {
+      EXPECT_EQ(std::memcmp(one[i].raw(), two[i].raw(), one[i].nbytes()), 0)
+          << "output " << i << " differs between 1 and 2 threads";
+    }
+  }
+  return one;
 }
 
 }  // namespace grasprt::testing

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -24,5 +25,10 @@ int run_command(const std::string& cmd, std::string* out = nullptr);
 // True if Debian's python3 can import torch (tests that need it fail, not
 // skip, unless GRASPRT_ALLOW_NO_TORCH=1: CI must not silently skip parity).
 bool have_torch();
+// Runs `run` with 1 thread, then with 2 (restoring the count after); `run`
+// makes fresh output tensors each call and returns them. Expects each pair
+// bit-identical (the determinism rule) and returns the 1-thread outputs.
+std::vector<Tensor> expect_same_bits_at_1_and_2_threads(
+    const std::function<std::vector<Tensor>()>& run);
 
 }  // namespace grasprt::testing

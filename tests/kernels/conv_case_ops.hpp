@@ -10,6 +10,7 @@
 #include "engine/cpu_features.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
+#include "tests/common/test_util.hpp"
 
 namespace grasprt::testing {
 
@@ -28,6 +29,33 @@ inline void expect_forward_fits_exact_arena(const Tensor& w, const Tensor& x, in
   Tensor y = Tensor::empty(conv->output_shape(x.shape()).value(), DType::kF32).value();
   const Status st = conv->forward(x, y, &arena);
   EXPECT_TRUE(st.is_ok()) << st.message();
+}
+
+// forward(x) and vjp_input of that output give the same bits at 1 and 2
+// threads.
+inline void expect_conv_and_vjp_same_bits_at_1_and_2_threads(const kernels::Conv& conv,
+                                                             const Tensor& x) {
+  const Shape os = conv.output_shape(x.shape()).value();
+  expect_same_bits_at_1_and_2_threads([&] {
+    Tensor y = Tensor::empty(os, DType::kF32).value();
+    Tensor dx = Tensor::empty(x.shape(), DType::kF32).value();
+    EXPECT_TRUE(conv.forward(x, y).is_ok());
+    EXPECT_TRUE(conv.vjp_input(y, dx).is_ok());
+    return std::vector<Tensor>{y, dx};
+  });
+}
+
+// vjp_input(dy) with an arena of exactly scratch_bytes(x), at 1 and 2
+// threads (expected bit-identical); returns the 1-thread dx.
+inline Tensor vjp_in_exact_arena_at_1_and_2_threads(const kernels::Conv& conv, const Tensor& dy,
+                                                    const Shape& x) {
+  return expect_same_bits_at_1_and_2_threads([&] {
+    Tensor dx = Tensor::empty(x, DType::kF32).value();
+    ScratchArena arena(conv.scratch_bytes(x));
+    const Status st = conv.vjp_input(dy, dx, &arena);
+    EXPECT_TRUE(st.is_ok()) << st.message();
+    return std::vector<Tensor>{dx};
+  })[0];
 }
 
 inline void set_conv_ops(OpCase& c, const kernels::ConvParams& params, bool bf16,

@@ -10,10 +10,7 @@
 // results are bit-identical across thread counts.
 #include <gtest/gtest.h>
 
-#include <cstring>
-
 #include "engine/cpu_features.hpp"
-#include "engine/threads.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
 #include "tests/kernels/conv_case_ops.hpp"
@@ -115,20 +112,7 @@ void expect_bit_identical(int64_t h, int64_t w, int stride) {
   const Tensor wt = case_input({44, 20, 3, 3}, 4, 0.2f), b = case_input({44}, 5);
   const Tensor x = case_input({1, 20, h, w}, 6);
   auto conv = kernels::Conv::create(wt, b, {stride, 1}).value();
-  const Shape os = conv.output_shape(x.shape()).value();
-  Tensor y1 = Tensor::empty(os, DType::kF32).value(), y2 = Tensor::empty(os, DType::kF32).value();
-  Tensor d1 = Tensor::empty(x.shape(), DType::kF32).value(),
-         d2 = Tensor::empty(x.shape(), DType::kF32).value();
-  const int saved = num_threads();
-  set_num_threads(1);
-  ASSERT_TRUE(conv.forward(x, y1).is_ok());
-  ASSERT_TRUE(conv.vjp_input(y1, d1).is_ok());
-  set_num_threads(2);
-  ASSERT_TRUE(conv.forward(x, y2).is_ok());
-  ASSERT_TRUE(conv.vjp_input(y1, d2).is_ok());
-  set_num_threads(saved);
-  EXPECT_EQ(std::memcmp(y1.raw(), y2.raw(), sizeof(float) * static_cast<size_t>(y1.numel())), 0);
-  EXPECT_EQ(std::memcmp(d1.raw(), d2.raw(), sizeof(float) * static_cast<size_t>(d1.numel())), 0);
+  expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
 }
 
 TEST(Conv2dDirect, BitIdenticalAcrossThreadCounts) {

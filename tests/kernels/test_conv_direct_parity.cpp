@@ -9,9 +9,6 @@
 // scratch_bytes() suffices.
 #include <gtest/gtest.h>
 
-#include <cstring>
-
-#include "engine/threads.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
 #include "tests/kernels/conv_case_ops.hpp"
@@ -80,14 +77,11 @@ void expect_bit_identical(const Shape& xs, const Shape& ws, int stride) {
   auto conv = kernels::Conv::create(wt, b, {stride, 1}).value();
   ASSERT_EQ(conv.runs_direct(x.shape()), avx512());
   const Shape os = conv.output_shape(x.shape()).value();
-  Tensor y1 = Tensor::empty(os, DType::kF32).value(), y2 = Tensor::empty(os, DType::kF32).value();
-  const int saved = num_threads();
-  set_num_threads(1);
-  ASSERT_TRUE(conv.forward(x, y1).is_ok());
-  set_num_threads(2);
-  ASSERT_TRUE(conv.forward(x, y2).is_ok());
-  set_num_threads(saved);
-  EXPECT_EQ(std::memcmp(y1.raw(), y2.raw(), sizeof(float) * static_cast<size_t>(y1.numel())), 0);
+  expect_same_bits_at_1_and_2_threads([&] {
+    Tensor y = Tensor::empty(os, DType::kF32).value();
+    EXPECT_TRUE(conv.forward(x, y).is_ok());
+    return std::vector<Tensor>{y};
+  });
 }
 
 TEST(ConvDirectParity, BitIdenticalAcrossThreadCounts) {

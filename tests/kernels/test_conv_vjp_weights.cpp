@@ -8,7 +8,6 @@
 
 #include <cstring>
 
-#include "engine/threads.hpp"
 #include "kernels/conv.hpp"
 #include "kernels/linear.hpp"
 #include "tests/common/op_harness.hpp"
@@ -77,21 +76,10 @@ TEST(VjpWeights, PointwiseConvVjpReadsTheForwardPack) {
   auto ref = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kReference).value();
   EXPECT_EQ(fast.packed_bytes(), fwd.packed_bytes());
   const Tensor dy = case_input(fast.output_shape(x.shape()).value(), 20);
-  Tensor d1 = Tensor::empty(x.shape(), DType::kF32).value();
-  Tensor d2 = Tensor::empty(x.shape(), DType::kF32).value();
   Tensor dr = Tensor::empty(x.shape(), DType::kF32).value();
   ASSERT_TRUE(ref.vjp_input(dy, dr).is_ok());
   expect_same_vjp(fast, res, dy, x.shape());
-  const int saved = num_threads();
-  set_num_threads(1);
-  ScratchArena a1(fast.scratch_bytes(x.shape()));
-  ASSERT_TRUE(fast.vjp_input(dy, d1, &a1).is_ok());
-  set_num_threads(2);
-  ScratchArena a2(fast.scratch_bytes(x.shape()));
-  ASSERT_TRUE(fast.vjp_input(dy, d2, &a2).is_ok());
-  set_num_threads(saved);
-  EXPECT_LE(rel_l2(d1, dr), 1e-5);
-  EXPECT_EQ(std::memcmp(d1.raw(), d2.raw(), sizeof(float) * static_cast<size_t>(d1.numel())), 0);
+  EXPECT_LE(rel_l2(vjp_in_exact_arena_at_1_and_2_threads(fast, dy, x.shape()), dr), 1e-5);
 }
 
 TEST(VjpWeights, LinearVjpKeepsNoSecondPack) {
@@ -126,26 +114,9 @@ TEST(VjpWeights, GroupedFlippedRepackMatchesReference) {
   auto ref = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kReference).value();
   const Shape os = fast.output_shape(x.shape()).value();
   const Tensor dy = case_input(os, 17);
-  Tensor d1 = Tensor::empty(x.shape(), DType::kF32).value();
-  Tensor d2 = Tensor::empty(x.shape(), DType::kF32).value();
   Tensor dr = Tensor::empty(x.shape(), DType::kF32).value();
   ASSERT_TRUE(ref.vjp_input(dy, dr).is_ok());
-  const int saved = num_threads();
-  set_num_threads(1);
-  {
-    ScratchArena arena(fast.scratch_bytes(x.shape()));
-    const Status st = fast.vjp_input(dy, d1, &arena);
-    ASSERT_TRUE(st.is_ok()) << st.message();
-  }
-  set_num_threads(2);
-  {
-    ScratchArena arena(fast.scratch_bytes(x.shape()));
-    const Status st = fast.vjp_input(dy, d2, &arena);
-    ASSERT_TRUE(st.is_ok()) << st.message();
-  }
-  set_num_threads(saved);
-  EXPECT_LE(rel_l2(d1, dr), 1e-5);
-  EXPECT_EQ(std::memcmp(d1.raw(), d2.raw(), sizeof(float) * static_cast<size_t>(d1.numel())), 0);
+  EXPECT_LE(rel_l2(vjp_in_exact_arena_at_1_and_2_threads(fast, dy, x.shape()), dr), 1e-5);
 }
 
 }  // namespace

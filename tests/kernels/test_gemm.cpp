@@ -10,12 +10,12 @@
 #include <cstdint>
 #include <vector>
 
-#include "engine/threads.hpp"
 #include "kernels/gemm.hpp"
 #include "kernels/gemm_bf16.hpp"
 #include "kernels/linear.hpp"
 #include "kernels/matmul.hpp"
 #include "tests/common/op_harness.hpp"
+#include "tests/common/test_util.hpp"
 
 namespace grasprt::testing {
 namespace {
@@ -171,17 +171,13 @@ TEST(Gemm, ScratchArenaIsUsedAndTooSmallArenaIsReported) {
 TEST(Gemm, BitIdenticalAcrossThreadCounts) {
   const int64_t m = 130, n = 1100, k = 600;  // several N/K blocks, both split directions
   Tensor a = case_input({m, k}, 7), b = case_input({k, n}, 8);
-  Tensor c1 = Tensor::empty({m, n}, DType::kF32).value(),
-         c2 = Tensor::empty({m, n}, DType::kF32).value();
   const auto av = kernels::MatrixView::row_major(a.data<float>(), m, k);
   const auto bv = kernels::MatrixView::row_major(b.data<float>(), k, n);
-  const int before = num_threads();
-  set_num_threads(1);
-  ASSERT_TRUE(kernels::gemm(av, bv, kernels::GemmOutput{c1.data<float>(), n}).is_ok());
-  set_num_threads(2);
-  ASSERT_TRUE(kernels::gemm(av, bv, kernels::GemmOutput{c2.data<float>(), n}).is_ok());
-  set_num_threads(before);
-  EXPECT_EQ(std::memcmp(c1.raw(), c2.raw(), c1.nbytes()), 0);
+  expect_same_bits_at_1_and_2_threads([&] {
+    Tensor c = Tensor::empty({m, n}, DType::kF32).value();
+    EXPECT_TRUE(kernels::gemm(av, bv, kernels::GemmOutput{c.data<float>(), n}).is_ok());
+    return std::vector<Tensor>{c};
+  });
 }
 
 // The vectorised bf16 pair packing must round exactly like f32_to_bf16
