@@ -22,6 +22,10 @@ int team_size() {
 }
 }  // namespace detail
 
+void team_barrier() {
+#pragma omp barrier
+}
+
 bool pin_to_cores(int cores) {
   cpu_set_t have;
   CPU_ZERO(&have);

@@ -29,6 +29,10 @@ int team_rank();
 int team_size();
 }  // namespace detail
 
+// Waits until every thread of the current parallel_region team has reached
+// it (no-op outside a region or in a team of one).
+void team_barrier();
+
 // Runs fn(begin, end) on disjoint static chunks of [0, total) in parallel.
 // `min_grain` keeps tiny ranges on fewer threads (one thread: fn runs inline
 // on the caller, no parallel region). Chunk c of t is static_chunk(total, c,
@@ -56,6 +60,22 @@ void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
       if (r.begin < r.end) fn(r.begin, r.end);
     }
   }
+}
+
+// Runs fn(rank, team) once on each thread of a team of up to `t` threads
+// (team = the size actually granted: 1 when t <= 1 or nested inside another
+// region, then fn runs inline on the caller). For kernels that need a
+// team_barrier() between two phases inside one region; everything else uses
+// parallel_for. fn must split its work by (rank, team) statically.
+template <typename Fn>
+void parallel_region(int t, Fn&& fn) {
+  if (t > num_threads()) t = num_threads();
+  if (t <= 1) {
+    fn(0, 1);
+    return;
+  }
+#pragma omp parallel num_threads(t)
+  fn(detail::team_rank(), detail::team_size());
 }
 
 // Pins the calling process's threads to the first `cores` CPUs of its

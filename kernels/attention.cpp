@@ -6,8 +6,6 @@
 #include <string>
 #include <vector>
 
-#include <omp.h>
-
 #include "engine/aligned_buffer.hpp"
 #include "engine/threads.hpp"
 #include "kernels/op_checks.hpp"
@@ -355,15 +353,13 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     pack_heads(0, d.b * d.h);
     run_tiles(0, tasks);
   } else {
-#pragma omp parallel num_threads(nt)
-    {
-      const int c = omp_get_thread_num(), n = omp_get_num_threads();
+    parallel_region(nt, [&](int c, int n) {
       const Range pr = static_chunk(d.b * d.h, c, n);
       pack_heads(pr.begin, pr.end);
-#pragma omp barrier
+      team_barrier();
       const Range tr = static_chunk(tasks, c, n);
       run_tiles(tr.begin, tr.end);
-    }
+    });
   }
   if (fused_map) return Status::ok();
   if (probs) {  // long key sequences: the map from lse, tile by tile, in a second pass
@@ -477,23 +473,25 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
   if (!split) {
     // One chunk per thread so each thread owns one scratch slice.
     const int chunks = static_cast<int>(std::min<int64_t>(threads, tasks));
-#pragma omp parallel for num_threads(chunks) schedule(static, 1)
-    for (int c = 0; c < chunks; ++c) {
-      const Range r = static_chunk(tasks, c, chunks);
-      for (int64_t t = r.begin; t < r.end; ++t)
-        run_head(t, buf.p + static_cast<size_t>(c) * per_thread, 0, d.lq, false);
-    }
+    parallel_for(chunks, [&](int64_t c0, int64_t c1) {
+      for (int64_t c = c0; c < c1; ++c) {
+        const Range r = static_chunk(tasks, static_cast<int>(c), chunks);
+        for (int64_t t = r.begin; t < r.end; ++t)
+          run_head(t, buf.p + static_cast<size_t>(c) * per_thread, 0, d.lq, false);
+      }
+    });
     return Status::ok();
   }
   const int64_t tiles = (d.lq + 3) / 4;
   const int64_t ldk = d.h * d.dk, ldv = d.h * d.dv;
   for (int64_t t = 0; t < tasks; ++t) {
-#pragma omp parallel for num_threads(threads) schedule(static, 1)
-    for (int c = 0; c < threads; ++c) {
-      const Range r = static_chunk(tiles, c, threads);  // whole 4-row tiles per thread
-      run_head(t, buf.p + static_cast<size_t>(c) * per_thread, r.begin * 4,
-               std::min(d.lq, r.end * 4), true);
-    }
+    parallel_for(threads, [&](int64_t c0, int64_t c1) {
+      for (int64_t c = c0; c < c1; ++c) {
+        const Range r = static_chunk(tiles, static_cast<int>(c), threads);  // whole 4-row tiles
+        run_head(t, buf.p + static_cast<size_t>(c) * per_thread, r.begin * 4,
+                 std::min(d.lq, r.end * 4), true);
+      }
+    });
     const int64_t b = t / d.h, h = t % d.h;
     parallel_for(d.lk, [&](int64_t j0, int64_t j1) {
       for (int c = 0; c < threads; ++c) {

@@ -88,5 +88,28 @@ TEST(Threads, PerChunkReductionIsBitIdentical) {
   }
 }
 
+// parallel_region: every rank sees the others' first-phase writes after
+// team_barrier(), and a nested region is a team of one run inline.
+TEST(Threads, RegionBarrierOrdersThePhases) {
+  set_num_threads(2);
+  for (int run = 0; run < 200; ++run) {
+    int written[2] = {-1, -1}, seen[2] = {-1, -1}, teams[2] = {0, 0};
+    parallel_region(2, [&](int rank, int team) {
+      teams[rank] = team;
+      written[rank] = run + rank;
+      team_barrier();
+      seen[rank] = written[(rank + 1) % team];
+    });
+    ASSERT_EQ(teams[0], 2);
+    ASSERT_EQ(seen[0], run + 1) << "run " << run;
+    ASSERT_EQ(seen[1], run) << "run " << run;
+  }
+  int inner_team = 0;
+  parallel_region(2, [&](int rank, int) {
+    if (rank == 0) parallel_region(2, [&](int, int team) { inner_team = team; });
+  });
+  EXPECT_EQ(inner_team, 1);
+}
+
 }  // namespace
 }  // namespace grasprt
