@@ -8,6 +8,7 @@
 // Not yet covered: VAE decode, text encoding and the SD-1.5-sized config.
 #include <benchmark/benchmark.h>
 
+#include <omp.h>
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
@@ -119,9 +120,11 @@ BENCHMARK(BM_GuidedStep)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTi
 void BM_GuidedStepPlanned(benchmark::State& st) {
   Fixture& f = fixture();
   gd::GuidanceMemory mem;
+  gd::GuidanceGrad out;  // reused, as ddim_run does: no allocation per step
   const gd::GuidanceSpec g = grasprt::bench::guidance_case();
   for (auto _ : st)
-    benchmark::DoNotOptimize(gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g));
+    benchmark::DoNotOptimize(
+        gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g, out));
   report_torch(st, "guided_step_s");
 }
 BENCHMARK(BM_GuidedStepPlanned)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
@@ -180,6 +183,24 @@ BENCHMARK(BM_DdimRun)
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)
     ->UseRealTime();
+
+// One fork/join of a 2-thread team with a trivial body: the engine's pool
+// (what every parallel_for pays) against a bare libgomp region (what it paid
+// before session 5). Run libgomp first: its idle team spins for a while
+// after its last region and would otherwise share the cores with the pool.
+void BM_EmptyRegion(benchmark::State& st) {
+  int sink[2] = {0, 0};
+  if (st.range(0) == 0) {
+    for (auto _ : st) {
+#pragma omp parallel num_threads(2)
+      sink[omp_get_thread_num() & 1] += 1;
+    }
+  } else {
+    for (auto _ : st) grasprt::parallel_for(2, [&](int64_t b, int64_t) { sink[b & 1] += 1; });
+  }
+  benchmark::DoNotOptimize(sink);
+}
+BENCHMARK(BM_EmptyRegion)->Arg(0)->Arg(1)->ArgName("pool")->MinTime(0.3)->UseRealTime();
 
 }  // namespace
 

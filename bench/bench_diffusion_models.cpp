@@ -206,6 +206,7 @@ struct Runner {
   Tensor z, cond, ctx, sample, latent, ids, out;
   gd::UNetMemory umem;
   gd::GuidanceMemory gmem;
+  gd::GuidanceGrad gout;  // reused across passes (no allocation per step)
   gd::VaeMemory vmem;
   gd::TextEncoderMemory tmem;
   gd::GuidanceSpec spec = grasprt::bench::guidance_case();
@@ -248,8 +249,10 @@ struct Runner {
       ok(unet->forward(sample, 333, ctx, umem, out), "unet forward");
       return out;
     }
-    if (kind == "guided_step")
-      return ok(gd::attention_guidance_grad(*unet, gmem, z, cond, 981, ctx, spec), "guided").grad;
+    if (kind == "guided_step") {
+      ok(gd::attention_guidance_grad(*unet, gmem, z, cond, 981, ctx, spec, gout), "guided");
+      return gout.grad;
+    }
     if (kind == "vae_decode") {
       ok(vae->decode(latent, vmem, out), "vae decode");
     } else {

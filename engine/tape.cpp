@@ -205,7 +205,9 @@ Status Tape::plan_gradients(int32_t root, const std::vector<uint8_t>& needed) {
     temp_slot_[static_cast<size_t>(i)] = planner.request(max_bytes, 0, P + 1, "grad temporary");
   GRASPRT_ASSIGN_OR_RETURN(grad_ws_, planner.build());
   ++allocations_;
-  std::swap(plan_key_, key);
+  // A copy, not a swap: key_scratch_ keeps its capacity, so the next
+  // backward (the first planned one) does not regrow it.
+  plan_key_.assign(key.begin(), key.end());
   return Status::ok();
 }
 

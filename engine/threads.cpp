@@ -3,27 +3,47 @@
 #include <omp.h>
 #include <sched.h>
 
+#include <atomic>
+
+#include "engine/thread_pool.hpp"
+
 namespace grasprt {
 
+namespace {
+// The engine's thread count (0: not read yet).
+std::atomic<int> g_threads{0};
+}  // namespace
+
 void set_num_threads(int n) {
-  omp_set_num_threads(n < 1 ? 1 : n);
+  if (n < 1) n = 1;
+  g_threads.store(n, std::memory_order_relaxed);
+  // What is left on OpenMP (Eigen, the bench's machine-ceiling probe)
+  // follows the same count.
+  omp_set_num_threads(n);
 }
 
 int num_threads() {
-  return omp_get_max_threads();
+  int n = g_threads.load(std::memory_order_relaxed);
+  if (n > 0) return n;
+  n = omp_get_max_threads();
+  if (n < 1) n = 1;
+  int expected = 0;
+  g_threads.compare_exchange_strong(expected, n, std::memory_order_relaxed);
+  return g_threads.load(std::memory_order_relaxed);
 }
 
 namespace detail {
-int team_rank() {
-  return omp_get_thread_num();
+bool in_region() {
+  return ThreadPool::current_team() > 0;
 }
-int team_size() {
-  return omp_get_num_threads();
+void run_team(int t, RegionBody body, const void* ctx) {
+  ThreadPool::instance().run(t, num_threads() - 1, body, ctx);
 }
 }  // namespace detail
 
 void team_barrier() {
-#pragma omp barrier
+  const int team = detail::ThreadPool::current_team();
+  if (team > 1) detail::ThreadPool::instance().barrier(team);
 }
 
 bool pin_to_cores(int cores) {
@@ -39,7 +59,9 @@ bool pin_to_cores(int cores) {
       ++picked;
     }
   }
-  return picked == cores && sched_setaffinity(0, sizeof(want), &want) == 0;
+  if (picked != cores || sched_setaffinity(0, sizeof(want), &want) != 0) return false;
+  detail::ThreadPool::instance().restart();
+  return true;
 }
 
 }  // namespace grasprt

@@ -1,15 +1,19 @@
 // Threading: one API for the thread count and one static, deterministic way to
-// split work. OpenMP is underneath; the partition depends only on the range
-// and the thread count, never on timing, so the same inputs and thread count
-// give bit-identical results (reductions combine partial results in thread
-// order).
+// split work. A process-wide spin-then-sleep worker pool is underneath
+// (engine/thread_pool.hpp: ownership, lifetime, fork behaviour); the
+// partition depends only on the range and the thread count, never on
+// timing, so the same inputs and thread count give bit-identical results
+// (reductions combine partial results in thread order).
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
 
 namespace grasprt {
 
-// Sets the number of threads every later parallel region uses (>= 1).
+// Sets the number of threads every later parallel region uses (>= 1; the
+// pool resizes at the next region). The default is OpenMP's
+// (OMP_NUM_THREADS, else the CPUs available), read on first use.
 void set_num_threads(int n);
 int num_threads();
 
@@ -23,10 +27,12 @@ inline Range static_chunk(int64_t total, int chunk, int chunks) {
 }
 
 namespace detail {
-// This thread's rank in the current parallel team and the team's size (0 and
-// 1 outside a region).
-int team_rank();
-int team_size();
+using RegionBody = void (*)(const void* ctx, int rank, int team);
+// True on any rank of a running region (a region opened there runs inline).
+bool in_region();
+// Runs body(ctx, rank, team) on a team of up to t >= 2 threads, rank 0 on
+// the caller; returns when all ranks have.
+void run_team(int t, RegionBody body, const void* ctx);
 }  // namespace detail
 
 // Waits until every thread of the current parallel_region team has reached
@@ -39,9 +45,9 @@ void team_barrier();
 // t), run by team thread c (c mod the team size when the team is smaller,
 // e.g. nested inside another region: then one thread runs every chunk in
 // order), so what each chunk computes never depends on timing.
-// One barrier per call (the region's end): a parallel region costs a few
-// microseconds here (2-core EPYC VM, libgomp), which a U-Net pass at 16x16
-// pays ~250 times; the former `omp for` inside the region added a second.
+// A U-Net pass at 16x16 opens ~250 regions of a few microseconds each, so a
+// region's fork/join must cost well under a microsecond when the workers
+// are awake (the pool: a store and a spin, no syscall).
 template <typename Fn>
 void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
   if (total <= 0) return;
@@ -52,14 +58,24 @@ void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
     fn(int64_t{0}, total);
     return;
   }
-#pragma omp parallel num_threads(t)
-  {
-    const int team = detail::team_size();
-    for (int c = detail::team_rank(); c < t; c += team) {
-      const Range r = static_chunk(total, c, t);
-      if (r.begin < r.end) fn(r.begin, r.end);
+  struct Job {
+    std::remove_reference_t<Fn>* fn;
+    int64_t total;
+    int chunks;
+  };
+  const Job job{&fn, total, t};
+  auto body = [](const void* ctx, int rank, int team) {
+    const Job& j = *static_cast<const Job*>(ctx);
+    for (int c = rank; c < j.chunks; c += team) {
+      const Range r = static_chunk(j.total, c, j.chunks);
+      if (r.begin < r.end) (*j.fn)(r.begin, r.end);
     }
+  };
+  if (detail::in_region()) {
+    body(&job, 0, 1);
+    return;
   }
+  detail::run_team(t, body, &job);
 }
 
 // Runs fn(rank, team) once on each thread of a team of up to `t` threads
@@ -70,16 +86,21 @@ void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
 template <typename Fn>
 void parallel_region(int t, Fn&& fn) {
   if (t > num_threads()) t = num_threads();
-  if (t <= 1) {
+  if (t <= 1 || detail::in_region()) {
     fn(0, 1);
     return;
   }
-#pragma omp parallel num_threads(t)
-  fn(detail::team_rank(), detail::team_size());
+  detail::run_team(
+      t,
+      [](const void* ctx, int rank, int team) {
+        (*static_cast<std::remove_reference_t<Fn>*>(const_cast<void*>(ctx)))(rank, team);
+      },
+      &fn);
 }
 
-// Pins the calling process's threads to the first `cores` CPUs of its
-// affinity mask (benchmarks use 2). Returns false if the OS refuses.
+// Pins the calling thread to the first `cores` CPUs of its affinity mask
+// (benchmarks use 2) and restarts the pool's workers so they inherit it.
+// Returns false if the OS refuses.
 bool pin_to_cores(int cores);
 
 }  // namespace grasprt

@@ -99,11 +99,11 @@ Result<Var> injection_root(Tape& tape, ActivationPlan* plan, const AttentionCapt
 
 // The shared body: `memory` null is the unplanned path (fresh tape state is
 // the caller's `tape`, per-op allocations).
-Result<GuidanceGrad> guidance_pass(const UNet2DConditionModel& unet, Tape& tape,
-                                   AttentionCapture& cap, const GridAttentionLayers& gl,
-                                   UNetMemory* memory, Tensor* grad_out, const Tensor& z,
-                                   const Tensor& cond, double t, const Tensor& context,
-                                   const GuidanceSpec& spec, bool borrow_saves) {
+Status guidance_pass(const UNet2DConditionModel& unet, Tape& tape, AttentionCapture& cap,
+                     const GridAttentionLayers& gl, UNetMemory* memory, Tensor* grad_out,
+                     const Tensor& z, const Tensor& cond, double t, const Tensor& context,
+                     const GuidanceSpec& spec, bool borrow_saves, AttentionLossScratch& scratch,
+                     GuidanceGrad& g) {
   ActivationPlan* plan = memory ? &memory->plan : nullptr;
   tape.set_recording(true);
   // Every buffer of the pass is written once and lives to the end of the
@@ -127,25 +127,22 @@ Result<GuidanceGrad> guidance_pass(const UNet2DConditionModel& unet, Tape& tape,
   const int n = static_cast<int>(A.dim(2));
   GRASPRT_ASSIGN_OR_RETURN(Tensor dA, layers::buffer(plan, A.shape()));
   GRASPRT_ASSIGN_OR_RETURN(Tensor dSA, layers::buffer(plan, SA.shape()));
-  GuidanceGrad g;
   g.cross_layers = static_cast<int>(nc);
   g.self_layers = static_cast<int>(ns);
   g.cross_map = A;
   g.self_map = SA;
-  GRASPRT_ASSIGN_OR_RETURN(
-      g.loss, attention_loss({A.data<float>(), static_cast<size_t>(A.numel())}, n,
-                             {SA.data<float>(), static_cast<size_t>(SA.numel())}, spec.key_tokens,
-                             spec.corner_cells, spec.loss,
-                             {dA.data<float>(), static_cast<size_t>(dA.numel())},
-                             {dSA.data<float>(), static_cast<size_t>(dSA.numel())}));
+  GRASPRT_RETURN_IF_ERROR(attention_loss(
+      {A.data<float>(), static_cast<size_t>(A.numel())}, n,
+      {SA.data<float>(), static_cast<size_t>(SA.numel())}, spec.key_tokens, spec.corner_cells,
+      spec.loss, {dA.data<float>(), static_cast<size_t>(dA.numel())},
+      {dSA.data<float>(), static_cast<size_t>(dSA.numel())}, scratch, g.loss));
   GRASPRT_ASSIGN_OR_RETURN(Var total, injection_root(tape, plan, cap, nc, dA, dSA));
   if (grad_out) {
     g.grad = *grad_out;
   } else {
     GRASPRT_ASSIGN_OR_RETURN(g.grad, layers::buffer(nullptr, z.shape()));
   }
-  GRASPRT_RETURN_IF_ERROR(tape.backward(total, {&zv, 1}, {&g.grad, 1}));
-  return g;
+  return tape.backward(total, {&zv, 1}, {&g.grad, 1});
 }
 
 Status check_guidance_inputs(const GridAttentionLayers& gl, const Tensor& z, int grid) {
@@ -179,13 +176,25 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet, T
   GRASPRT_RETURN_IF_ERROR(check_guidance_inputs(gl, z, grid));
   AttentionCapture cap;
   set_capture_names(cap, gl);
-  return guidance_pass(unet, tape, cap, gl, nullptr, nullptr, z, cond, t, context, spec, false);
+  AttentionLossScratch scratch;
+  GuidanceGrad g;
+  GRASPRT_RETURN_IF_ERROR(guidance_pass(unet, tape, cap, gl, nullptr, nullptr, z, cond, t, context,
+                                        spec, false, scratch, g));
+  return g;
 }
 
 Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet,
                                              GuidanceMemory& memory, const Tensor& z,
                                              const Tensor& cond, double t, const Tensor& context,
                                              const GuidanceSpec& spec) {
+  GuidanceGrad g;
+  GRASPRT_RETURN_IF_ERROR(attention_guidance_grad(unet, memory, z, cond, t, context, spec, g));
+  return g;
+}
+
+Status attention_guidance_grad(const UNet2DConditionModel& unet, GuidanceMemory& memory,
+                               const Tensor& z, const Tensor& cond, double t, const Tensor& context,
+                               const GuidanceSpec& spec, GuidanceGrad& out) {
   const int grid = spec.loss.grid;
   if (memory.layers_hw != z.dim(2) || memory.layers_grid != grid) {
     memory.layers = unet_grid_attention_layers(unet.config(), static_cast<int>(z.dim(2)), grid);
@@ -205,13 +214,13 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet,
       sample, context.shape(),
       2 * static_cast<int64_t>(memory.capture.names.size()) + (memory.borrow_saves ? 1 : 0), key);
   GRASPRT_RETURN_IF_ERROR(memory.unet.plan.begin({key.data(), nk}));
-  auto g = guidance_pass(unet, memory.tape, memory.capture, memory.layers, &memory.unet,
-                         &memory.grad, z, cond, t, context, spec, memory.borrow_saves);
-  if (!g) return g.status();
+  const Status st =
+      guidance_pass(unet, memory.tape, memory.capture, memory.layers, &memory.unet, &memory.grad, z,
+                    cond, t, context, spec, memory.borrow_saves, memory.loss_scratch, out);
+  if (!st.is_ok()) return st;
   // The tape's nodes hold views of the pass's buffers; they end with the pass.
   memory.tape.begin();
-  GRASPRT_RETURN_IF_ERROR(memory.unet.plan.end());
-  return g;
+  return memory.unet.plan.end();
 }
 
 }  // namespace grasprt::diffusion

@@ -35,8 +35,9 @@ struct GuidanceGrad {
 
 // Reusable memory of repeated guided passes: the planned activations of the
 // taped pass and its loss, the tape (saved tensors and gradient plan), the
-// capture list and the gradient. After the first step at a latent size a
-// step allocates only the loss value's small vectors (attention_loss).
+// capture list, the loss's scratch and the gradient. After the first step at
+// a latent size, a step into a reused GuidanceGrad (the out-parameter
+// overload) allocates nothing (tests/models/test_planned_memory.cpp).
 struct GuidanceMemory {
   // The tape keeps views of the pass's buffers instead of copying what the
   // VJPs read (Tape::set_borrow_saves): planned steps are ~13% faster at the
@@ -51,6 +52,7 @@ struct GuidanceMemory {
   GridAttentionLayers layers;
   int64_t layers_hw = -1;  // latent size `layers` was derived for
   int layers_grid = -1;
+  AttentionLossScratch loss_scratch;
   Tensor grad;
 };
 
@@ -67,5 +69,10 @@ Result<GuidanceGrad> attention_guidance_grad(const UNet2DConditionModel& unet,
                                              GuidanceMemory& memory, const Tensor& z,
                                              const Tensor& cond, double t, const Tensor& context,
                                              const GuidanceSpec& spec);
+// The same into `out`: reusing one `out` across steps, a warmed-up step
+// makes no heap allocation (the loss value's vectors keep their capacity).
+Status attention_guidance_grad(const UNet2DConditionModel& unet, GuidanceMemory& memory,
+                               const Tensor& z, const Tensor& cond, double t, const Tensor& context,
+                               const GuidanceSpec& spec, GuidanceGrad& out);
 
 }  // namespace grasprt::diffusion

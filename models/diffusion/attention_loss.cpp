@@ -20,7 +20,7 @@ struct SmoothMax {
 
 // Max of the reflect-padded, kernel-smoothed grid x grid map `at(cell)`.
 template <typename At>
-SmoothMax smooth_max(At at, int grid, const std::vector<double>& k, int ks) {
+SmoothMax smooth_max(At at, int grid, const double* k, int ks) {
   const int r = ks / 2;
   SmoothMax best;
   best.value = -INFINITY;
@@ -38,31 +38,33 @@ SmoothMax smooth_max(At at, int grid, const std::vector<double>& k, int ks) {
 
 // Adds g * d(smoothed[row, col]) / d(map) into `acc(cell, value)`.
 template <typename Acc>
-void smooth_max_backward(const SmoothMax& m, double g, int grid, const std::vector<double>& k,
-                         int ks, Acc acc) {
+void smooth_max_backward(int row, int col, double g, int grid, const double* k, int ks, Acc acc) {
   const int r = ks / 2;
   for (int a = 0; a < ks; ++a)
     for (int b = 0; b < ks; ++b)
-      acc(reflect(m.row + a - r, grid) * grid + reflect(m.col + b - r, grid),
+      acc(reflect(row + a - r, grid) * grid + reflect(col + b - r, grid),
           g * k[static_cast<size_t>(a * ks + b)]);
+}
+
+// gaussian_kernel_2d into k (size * size values), without a temporary.
+void fill_gaussian_kernel_2d(int size, double sigma, std::vector<double>& k) {
+  k.resize(static_cast<size_t>(size * size));
+  const double mu = (size - 1) / 2.0;
+  auto g = [&](int i) {
+    const double x = (i - mu) / (2 * sigma);
+    return std::exp(-x * x);
+  };
+  double sum = 0;
+  for (int a = 0; a < size; ++a)
+    for (int b = 0; b < size; ++b) sum += (k[static_cast<size_t>(a * size + b)] = g(a) * g(b));
+  for (double& v : k) v /= sum;
 }
 
 }  // namespace
 
 std::vector<double> gaussian_kernel_2d(int size, double sigma) {
-  std::vector<double> g(static_cast<size_t>(size));
-  const double mu = (size - 1) / 2.0;
-  for (int i = 0; i < size; ++i) {
-    const double x = (i - mu) / (2 * sigma);
-    g[static_cast<size_t>(i)] = std::exp(-x * x);
-  }
-  std::vector<double> k(static_cast<size_t>(size * size));
-  double sum = 0;
-  for (int a = 0; a < size; ++a)
-    for (int b = 0; b < size; ++b)
-      sum += (k[static_cast<size_t>(a * size + b)] =
-                  g[static_cast<size_t>(a)] * g[static_cast<size_t>(b)]);
-  for (double& v : k) v /= sum;
+  std::vector<double> k;
+  fill_gaussian_kernel_2d(size, sigma, k);
   return k;
 }
 
@@ -72,6 +74,17 @@ Result<AttentionLossValue> attention_loss(std::span<const float> cross, int n,
                                           std::span<const int> corner_cells,
                                           const AttentionLossOptions& o, std::span<float> d_cross,
                                           std::span<float> d_self) {
+  AttentionLossScratch scratch;
+  AttentionLossValue v;
+  GRASPRT_RETURN_IF_ERROR(attention_loss(cross, n, self_attn, key_tokens, corner_cells, o, d_cross,
+                                         d_self, scratch, v));
+  return v;
+}
+
+Status attention_loss(std::span<const float> cross, int n, std::span<const float> self_attn,
+                      std::span<const int> key_tokens, std::span<const int> corner_cells,
+                      const AttentionLossOptions& o, std::span<float> d_cross,
+                      std::span<float> d_self, AttentionLossScratch& sc, AttentionLossValue& v) {
   const int grid = o.grid;
   if (grid < 2 || o.kernel_size < 1 || o.kernel_size % 2 == 0 || o.kernel_size / 2 >= grid ||
       !(o.sigma > 0))
@@ -108,12 +121,17 @@ Result<AttentionLossValue> attention_loss(std::span<const float> cross, int n,
                                                     " outside [0, " + std::to_string(P) + ")");
 
   const int ks = o.kernel_size;
-  const std::vector<double> k = gaussian_kernel_2d(ks, o.sigma);
+  fill_gaussian_kernel_2d(ks, o.sigma, sc.kernel);
+  const double* k = sc.kernel.data();
   const size_t C = N - 2;  // token columns kept: 1 .. n-2
-  AttentionLossValue v;
+  v.loss = v.text_loss = v.image_loss = 0;
+  v.token_max.clear();
+  v.corner_max.clear();
+  sc.token_cell.clear();
+  sc.corner_cell.clear();
 
   // A_T = softmax(scale * A[:, 1:n-1]) per row, in double.
-  std::vector<double> at;
+  std::vector<double>& at = sc.at;
   if (!key_tokens.empty()) {
     at.resize(P * C);
     for (size_t p = 0; p < P; ++p) {
@@ -126,55 +144,55 @@ Result<AttentionLossValue> attention_loss(std::span<const float> cross, int n,
       for (size_t c = 0; c < C; ++c) at[p * C + c] /= sum;
     }
   }
-  std::vector<SmoothMax> tok_max;
   for (int s : key_tokens) {
     const size_t col = static_cast<size_t>(s - 1);
-    tok_max.push_back(
-        smooth_max([&](int cell) { return at[static_cast<size_t>(cell) * C + col]; }, grid, k, ks));
-    v.token_max.push_back(tok_max.back().value);
+    const SmoothMax m =
+        smooth_max([&](int cell) { return at[static_cast<size_t>(cell) * C + col]; }, grid, k, ks);
+    v.token_max.push_back(m.value);
+    sc.token_cell.push_back(m.row * grid + m.col);
   }
-  std::vector<SmoothMax> cor_max;
   for (int h : corner_cells) {
     const float* row = self_attn.data() + static_cast<size_t>(h) * P;
-    cor_max.push_back(
-        smooth_max([&](int cell) { return static_cast<double>(row[cell]); }, grid, k, ks));
-    v.corner_max.push_back(cor_max.back().value);
+    const SmoothMax m =
+        smooth_max([&](int cell) { return static_cast<double>(row[cell]); }, grid, k, ks);
+    v.corner_max.push_back(m.value);
+    sc.corner_cell.push_back(m.row * grid + m.col);
   }
-  // Hinges; gradient weights dL/dm (as torch: clamp passes the gradient where 1 - m > 0).
-  std::vector<double> g_tok(tok_max.size(), 0.0), g_cor(cor_max.size(), 0.0);
+  // Hinges; gradient weights dL/dm (as torch: clamp passes the gradient where
+  // 1 - m > 0). Text: every token, or only the worst one.
+  const size_t nt = v.token_max.size();
+  size_t worst = 0;
   if (o.worst_token) {
-    size_t worst = 0;
     double wv = -INFINITY;
-    for (size_t i = 0; i < tok_max.size(); ++i) {
-      const double hng = std::max(0.0, 1.0 - tok_max[i].value);
+    for (size_t i = 0; i < nt; ++i) {
+      const double hng = std::max(0.0, 1.0 - v.token_max[i]);
       if (hng > wv) wv = hng, worst = i;
     }
-    if (!tok_max.empty()) {
-      v.text_loss = wv;
-      if (1.0 - tok_max[worst].value > 0) g_tok[worst] = -o.lambda;
-    }
+    if (nt > 0) v.text_loss = wv;
   } else {
-    for (size_t i = 0; i < tok_max.size(); ++i) {
-      v.text_loss += std::max(0.0, 1.0 - tok_max[i].value);
-      if (1.0 - tok_max[i].value > 0) g_tok[i] = -o.lambda;
-    }
+    for (size_t i = 0; i < nt; ++i) v.text_loss += std::max(0.0, 1.0 - v.token_max[i]);
   }
-  for (size_t i = 0; i < cor_max.size(); ++i) {
-    v.image_loss += std::max(0.0, 1.0 - cor_max[i].value);
-    if (1.0 - cor_max[i].value > 0) g_cor[i] = -(1.0 - o.lambda);
-  }
+  auto g_tok = [&](size_t i) {
+    if (o.worst_token && i != worst) return 0.0;
+    return 1.0 - v.token_max[i] > 0 ? -o.lambda : 0.0;
+  };
+  auto g_cor = [&](size_t i) { return 1.0 - v.corner_max[i] > 0 ? -(1.0 - o.lambda) : 0.0; };
+  for (size_t i = 0; i < v.corner_max.size(); ++i)
+    v.image_loss += std::max(0.0, 1.0 - v.corner_max[i]);
   v.loss = o.lambda * v.text_loss + (1.0 - o.lambda) * v.image_loss;
 
   if (!d_cross.empty()) {
     std::fill(d_cross.begin(), d_cross.end(), 0.0f);
     if (!key_tokens.empty()) {
-      std::vector<double> d_at(P * C, 0.0);
-      for (size_t i = 0; i < tok_max.size(); ++i) {
-        if (g_tok[i] == 0) continue;
+      std::vector<double>& d_at = sc.d_at;
+      d_at.assign(P * C, 0.0);
+      for (size_t i = 0; i < nt; ++i) {
+        const double g = g_tok(i);
+        if (g == 0) continue;
         const size_t col = static_cast<size_t>(key_tokens[i] - 1);
-        smooth_max_backward(tok_max[i], g_tok[i], grid, k, ks, [&](int cell, double g) {
-          d_at[static_cast<size_t>(cell) * C + col] += g;
-        });
+        smooth_max_backward(
+            sc.token_cell[i] / grid, sc.token_cell[i] % grid, g, grid, k, ks,
+            [&](int cell, double gv) { d_at[static_cast<size_t>(cell) * C + col] += gv; });
       }
       for (size_t p = 0; p < P; ++p) {  // softmax VJP per row, then the scale
         double dot = 0;
@@ -186,16 +204,26 @@ Result<AttentionLossValue> attention_loss(std::span<const float> cross, int n,
     }
   }
   if (!d_self.empty()) {
-    std::vector<double> d(self_attn.size(), 0.0);
-    for (size_t i = 0; i < cor_max.size(); ++i) {
-      if (g_cor[i] == 0) continue;
+    // Only the corners' rows receive gradient: zero and convert just those
+    // (the rest of d_self is 0, as the double map's would be).
+    std::vector<double>& d = sc.d_self;
+    d.resize(self_attn.size());
+    std::fill(d_self.begin(), d_self.end(), 0.0f);
+    for (int h : corner_cells)
+      std::fill_n(d.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(h) * P), P, 0.0);
+    for (size_t i = 0; i < v.corner_max.size(); ++i) {
+      const double g = g_cor(i);
+      if (g == 0) continue;
       const size_t base = static_cast<size_t>(corner_cells[i]) * P;
-      smooth_max_backward(cor_max[i], g_cor[i], grid, k, ks,
-                          [&](int cell, double g) { d[base + static_cast<size_t>(cell)] += g; });
+      smooth_max_backward(sc.corner_cell[i] / grid, sc.corner_cell[i] % grid, g, grid, k, ks,
+                          [&](int cell, double gv) { d[base + static_cast<size_t>(cell)] += gv; });
     }
-    for (size_t i = 0; i < d.size(); ++i) d_self[i] = static_cast<float>(d[i]);
+    for (int h : corner_cells) {
+      const size_t base = static_cast<size_t>(h) * P;
+      for (size_t c = 0; c < P; ++c) d_self[base + c] = static_cast<float>(d[base + c]);
+    }
   }
-  return v;
+  return Status::ok();
 }
 
 double guidance_step_size(int i, int num_steps, double scale, double lo, double hi) {

@@ -39,6 +39,19 @@ struct AttentionLossValue {
 // The normalised 2-D kernel (size x size, row-major).
 std::vector<double> gaussian_kernel_2d(int size, double sigma);
 
+// attention_loss's working memory (double copies of the maps and their
+// gradients, the smoothing kernel, the argmax cells). Kept by a caller that
+// evaluates the loss repeatedly (GuidanceMemory), so a warmed-up call
+// allocates nothing: the vectors only grow.
+struct AttentionLossScratch {
+  std::vector<double> kernel;    // ks * ks
+  std::vector<double> at;        // P * (n - 2): A_T
+  std::vector<double> d_at;      // P * (n - 2)
+  std::vector<double> d_self;    // P * P (only the corner rows are touched)
+  std::vector<int> token_cell;   // argmax (row * grid + col) per key token
+  std::vector<int> corner_cell;  // argmax per corner
+};
+
 // cross: P * n_tokens floats (row-major (P, n)); self_attn: P * P floats.
 // key_tokens: indices into the n-token context, each in [1, n-2];
 // corner_cells: cells in [0, P). Either list may be empty (its term is 0).
@@ -52,6 +65,13 @@ Result<AttentionLossValue> attention_loss(std::span<const float> cross, int n_to
                                           const AttentionLossOptions& options,
                                           std::span<float> d_cross = {},
                                           std::span<float> d_self = {});
+// The same into `out` (its vectors reused) with the caller's scratch: no
+// allocation once both have held this size. Same errors; same bits.
+Status attention_loss(std::span<const float> cross, int n_tokens, std::span<const float> self_attn,
+                      std::span<const int> key_tokens, std::span<const int> corner_cells,
+                      const AttentionLossOptions& options, std::span<float> d_cross,
+                      std::span<float> d_self, AttentionLossScratch& scratch,
+                      AttentionLossValue& out);
 
 // alpha_i = scale * sqrt(linspace(lo, hi, num_steps)[i]) (A&E's step size).
 double guidance_step_size(int step_index, int num_steps, double scale = 20.0, double lo = 1.0,

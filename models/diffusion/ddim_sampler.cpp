@@ -161,8 +161,8 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
     const int t = sched.timesteps()[static_cast<size_t>(i)];
     const GuidanceSpec* g = opt.guidance;
     if (g && std::find(g->steps.begin(), g->steps.end(), i) != g->steps.end()) {
-      GRASPRT_ASSIGN_OR_RETURN(GuidanceGrad gg,
-                               attention_guidance_grad(unet, guided, z, cond, t, context, *g));
+      GuidanceGrad& gg = mem.guided_step;
+      GRASPRT_RETURN_IF_ERROR(attention_guidance_grad(unet, guided, z, cond, t, context, *g, gg));
       const double alpha = guidance_step_size(i, steps, g->alpha_scale);
       float* zp = z.data<float>();
       const float* gp = gg.grad.data<float>();

@@ -75,6 +75,7 @@ Result<CfgMode> cfg_mode(const DdimRunOptions& options, bool has_cond);
 struct DdimMemory {
   UNetMemory unet;
   GuidanceMemory guided;
+  GuidanceGrad guided_step;  // the last guided step's result (its vectors reused)
 };
 
 Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& sched,

@@ -178,53 +178,73 @@ TEST(PlannedMemory, UNetForwardAllocatesNothingAfterWarmupAndIsBitIdentical) {
   EXPECT_NE(e.message().find("output tensor"), std::string::npos) << e.message();
 }
 
-TEST(PlannedMemory, GuidedStepAllocatesOnlySmallVectorsAfterWarmupAndIsBitIdentical) {
+TEST(PlannedMemory, GuidedStepAllocatesNothingAfterWarmupAndIsBitIdentical) {
   Fixture& f = fixture();
   ASSERT_TRUE(f.unet);
   Tape tape;
   auto ref = diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
   ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
   diffusion::GuidanceMemory mem;
-  auto warm = diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec);
-  ASSERT_TRUE(warm.is_ok()) << warm.status().to_string();
-  EXPECT_EQ(std::memcmp(warm->grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
+  diffusion::GuidanceGrad g;  // reused across steps, as ddim_run does
+  const Status warm =
+      diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec, g);
+  ASSERT_TRUE(warm.is_ok()) << warm.to_string();
+  EXPECT_EQ(std::memcmp(g.grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
   int64_t news = 0, aligned = 0;
   {
     AllocWindow w;
-    auto g = diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec);
+    const Status st =
+        diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec, g);
     std::tie(news, aligned) = w.stop();
-    ASSERT_TRUE(g.is_ok()) << g.status().to_string();
-    EXPECT_EQ(std::memcmp(g->grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
-    EXPECT_EQ(g->loss.loss, ref->loss.loss);
-    EXPECT_EQ(std::memcmp(g->cross_map.raw(), ref->cross_map.raw(), ref->cross_map.nbytes()), 0);
+    ASSERT_TRUE(st.is_ok()) << st.to_string();
   }
-  // What attention_loss alone allocates on the same maps (its std::vectors:
-  // double copies of the maps, per-token maxima, the returned m_s and m_h).
-  std::vector<float> dA(static_cast<size_t>(ref->cross_map.numel()));
-  std::vector<float> dSA(static_cast<size_t>(ref->self_map.numel()));
-  const int n = static_cast<int>(ref->cross_map.dim(2));
-  int64_t loss_news = 0;
-  {
-    AllocWindow w;
-    auto l = diffusion::attention_loss({ref->cross_map.data<float>(), dA.size()}, n,
-                                       {ref->self_map.data<float>(), dSA.size()}, f.spec.key_tokens,
-                                       f.spec.corner_cells, f.spec.loss, dA, dSA);
-    loss_news = w.stop().first;
-    ASSERT_TRUE(l.is_ok());
-  }
+  EXPECT_EQ(std::memcmp(g.grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
+  EXPECT_EQ(g.loss.loss, ref->loss.loss);
+  EXPECT_EQ(g.loss.token_max, ref->loss.token_max);
+  EXPECT_EQ(g.loss.corner_max, ref->loss.corner_max);
+  EXPECT_EQ(std::memcmp(g.cross_map.raw(), ref->cross_map.raw(), ref->cross_map.nbytes()), 0);
   std::printf(
-      "guided step: %lld operator-new calls (attention_loss alone: %lld), %lld engine buffers; "
-      "planned activations %zu B + scratch %zu B, tape saved %zu B, gradients %zu B\n",
-      static_cast<long long>(news), static_cast<long long>(loss_news),
-      static_cast<long long>(aligned), mem.unet.plan.activation_bytes(),
-      mem.unet.plan.scratch_bytes(), mem.tape.saved_capacity(), mem.tape.grad_workspace_bytes());
+      "guided step: %lld operator-new calls, %lld engine buffers; planned activations %zu B + "
+      "scratch %zu B, tape saved %zu B, gradients %zu B\n",
+      static_cast<long long>(news), static_cast<long long>(aligned),
+      mem.unet.plan.activation_bytes(), mem.unet.plan.scratch_bytes(), mem.tape.saved_capacity(),
+      mem.tape.grad_workspace_bytes());
   EXPECT_EQ(aligned, 0);
-  // The stated constant: attention_loss's vectors plus 12 small
-  // std::vector<double> temporaries that VJP kernels called by
-  // Tape::backward make (kernels/, independent of the model size; measured
-  // 12 on the reference U-Net). No tensor or scratch buffer is allocated.
-  EXPECT_LE(news, loss_news + 12);
-  EXPECT_LE(loss_news, 40);
+  EXPECT_EQ(news, 0);
+}
+
+// attention_loss with a reused scratch and value: the same bits as the
+// allocating form, and no allocation once warm.
+TEST(PlannedMemory, AttentionLossWithScratchAllocatesNothingWhenWarm) {
+  Fixture& f = fixture();
+  ASSERT_TRUE(f.unet);
+  Tape tape;
+  auto ref = diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
+  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  const size_t nc = static_cast<size_t>(ref->cross_map.numel());
+  const size_t ns = static_cast<size_t>(ref->self_map.numel());
+  const int n = static_cast<int>(ref->cross_map.dim(2));
+  std::span<const float> A(ref->cross_map.data<float>(), nc), SA(ref->self_map.data<float>(), ns);
+  std::vector<float> dA0(nc), dSA0(ns), dA(nc, 7.0f), dSA(ns, 7.0f);
+  auto v0 = diffusion::attention_loss(A, n, SA, f.spec.key_tokens, f.spec.corner_cells, f.spec.loss,
+                                      dA0, dSA0);
+  ASSERT_TRUE(v0.is_ok());
+  diffusion::AttentionLossScratch sc;
+  diffusion::AttentionLossValue v;
+  for (int pass = 0; pass < 2; ++pass) {
+    AllocWindow w;
+    const Status st = diffusion::attention_loss(A, n, SA, f.spec.key_tokens, f.spec.corner_cells,
+                                                f.spec.loss, dA, dSA, sc, v);
+    const int64_t news = w.stop().first;
+    ASSERT_TRUE(st.is_ok()) << st.to_string();
+    if (pass == 1) {
+      EXPECT_EQ(news, 0);
+    }
+    EXPECT_EQ(v.loss, v0->loss);
+    EXPECT_EQ(v.token_max, v0->token_max);
+    EXPECT_EQ(std::memcmp(dA.data(), dA0.data(), nc * sizeof(float)), 0);
+    EXPECT_EQ(std::memcmp(dSA.data(), dSA0.data(), ns * sizeof(float)), 0);
+  }
 }
 
 constexpr const char* kSmallVae =

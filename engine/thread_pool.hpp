@@ -1,0 +1,101 @@
+// The worker pool behind parallel_for / parallel_region / team_barrier
+// (engine/threads.hpp). Internal to the engine: nothing else includes it.
+//
+// Why hand-written rather than libgomp: a U-Net pass at the small config
+// opens ~250 parallel regions (a guided step ~500) of a few microseconds
+// each. On this 2-core VM with KPTI, libgomp pays 3.2-4.9 us per region (a
+// fork, a futex_wake syscall per fork, its barriers); this pool pays a
+// store and a spin when its workers are awake (numbers in docs/diffusion.md
+// "Session 5").
+//
+// Ownership and lifetime: one process-wide pool, constructed on the first
+// parallel region (never at static-initialisation time: a static library
+// embedded in a controller starts no thread until it is used), destroyed at
+// exit (its workers are told to stop and joined). It holds num_threads() - 1
+// workers; set_num_threads resizes it at the next region. Workers spin for
+// kSpinNs after their last job (a fork/join without a syscall) and then
+// sleep on a futex, so an idle engine burns no core.
+//
+// One region at a time: regions from two application threads are
+// serialised by a mutex (each runs with the full team); a region opened
+// inside a region (any rank) is a team of one run inline by the caller.
+//
+// fork(): the child of a fork() has none of the parent's workers; a
+// pthread_atfork handler forgets them, and the child's first region starts
+// new ones. Forking while another thread of the parent is inside a region
+// is not supported (POSIX: only async-signal-safe calls in such a child).
+// Linux only (futex).
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <vector>
+
+#include <pthread.h>
+
+#include "engine/threads.hpp"
+
+namespace grasprt::detail {
+
+class ThreadPool {
+ public:
+  // How long an idle worker (or a waiting rank) spins before it sleeps;
+  // the second when the team has more threads than the CPUs it may use.
+  static constexpr int64_t kSpinNs = 200'000;
+  static constexpr int64_t kOversubscribedSpinNs = 2'000;
+
+  static ThreadPool& instance();
+
+  // Runs body(ctx, rank, team) for rank 0..team-1, rank 0 on the calling
+  // thread; returns when every rank has returned. The pool first resizes
+  // to `workers` (num_threads() - 1); team = min(t, 1 + the workers this
+  // process could start). t >= 2.
+  void run(int t, int workers, RegionBody body, const void* ctx);
+
+  // The size of the team the calling thread runs in (0 outside a region).
+  static int current_team();
+
+  // Waits until `team` ranks of the running region have arrived.
+  void barrier(int team);
+
+  // Joins the workers; the next region starts new ones (they inherit the
+  // affinity of the thread that opens it: pin_to_cores uses this).
+  void restart();
+
+  ~ThreadPool();
+  ThreadPool(const ThreadPool&) = delete;
+  ThreadPool& operator=(const ThreadPool&) = delete;
+
+ private:
+  ThreadPool() = default;
+  static void* worker_entry(void* arg);
+  void worker_loop(int rank, uint32_t seen);
+  void resize_locked(int workers);
+  void stop_locked();
+  static void forget_after_fork();
+
+  std::mutex region_mutex_;  // one region at a time
+  std::vector<pthread_t> workers_;
+  bool atfork_registered_ = false;
+
+  // The job: written by the caller before it publishes generation_.
+  RegionBody body_ = nullptr;
+  const void* ctx_ = nullptr;
+  std::atomic<bool> stop_{false};
+  int64_t spin_ns_ = kSpinNs;  // set when the workers start
+
+  // (sequence << 8) | team: a new value starts a region; workers whose rank
+  // is >= team skip it without reading the job.
+  alignas(64) std::atomic<uint32_t> generation_{0};
+  std::atomic<int> generation_sleepers_{0};
+  // Ranks 1.. still running the current region.
+  alignas(64) std::atomic<uint32_t> remaining_{0};
+  std::atomic<int> remaining_sleepers_{0};
+  // team_barrier: arrivals in this phase, and the phase counter.
+  alignas(64) std::atomic<uint32_t> arrived_{0};
+  alignas(64) std::atomic<uint32_t> phase_{0};
+  std::atomic<int> phase_sleepers_{0};
+};
+
+}  // namespace grasprt::detail
