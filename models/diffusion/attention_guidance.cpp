@@ -1,5 +1,6 @@
 #include "models/diffusion/attention_guidance.hpp"
 
+#include "engine/threads.hpp"
 #include "kernels/autodiff.hpp"
 #include "kernels/concat.hpp"
 #include "models/diffusion/taped_layers.hpp"
@@ -18,6 +19,10 @@ Result<Tensor> unet_sample(const Tensor& z, const Tensor& cond) {
 
 namespace {
 
+// Below this many floats an elementwise loop stays on the caller (a region
+// costs ~1 us; 16K floats take a few).
+constexpr int64_t kElementGrain = 16384;
+
 // Head-weighted mean of the captured maps [first, first + count) into a
 // buffer of the pass: a value the loss reads, computed off the tape (the
 // gradient enters each captured map directly, inject_cotangent below).
@@ -35,14 +40,22 @@ Result<Tensor> mean_maps(ActivationPlan* plan, const AttentionCapture& cap, size
       return make_error(ErrorCode::kInternal, "attention guidance: captured maps " +
                                                   m.shape().to_string() + " and " +
                                                   acc.shape().to_string() + " differ");
-    const float c = static_cast<float>(double(cap.heads[i]) / total);
-    const float* p = m.data<float>();
-    if (i == first) {
-      for (int64_t k = 0; k < n; ++k) a[k] = c * p[k];
-    } else {
-      for (int64_t k = 0; k < n; ++k) a[k] = a[k] + c * p[k];
-    }
   }
+  // Elementwise, maps in order per element: any split gives the same bits.
+  parallel_for(
+      n,
+      [&](int64_t b, int64_t e) {
+        for (size_t i = first; i < first + count; ++i) {
+          const float c = static_cast<float>(double(cap.heads[i]) / total);
+          const float* p = cap.maps[i].value.data<float>();
+          if (i == first) {
+            for (int64_t k = b; k < e; ++k) a[k] = c * p[k];
+          } else {
+            for (int64_t k = b; k < e; ++k) a[k] = a[k] + c * p[k];
+          }
+        }
+      },
+      kElementGrain);
   return acc;
 }
 
@@ -60,8 +73,12 @@ Status inject_bwd(BackwardContext& ctx) {
   const auto c = static_cast<float>(ctx.param(0));
   const float* w = ctx.saved(0).data<float>();
   float* d = dp.data<float>();
-  const int64_t n = dp.numel();
-  for (int64_t k = 0; k < n; ++k) d[k] = c * (g * w[k]);
+  parallel_for(
+      dp.numel(),
+      [&](int64_t b, int64_t e) {
+        for (int64_t k = b; k < e; ++k) d[k] = c * (g * w[k]);
+      },
+      kElementGrain);
   return Status::ok();
 }
 
