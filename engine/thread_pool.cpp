@@ -129,6 +129,7 @@ void ThreadPool::resize_locked(int workers) {
   CPU_ZERO(&cpus);
   const int ncpu = sched_getaffinity(0, sizeof(cpus), &cpus) == 0 ? CPU_COUNT(&cpus) : workers + 1;
   spin_ns_ = workers + 1 <= ncpu ? kSpinNs : kOversubscribedSpinNs;
+  busy_spin_ns_ = workers + 1 <= ncpu ? kInRegionSpinNs : kOversubscribedSpinNs;
   const uint32_t seen = generation_.load(std::memory_order_relaxed);
   for (int i = 0; i < workers; ++i) {
     auto* start = new WorkerStart{this, i + 1, seen};
@@ -184,7 +185,7 @@ void ThreadPool::run(int t, int workers, RegionBody body, const void* ctx) {
   tls_team = team;
   body(ctx, 0, team);
   tls_team = 0;
-  wait_until(remaining_, remaining_sleepers_, spin_ns_, [](uint32_t v) { return v == 0; });
+  wait_until(remaining_, remaining_sleepers_, busy_spin_ns_, [](uint32_t v) { return v == 0; });
 }
 
 void ThreadPool::barrier(int team) {
@@ -195,7 +196,7 @@ void ThreadPool::barrier(int team) {
     wake_if_sleeping(phase_, phase_sleepers_);
     return;
   }
-  wait_until(phase_, phase_sleepers_, spin_ns_, [phase](uint32_t v) { return v != phase; });
+  wait_until(phase_, phase_sleepers_, busy_spin_ns_, [phase](uint32_t v) { return v != phase; });
 }
 
 }  // namespace grasprt::detail

@@ -1,6 +1,12 @@
 // The worker pool behind parallel_for / parallel_region / team_barrier
 // (engine/threads.hpp). Internal to the engine: nothing else includes it.
 //
+// Spin budgets (measured on the 2-core VM, docs/diffusion.md "Session 5"):
+// 200 us of idle spin let workers fall asleep between a kernel benchmark's
+// calls and cost the attention VJP 1.5x (wake-up latency and placement);
+// 5 ms idle / 20 ms inside a region (the caller at a join) matched libgomp,
+// whose own default spin is of the same order.
+//
 // Why hand-written rather than libgomp: a U-Net pass at the small config
 // opens ~250 parallel regions (a guided step ~500) of a few microseconds
 // each. On this 2-core VM with KPTI, libgomp pays 3.2-4.9 us per region (a
@@ -14,7 +20,7 @@
 // exit (its workers are told to stop and joined). It holds num_threads() - 1
 // workers; set_num_threads resizes it at the next region. Workers spin for
 // kSpinNs after their last job (a fork/join without a syscall) and then
-// sleep on a futex, so an idle engine burns no core.
+// sleep on a futex, so an idle engine burns no core after that.
 //
 // One region at a time: regions from two application threads are
 // serialised by a mutex (each runs with the full team); a region opened
@@ -42,8 +48,12 @@ class ThreadPool {
  public:
   // How long an idle worker (or a waiting rank) spins before it sleeps;
   // the second when the team has more threads than the CPUs it may use.
-  static constexpr int64_t kSpinNs = 200'000;
+  static constexpr int64_t kSpinNs = 5'000'000;
   static constexpr int64_t kOversubscribedSpinNs = 2'000;
+  // Inside a running region (the caller at the join, a rank at a barrier)
+  // the team is busy, not idle: spin much longer, so an imbalance of a few
+  // hundred microseconds does not cost a futex sleep plus a wake-up.
+  static constexpr int64_t kInRegionSpinNs = 20'000'000;
 
   static ThreadPool& instance();
 
@@ -84,6 +94,7 @@ class ThreadPool {
   const void* ctx_ = nullptr;
   std::atomic<bool> stop_{false};
   int64_t spin_ns_ = kSpinNs;  // set when the workers start
+  int64_t busy_spin_ns_ = kInRegionSpinNs;
 
   // (sequence << 8) | team: a new value starts a region; workers whose rank
   // is >= team skip it without reading the job.
