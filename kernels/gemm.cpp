@@ -58,8 +58,8 @@ Result<PackedOperand> PackedOperand::pack(const MatrixView& m, Side side, Kernel
   const size_t floats = static_cast<size_t>(p.padded_outer_ * p.depth_);
   GRASPRT_ASSIGN_OR_RETURN(p.buf_,
                            AlignedBuffer::allocate(std::max<size_t>(floats * sizeof(float), 64)));
-  StridedX sx = side == Side::kLeft ? StridedX{m.data, m.row_stride, m.col_stride}
-                                    : StridedX{m.data, m.col_stride, m.row_stride};
+  StridedX sx = side == Side::kLeft ? StridedX{m.data, m.row_stride, m.col_stride, uk.transpose}
+                                    : StridedX{m.data, m.col_stride, m.row_stride, uk.transpose};
   float* dst = reinterpret_cast<float*>(p.buf_.data());
   for (int64_t k0 = 0; k0 < p.depth_; k0 += kGemmKc) {
     const int64_t kcb = std::min(kGemmKc, p.depth_ - k0);
@@ -84,7 +84,8 @@ Status gemm(const MatrixView& a, const MatrixView& b, const GemmOutput& c, Kerne
   if (p == KernelPath::kReference) return gemm_ref(a, b, c);
   GRASPRT_ASSIGN_OR_RETURN(const GemmUkernel* uk, gemm_ukernel_for(p));
   StridedX ha, hb;
-  return run_driver(*uk, a.rows, b.cols, a.cols, strided_a(a, &ha), strided_b(b, &hb), c, scratch);
+  return run_driver(*uk, a.rows, b.cols, a.cols, strided_a(a, &ha, uk->transpose),
+                    strided_b(b, &hb, uk->transpose), c, scratch);
 }
 
 Status gemm(const PackedOperand& a, const MatrixView& b, const GemmOutput& c,
@@ -94,8 +95,8 @@ Status gemm(const PackedOperand& a, const MatrixView& b, const GemmOutput& c,
   GRASPRT_RETURN_IF_ERROR(check_view(b, "gemm B"));
   GRASPRT_RETURN_IF_ERROR(check_gemm(a.outer(), b.cols, a.depth(), b.rows, c));
   StridedX hb;
-  return run_driver(a.ukernel(), a.outer(), b.cols, a.depth(), prepacked(a), strided_b(b, &hb), c,
-                    scratch);
+  return run_driver(a.ukernel(), a.outer(), b.cols, a.depth(), prepacked(a),
+                    strided_b(b, &hb, a.ukernel().transpose), c, scratch);
 }
 
 Status gemm(const MatrixView& a, const PackedOperand& b, const GemmOutput& c,
@@ -105,8 +106,8 @@ Status gemm(const MatrixView& a, const PackedOperand& b, const GemmOutput& c,
   GRASPRT_RETURN_IF_ERROR(check_view(a, "gemm A"));
   GRASPRT_RETURN_IF_ERROR(check_gemm(a.rows, b.outer(), a.cols, b.depth(), c));
   StridedX ha;
-  return run_driver(b.ukernel(), a.rows, b.outer(), a.cols, strided_a(a, &ha), prepacked(b), c,
-                    scratch);
+  return run_driver(b.ukernel(), a.rows, b.outer(), a.cols,
+                    strided_a(a, &ha, b.ukernel().transpose), prepacked(b), c, scratch);
 }
 
 }  // namespace grasprt::kernels

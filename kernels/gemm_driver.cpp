@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "engine/threads.hpp"
+#include "kernels/gemm_transpose.hpp"
 
 namespace grasprt::kernels {
 namespace {
@@ -36,6 +37,8 @@ void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t k
         std::memcpy(d + k * w, src + k * s->k_stride, sizeof(float) * static_cast<size_t>(n));
         for (int i = n; i < w; ++i) d[k * w + i] = 0.0f;
       }
+    } else if (s->k_stride == 1 && s->transpose) {
+      transpose_region(*s->transpose, src, s->x_stride, n, kc, d, w, w);
     } else if (s->k_stride == 1) {
       // k outer: w sequential read streams, one contiguous w-float write per k
       // (w <= 64: panel widths are MR or NR).
@@ -118,16 +121,19 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
   }
   const int64_t nc_max = balanced_block(n1 - n0, bl.nc, NR);
   const int64_t mc_max = balanced_block(m1 - m0, bl.mc, MR);
+  // With one A block each B micropanel is used once right after it is
+  // packed: pack it then (into the buffer's first panel, which stays in
+  // L1) instead of the whole nc x kc block first (a round trip through L2).
+  const bool b_per_panel = !b.prepacked && b.per_panel && m1 - m0 <= mc_max;
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < k; pc += bl.kc) {
       const int64_t kc = std::min(bl.kc, k - pc);
-      const float* bblk;
+      const float* bblk = b_buf;
       if (b.prepacked) {
         bblk = prepacked_block(b, jc, pc, kc, NR);
-      } else {
+      } else if (!b_per_panel) {
         b.pack(b.ctx, jc, nc, pc, kc, NR, b_buf);
-        bblk = b_buf;
       }
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
@@ -147,12 +153,16 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
             init.row_bias = c.row_bias ? c.row_bias + ic + ir : nullptr;
             init.col_bias = c.col_bias ? c.col_bias + jc + jr : nullptr;
           }
-          uk.fn(kc, ablk + (ir / MR) * kc * MR, bblk + (jr / NR) * kc * NR,
-                c.data + (ic + ir) * c.ldc + jc + jr, c.ldc, mr, nr, init);
+          const float* bp = b_per_panel ? b_buf : bblk + (jr / NR) * kc * NR;
+          uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, c.data + (ic + ir) * c.ldc + jc + jr, c.ldc, mr,
+                nr, init);
         };
         // The B micropanel (kc x NR, 32 KiB) stays in L1 across the A block.
-        for (int64_t jr = 0; jr < nc; jr += NR)
+        for (int64_t jr = 0; jr < nc; jr += NR) {
+          if (b_per_panel)
+            b.pack(b.ctx, jc + jr, std::min<int64_t>(NR, nc - jr), pc, kc, NR, b_buf);
           for (int64_t ir = 0; ir < mc; ir += MR) tile(ir, jr);
+        }
       }
     }
   }

@@ -27,22 +27,31 @@ struct OperandSource {
   int64_t padded_outer = 0;          // rows of the prepacked operand rounded up to the panel width
   PackFn pack = nullptr;
   const void* ctx = nullptr;
+  // B only: with a single A block, pack each NR micropanel right before its
+  // tiles (it stays in L1) instead of the whole nc x kc block first. For
+  // packers whose cost is per element (no per-call set-up).
+  bool per_panel = false;
 };
 
-// X(x, k) = data[x * x_stride + k * k_stride].
+// X(x, k) = data[x * x_stride + k * k_stride]. With k_stride == 1 the
+// panels are transposed blocks of X, moved by `transpose` when given (the
+// microkernel's ISA's, set by strided_a/strided_b) or by scalar loops.
 struct StridedX {
   const float* data;
   int64_t x_stride;
   int64_t k_stride;
+  const TransposeKernel* transpose = nullptr;
 };
 void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
                   float* dst);
-inline OperandSource strided_a(const MatrixView& a, StridedX* holder) {
-  *holder = {a.data, a.row_stride, a.col_stride};
+inline OperandSource strided_a(const MatrixView& a, StridedX* holder,
+                               const TransposeKernel* transpose = nullptr) {
+  *holder = {a.data, a.row_stride, a.col_stride, transpose};
   return {nullptr, 0, pack_strided, holder};
 }
-inline OperandSource strided_b(const MatrixView& b, StridedX* holder) {
-  *holder = {b.data, b.col_stride, b.row_stride};
+inline OperandSource strided_b(const MatrixView& b, StridedX* holder,
+                               const TransposeKernel* transpose = nullptr) {
+  *holder = {b.data, b.col_stride, b.row_stride, transpose};
   return {nullptr, 0, pack_strided, holder};
 }
 inline OperandSource prepacked(const PackedOperand& p) {

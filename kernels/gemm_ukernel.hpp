@@ -28,11 +28,15 @@ struct TileInit {
 using GemmUkernelFn = void (*)(int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
                                int mr, int nr, const TileInit& init);
 
+struct TransposeKernel;  // kernels/gemm_transpose.hpp
+
 struct GemmUkernel {
   int mr;
   int nr;
   GemmUkernelFn fn;
   const char* name;
+  // The same ISA's transpose, for packing panels from k-contiguous rows.
+  const TransposeKernel* transpose;
 };
 
 // The microkernel for a concrete fast path (kScalar, kAvx2, kAvx512); kBest

@@ -5,6 +5,7 @@
 
 #include "engine/threads.hpp"
 #include "kernels/gemm_driver.hpp"
+#include "kernels/gemm_transpose.hpp"
 
 #include "kernels/tensor_args.hpp"
 
@@ -48,12 +49,14 @@ Status ref_vjp(const Tensor& dy, const Tensor& w, Tensor& dx, int64_t rows) {
 // The VJP's B operand W [out, in] read from the forward's pack of W^T (a
 // right operand: K = in in blocks of kGemmKc, panels of nr output features),
 // so no second copy of W is resident. X(i, o) = W[o, i]: each nr x nr tile
-// of the pack ([in rows][out columns]) is transposed into the B panel.
+// of the pack ([in rows][out columns], contiguous) is transposed into the B
+// panel (contiguous too) in registers (kernels/gemm_transpose.hpp).
 struct TransposedRightPack {
   const float* data;
   int64_t padded_out;  // the pack's padded outer (out rounded up to nr)
   int64_t in;          // the pack's depth
   int nr;              // its panel width (the same microkernel, so == w)
+  const TransposeKernel* tk;
 };
 
 void pack_transposed_right(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
@@ -69,11 +72,8 @@ void pack_transposed_right(const void* ctx, int64_t x0, int64_t xc, int64_t k0, 
     for (int64_t o = k0; o < k0 + kc; o += nr) {
       const float* tile = s->data + kb0 * s->padded_out + (o / nr) * kcb * nr + (i0 - kb0) * nr;
       const int rows = static_cast<int>(std::min<int64_t>(nr, k0 + kc - o));
-      for (int j = 0; j < rows; ++j) {
-        float* dk = d + (o - k0 + j) * w;
-        for (int i = 0; i < n; ++i) dk[i] = tile[i * nr + j];
-        for (int i = n; i < w; ++i) dk[i] = 0.0f;
-      }
+      // Pack rows i >= n belong to the next panel (or lie past the pack): not read.
+      transpose_region(*s->tk, tile, nr, n, rows, d + (o - k0) * w, w, w);
     }
   }
 }
@@ -183,17 +183,19 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
   AlignedBuffer own;
   GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, take_scratch(scratch, need, &own, kOp));
   StridedX sx;
-  const TransposedRightPack src{wt_.data(), wt_.padded_outer(), in_, uk.nr};
+  const TransposedRightPack src{wt_.data(), wt_.padded_outer(), in_, uk.nr, uk.transpose};
   // Both operands are packed per call: a split over N makes every thread pack
   // all of dy (rows x out), one over M makes every thread transpose all of W
-  // (out x in, about twice the cost per element). Split the side that
-  // duplicates less (1024 x 320 x 2560: M; 64 x 1280 x 1280: N).
-  const bool over_m = rows > 2 * in_;
+  // (out x in); both are the same vector transpose now, so split the side
+  // that duplicates less (1024 x 320 x 2560: M; 64 x 1280 x 1280 and 1024^3:
+  // N). Sharing one transposed B block between the threads (team_barrier
+  // per block) measured no better within noise (docs/kernels.md, session 5).
+  const bool over_m = rows > in_;
   const GemmThreadSplit split = gemm_thread_split(uk.mr, uk.nr, rows, in_, out_,
                                                   /*a_prepacked=*/!over_m, /*b_prepacked=*/over_m);
   gemm_drive(uk, rows, in_, out_,
-             strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx),
-             OperandSource{nullptr, 0, pack_transposed_right, &src},
+             strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx, uk.transpose),
+             OperandSource{nullptr, 0, pack_transposed_right, &src, /*per_panel=*/true},
              GemmOutput{dx.data<float>(), in_}, buf, split);
   return Status::ok();
 }

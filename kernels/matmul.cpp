@@ -96,8 +96,9 @@ Status run(const Operand<T>& a, const Operand<T>& b, T* out, int64_t batch, Kern
           const Range r = static_chunk(batch, static_cast<int>(t), threads);
           for (int64_t i = r.begin; i < r.end; ++i) {
             StridedX ha, hb;
-            gemm_drive_range(*uk, 0, m, 0, n, k, strided_a(a.at(i), &ha), strided_b(b.at(i), &hb),
-                             GemmOutput{out + i * m * n, n}, a_buf, b_buf);
+            gemm_drive_range(*uk, 0, m, 0, n, k, strided_a(a.at(i), &ha, uk->transpose),
+                             strided_b(b.at(i), &hb, uk->transpose), GemmOutput{out + i * m * n, n},
+                             a_buf, b_buf);
           }
         }
       });
@@ -105,8 +106,8 @@ Status run(const Operand<T>& a, const Operand<T>& b, T* out, int64_t batch, Kern
     }
     for (int64_t i = 0; i < batch; ++i) {
       StridedX ha, hb;
-      gemm_drive(*uk, m, n, k, strided_a(a.at(i), &ha), strided_b(b.at(i), &hb),
-                 GemmOutput{out + i * m * n, n}, p);
+      gemm_drive(*uk, m, n, k, strided_a(a.at(i), &ha, uk->transpose),
+                 strided_b(b.at(i), &hb, uk->transpose), GemmOutput{out + i * m * n, n}, p);
     }
     return Status::ok();
   }

@@ -14,6 +14,13 @@ namespace grasprt::kernels {
 GRASPRT_AVX512 void f32_gemm_12x32_avx512(int64_t kc, const float* a, const float* b, float* c,
                                           int64_t ldc, int mr, int nr, const TileInit& init) {
   constexpr int MR = 12;
+  // The C tile is read (K blocks after the first) or written at the end,
+  // 3000+ cycles from now: fetch its lines meanwhile instead of stalling
+  // on 24 misses then (C of a big product does not stay in L2).
+  for (int i = 0; i < mr; ++i) {
+    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc + 31), _MM_HINT_T0);
+  }
   __m512 acc[MR][2];
 #pragma GCC unroll 12
   for (int i = 0; i < MR; ++i) {
