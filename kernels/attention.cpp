@@ -1,5 +1,6 @@
 #include "kernels/attention.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -308,9 +309,9 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
       const int64_t b = t / d.h, h = t % d.h;
       float* dst = pack.p + t * d.dk * lkp;
       if (avx2)
-        x86::avx2::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst);
+        x86::avx2::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst, 1.0f);
       else
-        x86::avx512::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst);
+        x86::avx512::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst, 1.0f);
       if (pairs) {
         const float* src = vp + b * d.lk * d.h * d.dv + h * d.dv;
         float* vdst = vpack.p + t * lkp * pair_d;
@@ -322,27 +323,44 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     }
   };
   const int64_t tiles = (d.lq + 3) / 4;
-  auto fwd_tile = [&](int64_t b, int64_t h, int64_t i0, float* pp) {
+  auto fwd_tiles = [&](int64_t b, int64_t h, int64_t i0, int64_t i1, float* pp) {
     const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
     const float* vc = pairs ? vpack.p + (b * d.h + h) * lkp * pair_d : nullptr;
     if (avx2)
-      x86::avx2::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp, vc);
+      x86::avx2::attn_fwd_tiles(xd, qp, kt, vp, b, h, i0, i1, op, lsep, pp, hpp, vc);
     else
-      x86::avx512::attn_fwd_tile(xd, qp, kt, vp, b, h, i0, op, lsep, pp, hpp, vc);
+      x86::avx512::attn_fwd_tiles(xd, qp, kt, vp, b, h, i0, i1, op, lsep, pp, hpp, vc);
   };
-  // The map is summed from each tile's probabilities as they are made:
-  // whole (batch, query tile) tasks with the heads in order (deterministic).
+  // Tasks: when one batch's q rows exceed kQStreamBytes (1024^2 x 8 heads:
+  // 1.3 MB; heads interleave in channels, so a head reads 2.5 cache lines
+  // of each 1280-byte row at d 40 and every head's pass streamed all of q
+  // from L3), groups of up to kGroupTiles query tiles running every head,
+  // so the group's q rows stay in L2 across its heads (1024 x 77: 1.2x
+  // faster). Otherwise one tile per task, heads outermost (each head's K and
+  // V stay in cache across its tiles; grouping measured slower at 64^2
+  // d 160 and the small config), or, with the fused map, the heads of a tile
+  // in one task. Heads always run in order within a task, so the fused map
+  // is summed deterministically; results do not depend on the grouping.
+  constexpr int64_t kGroupTiles = 16;
+  constexpr size_t kQStreamBytes = size_t{512} << 10;
   const bool fused_map = probs && d.lk <= x86::attn_whole_row_keys;
-  float* map = probs ? probs->data<float>() : nullptr;
-  const int64_t tasks = fused_map ? d.b * tiles : d.b * d.h * tiles;
+  float* map = fused_map ? probs->data<float>() : nullptr;
+  const bool grouped =
+      static_cast<size_t>(d.lq * d.h * d.dk) * sizeof(float) > kQStreamBytes && d.h > 1;
+  const bool heads_outer = !grouped && !fused_map;
+  const int64_t units = d.b * (heads_outer ? d.h : 1);
+  const int64_t group =
+      grouped ? std::clamp<int64_t>(units * tiles / (2 * num_threads()), 1, kGroupTiles) : 1;
+  const int64_t groups = (tiles + group - 1) / group;
+  const int64_t tasks = units * groups;
   auto run_tiles = [&](int64_t t0, int64_t t1) {
     for (int64_t t = t0; t < t1; ++t) {
-      if (fused_map) {
-        for (int64_t h = 0; h < d.h; ++h) fwd_tile(t / tiles, h, (t % tiles) * 4, map);
-      } else {
-        const int64_t bh = t / tiles;
-        fwd_tile(bh / d.h, bh % d.h, (t % tiles) * 4, nullptr);
-      }
+      const int64_t u = t / groups, i0 = (t % groups) * group * 4;
+      const int64_t i1 = std::min(d.lq, i0 + group * 4);
+      if (heads_outer)
+        fwd_tiles(u / d.h, u % d.h, i0, i1, map);
+      else
+        for (int64_t h = 0; h < d.h; ++h) fwd_tiles(u, h, i0, i1, map);
     }
   };
   // One parallel region: static shares of the K packing, a barrier, then

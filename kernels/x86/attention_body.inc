@@ -18,6 +18,21 @@ inline Simd::V in_register(Simd::V v) {
   return v;
 }
 
+// The whole-row softmax and the VJP work in base 2: log2(e) is folded into
+// the scaled q rows (forward) or the packed K (VJP), so p = 2^(s2 - m2) takes
+// Simd::exp2 (AVX-512: vreduceps + degree 5 + vscalefps, 8 ops with the
+// subtraction) instead of exp's clamps and two-part ln 2 reduction (16).
+// The rounding of the folded factor costs ~|s| * 6e-8 relative on p.
+constexpr float kLog2e = 1.44269504088896341f;
+constexpr double kLn2 = 0.693147180559945309;
+template <typename S = Simd>
+inline typename S::V exp2_v(typename S::V x) {
+  if constexpr (requires { S::exp2(x); })
+    return S::exp2(x);
+  else  // AVX2 has no vreduceps / vscalefps: exp of x ln 2
+    return S::exp(S::mul(x, S::set1(static_cast<float>(kLn2))));
+}
+
 // With one vector of keys (a partial last block) 4 accumulators cannot hide
 // the FMA latency: even and odd channels then go to two sets, added at the
 // end (NC chains per row).
@@ -58,6 +73,32 @@ template <int NV>
     }
 }
 
+// The horizontal max / sum of 4 rows' vectors into out[0..3]: the four
+// reductions at once where the ISA has Simd::hmax4 / hsum4 (shorter
+// latency than four chains of shuffles), else one by one.
+template <typename S = Simd>
+inline void hmax_rows(const typename S::V* v, float* out) {
+  if constexpr (requires { S::hmax4(v[0], v[1], v[2], v[3]); }) {
+    const typename S::V m = S::hmax4(v[0], v[1], v[2], v[3]);
+    alignas(64) float t[S::kW];
+    S::store(t, m);
+    for (int r = 0; r < 4; ++r) out[r] = t[r * S::kW / 4];
+  } else {
+    for (int r = 0; r < 4; ++r) out[r] = S::hmax(v[r]);
+  }
+}
+template <typename S = Simd>
+inline void hsum_rows(const typename S::V* v, float* out) {
+  if constexpr (requires { S::hsum4(v[0], v[1], v[2], v[3]); }) {
+    const typename S::V m = S::hsum4(v[0], v[1], v[2], v[3]);
+    alignas(64) float t[S::kW];
+    S::store(t, m);
+    for (int r = 0; r < 4; ++r) out[r] = t[r * S::kW / 4];
+  } else {
+    for (int r = 0; r < 4; ++r) out[r] = S::hsum(v[r]);
+  }
+}
+
 // Vectors of a block that hold live keys: a partial last block (the 77
 // text tokens of cross-attention) computes only those.
 inline int live_vectors(int64_t n) {
@@ -74,6 +115,30 @@ inline void dot_tile(const float* qp, int64_t d, const float* kt, float* s, int 
       return dot_tile_nv<3>(qp, d, kt, s);
     default:
       return dot_tile_nv<4>(qp, d, kt, s);
+  }
+}
+
+// A block of 4 vectors plus the one live vector of the next (last) block
+// (77 text tokens = 64 + 13 keys): 5 vectors per channel share the 4 q
+// broadcasts, instead of a separate one-vector pass with 4 broadcasts per
+// 4 FMAs (load bound) and two chain sets.
+[[gnu::always_inline]] inline void dot_tile_4p1(const float* qp, int64_t d, const float* ka,
+                                                const float* kb, float* sa, float* sb) {
+  Simd::V acc[4][5];
+  for (int r = 0; r < 4; ++r)
+    for (int u = 0; u < 5; ++u) acc[r][u] = Simd::zero();
+  for (int64_t c = 0; c < d; ++c) {
+    Simd::V k[5];
+    for (int u = 0; u < 4; ++u) k[u] = in_register(Simd::load(ka + c * BK + u * W));
+    k[4] = in_register(Simd::load(kb + c * BK));
+    for (int r = 0; r < 4; ++r) {
+      const Simd::V b = Simd::set1(qp[r * d + c]);
+      for (int u = 0; u < 5; ++u) acc[r][u] = Simd::fmadd(b, k[u], acc[r][u]);
+    }
+  }
+  for (int r = 0; r < 4; ++r) {
+    for (int u = 0; u < 4; ++u) Simd::store(sa + r * BK + u * W, acc[r][u]);
+    Simd::store(sb + r * BK, acc[r][4]);
   }
 }
 
@@ -339,17 +404,24 @@ void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float
       dst[j * kPairD + e] = j < len && e < d ? src[j * ld + e] : 0.0f;
 }
 
-void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
+// W keys x W channels at a time, transposed in registers (transpose_tile,
+// defined per ISA); keys past len are zero.
+void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst, float mul) {
   const int64_t blocks = (len + BK - 1) / BK;
+  const Simd::V mv = Simd::set1(mul);
   for (int64_t jb = 0; jb < blocks; ++jb) {
     float* blk = dst + jb * d * BK;
-    const int64_t n = std::min<int64_t>(BK, len - jb * BK);
-    const float* sb = src + jb * BK * ld;
-    // channel outer: contiguous stores, the block's source rows stay in L1
-    for (int64_t e = 0; e < d; ++e) {
-      float* o = blk + e * BK;
-      for (int64_t c = 0; c < n; ++c) o[c] = sb[c * ld + e];
-      for (int64_t c = n; c < BK; ++c) o[c] = 0.0f;
+    for (int64_t kv = 0; kv < BK / W; ++kv) {
+      const int64_t j0 = jb * BK + kv * W;
+      const int64_t n = std::clamp<int64_t>(len - j0, 0, W);  // live keys of this vector
+      for (int64_t e0 = 0; e0 < d; e0 += W) {
+        const int64_t ne = std::min<int64_t>(W, d - e0);
+        Simd::V r[W];
+        for (int64_t i = 0; i < W; ++i)
+          r[i] = i < n ? Simd::mul(Simd::load(src + (j0 + i) * ld + e0, ne), mv) : Simd::zero();
+        transpose_tile(r);
+        for (int64_t c = 0; c < ne; ++c) Simd::store(blk + (e0 + c) * BK + kv * W, r[c]);
+      }
     }
   }
 }
@@ -375,6 +447,13 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
   for (int64_t jb = 0; jb < blocks; ++jb) {
     const int64_t j0 = jb * BK;
     const int nv = live_vectors(std::min<int64_t>(BK, kend - j0));
+    if (jb + 2 == blocks && live_vectors(kend - j0 - BK) == 1) {  // full block + one vector
+      dot_tile_4p1(qp, a.dk, kt + jb * a.dk * BK, kt + (jb + 1) * a.dk * BK, s + jb * 4 * BK,
+                   s + (jb + 1) * 4 * BK);
+      mask_tile(a, i0, j0, s + jb * 4 * BK, 4);
+      mask_tile(a, i0, j0 + BK, s + (jb + 1) * 4 * BK, 1);
+      break;
+    }
     dot_tile(qp, a.dk, kt + jb * a.dk * BK, s + jb * 4 * BK, nv);
     mask_tile(a, i0, j0, s + jb * 4 * BK, nv);
   }
@@ -389,10 +468,10 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
   }
   float l[4];
   float m[4];
+  hmax_rows(mx, m);
   for (int r = 0; r < 4; ++r) {
     // A NaN score may or may not win the max; either way exp(NaN - m) makes
     // l and the whole row NaN, as in the reference.
-    m[r] = Simd::hmax(mx[r]);
     bv[r] = Simd::set1(m[r] == kNegInf ? 0.0f : m[r]);
     sum[r] = Simd::zero();
   }
@@ -401,12 +480,12 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
     for (int u = 0; u < nv; ++u)
       for (int r = 0; r < 4; ++r) {
         float* sr = s + jb * 4 * BK + r * BK + u * W;
-        const Simd::V p = Simd::exp(Simd::sub(Simd::load(sr), bv[r]));
+        const Simd::V p = exp2_v(Simd::sub(Simd::load(sr), bv[r]));  // base 2: qp holds log2 e
         sum[r] = Simd::add(sum[r], p);
         Simd::store(sr, p);
       }
   }
-  for (int r = 0; r < 4; ++r) l[r] = Simd::hsum(sum[r]);
+  hsum_rows(sum, l);
   std::fill(acc, acc + 4 * a.dv, 0.0f);
   for (int64_t jb = 0; jb < blocks; ++jb) {
     const int64_t j0 = jb * BK;
@@ -422,7 +501,10 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
     for (int64_t c = 0; c < a.dv; c += W)
       Simd::store(ob + (i0 + r) * ldv + c, Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)),
                   a.dv - c);
-    lse_row[r] = m[r] == __builtin_inff() ? m[r] : m[r] + std::log(l[r]);
+    // scores in base 2: lse = m2 ln 2 + ln l
+    lse_row[r] = m[r] == __builtin_inff()
+                     ? m[r]
+                     : static_cast<float>(static_cast<double>(m[r]) * kLn2 + std::log(l[r]));
   }
   if (hp)
     for (int64_t r = 0; r < rows; ++r) {
@@ -464,23 +546,14 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
 }
 }  // namespace
 
-void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
-                   int64_t h, int64_t i0, float* out, float* lse, float* probs, float* head_probs,
-                   const float* vc) {
-  alignas(64) float qp[4 * kMaxD];
-  alignas(64) float acc[4 * kMaxD];
+namespace {
+// Lk > kWholeRowKeys: the online (FlashAttention) recurrence over key
+// blocks, O(d) state per row (qp: the tile's rows scaled by `scale`).
+void fwd_tile_online(const AttnDims& a, const float* qp, const float* kt, const float* v,
+                     int64_t b, int64_t h, int64_t i0, int64_t rows, float* acc, float* out,
+                     float* lse) {
   alignas(64) float s[4 * BK];
-  const int64_t ldq = a.h * a.dk, ldv = a.h * a.dv;
-  const int64_t rows = load_rows(q + b * a.lq * ldq + h * a.dk, ldq, a.lq, a.dk, i0, a.scale, qp);
-  if (a.lk <= kWholeRowKeys) {
-    fwd_tile_whole_row(
-        a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
-        out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
-        probs ? probs + b * a.lq * a.lk : nullptr,
-        head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr,
-        a.dv <= kPairD ? vc : nullptr);
-    return;
-  }
+  const int64_t ldv = a.h * a.dv;
   std::fill(acc, acc + 4 * a.dv, 0.0f);
   float m[4] = {kNegInf, kNegInf, kNegInf, kNegInf}, l[4] = {0, 0, 0, 0};
   const int64_t kend = key_end(a, i0, rows);
@@ -527,7 +600,30 @@ void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const flo
     lse[(b * a.h + h) * a.lq + i0 + r] = m[r] == __builtin_inff() ? m[r] : m[r] + std::log(l[r]);
   }
 }
+}  // namespace
 
+void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
+                    int64_t h, int64_t i_begin, int64_t i_end, float* out, float* lse, float* probs,
+                    float* head_probs, const float* vc) {
+  alignas(64) float qp[4 * kMaxD];
+  alignas(64) float acc[4 * kMaxD];
+  const int64_t ldq = a.h * a.dk, ldv = a.h * a.dv;
+  const bool whole = a.lk <= kWholeRowKeys;
+  // whole rows: scores in base 2 (exp2_v), log2 e folded into the q rows
+  const float qmul = whole ? a.scale * kLog2e : a.scale;
+  for (int64_t i0 = i_begin; i0 < i_end; i0 += 4) {
+    const int64_t rows = load_rows(q + b * a.lq * ldq + h * a.dk, ldq, a.lq, a.dk, i0, qmul, qp);
+    if (whole)
+      fwd_tile_whole_row(
+          a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
+          out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
+          probs ? probs + b * a.lq * a.lk : nullptr,
+          head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr,
+          a.dv <= kPairD ? vc : nullptr);
+    else
+      fwd_tile_online(a, qp, kt, v, b, h, i0, rows, acc, out, lse);
+  }
+}
 void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,
                      int64_t b, int64_t h, int64_t i0, float* probs) {
   alignas(64) float qp[4 * kMaxD];
@@ -572,8 +668,9 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   const float* vb = v + b * a.lk * ldv + h * a.dv;
   const float* ob = out + b * a.lq * ldv + h * a.dv;
   const float* gb = dout ? dout + b * a.lq * ldv + h * a.dv : nullptr;
-  if (!head_probs) attn_pack(kb, ldk, a.lk, a.dk, kt);  // only S = q k^T reads it
-  attn_pack(vb, ldv, a.lk, a.dv, vt);
+  // only S = q k^T reads kt: packed times log2 e, so that P = 2^(S2 - lse2)
+  if (!head_probs) attn_pack(kb, ldk, a.lk, a.dk, kt, kLog2e);
+  attn_pack(vb, ldv, a.lk, a.dv, vt, 1.0f);
   // dK/dV go to the output rows of this head, or to a private partial sum
   // (lk x d, packed) when the head's queries are split over threads.
   float* dkb = dk ? (dk_part ? dk_part : dk + b * a.lk * ldk + h * a.dk) : nullptr;
@@ -624,7 +721,9 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
     for (int64_t i0 = c0; i0 < c1; i0 += 4) {
       const int64_t rows = std::min<int64_t>(4, c1 - i0);
       for (int r = 0; r < rows; ++r) {
-        lrs[i0 - c0 + r] = lse[(b * a.h + h) * a.lq + i0 + r];
+        // lse in base 2, rounded once (the scores S2 carry log2 e through kt)
+        lrs[i0 - c0 + r] =
+            static_cast<float>(static_cast<double>(lse[(b * a.h + h) * a.lq + i0 + r]) / kLn2);
         float d0 = 0;  // <dO_i, O_i>: lanes in f32, one reduction per row
         if (gb) {
           Simd::V acc = Simd::zero();
@@ -652,7 +751,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
             const Simd::V lv = Simd::set1(lrs[i0 - c0 + r]);
             for (int64_t c = 0; c < n; c += W) {  // masked keys: exp(-inf) = 0
               const Simd::V p = pr ? Simd::load(pr + c, n - c)
-                                   : Simd::exp(Simd::sub(Simd::load(s + r * BK + c), lv));
+                                   : exp2_v(Simd::sub(Simd::load(s + r * BK + c), lv));
               pda[r] = Simd::fmadd(p, Simd::load(da + c, n - c), pda[r]);
             }
           }
@@ -701,7 +800,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
             for (int u = 0; u < nv; ++u) {
               const Simd::V p = !live ? Simd::zero()
                                 : pr  ? Simd::load(pr + u * W, n - u * W)
-                                      : Simd::exp(Simd::sub(Simd::load(ps + r * BK + u * W), lv));
+                                      : exp2_v(Simd::sub(Simd::load(ps + r * BK + u * W), lv));
               Simd::V g = Simd::load(dps + r * BK + u * W);
               if (dprobs && live) {
                 const int64_t cc = u * W;

@@ -10,7 +10,9 @@ namespace grasprt::kernels::x86 {
 
 // Forward: key sequences up to this length take the exact two-pass
 // softmax over whole rows (4 x Lk scores in L1); longer ones the online
-// softmax. attn_fwd_tile can then also export the head-averaged map.
+// softmax. attn_fwd_tiles can then also export the head-averaged map.
+// attn_fwd_tiles runs the 4-row tiles from i_begin (a multiple of 4) up to
+// i_end of one (batch, head); attn_pack multiplies the packed values by mul.
 constexpr int64_t attn_whole_row_keys = 1024;
 
 // Saved per-head probabilities (kernels/attention.hpp): per (batch, head),
@@ -64,12 +66,12 @@ struct AttnDims {
 
 #define GRASPRT_ATTN_DECLS                                                                       \
   int64_t attn_block_keys();                                                                     \
-  void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);              \
+  void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst, float mul);   \
   int64_t attn_pair_dim();                                                                       \
   void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);        \
-  void attn_fwd_tile(const AttnDims& a, const float* q, const float* kt, const float* v,         \
-                     int64_t b, int64_t h, int64_t i0, float* out, float* lse, float* probs,     \
-                     float* head_probs, const float* vc);                                        \
+  void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const float* v,        \
+                      int64_t b, int64_t h, int64_t i_begin, int64_t i_end, float* out,          \
+                      float* lse, float* probs, float* head_probs, const float* vc);             \
   void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,     \
                        int64_t b, int64_t h, int64_t i0, float* probs);                          \
   void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,          \
