@@ -118,30 +118,6 @@ inline void dot_tile(const float* qp, int64_t d, const float* kt, float* s, int 
   }
 }
 
-// A block of 4 vectors plus the one live vector of the next (last) block
-// (77 text tokens = 64 + 13 keys): 5 vectors per channel share the 4 q
-// broadcasts, instead of a separate one-vector pass with 4 broadcasts per
-// 4 FMAs (load bound) and two chain sets.
-[[gnu::always_inline]] inline void dot_tile_4p1(const float* qp, int64_t d, const float* ka,
-                                                const float* kb, float* sa, float* sb) {
-  Simd::V acc[4][5];
-  for (int r = 0; r < 4; ++r)
-    for (int u = 0; u < 5; ++u) acc[r][u] = Simd::zero();
-  for (int64_t c = 0; c < d; ++c) {
-    Simd::V k[5];
-    for (int u = 0; u < 4; ++u) k[u] = in_register(Simd::load(ka + c * BK + u * W));
-    k[4] = in_register(Simd::load(kb + c * BK));
-    for (int r = 0; r < 4; ++r) {
-      const Simd::V b = Simd::set1(qp[r * d + c]);
-      for (int u = 0; u < 5; ++u) acc[r][u] = Simd::fmadd(b, k[u], acc[r][u]);
-    }
-  }
-  for (int r = 0; r < 4; ++r) {
-    for (int u = 0; u < 4; ++u) Simd::store(sa + r * BK + u * W, acc[r][u]);
-    Simd::store(sb + r * BK, acc[r][4]);
-  }
-}
-
 // -inf for keys past the end and (causal) keys after the query.
 inline void mask_tile(const AttnDims& a, int64_t i0, int64_t j0, float* s, int nv = 4) {
   const bool tail = j0 + BK > a.lk;
@@ -447,13 +423,6 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
   for (int64_t jb = 0; jb < blocks; ++jb) {
     const int64_t j0 = jb * BK;
     const int nv = live_vectors(std::min<int64_t>(BK, kend - j0));
-    if (jb + 2 == blocks && live_vectors(kend - j0 - BK) == 1) {  // full block + one vector
-      dot_tile_4p1(qp, a.dk, kt + jb * a.dk * BK, kt + (jb + 1) * a.dk * BK, s + jb * 4 * BK,
-                   s + (jb + 1) * 4 * BK);
-      mask_tile(a, i0, j0, s + jb * 4 * BK, 4);
-      mask_tile(a, i0, j0 + BK, s + (jb + 1) * 4 * BK, 1);
-      break;
-    }
     dot_tile(qp, a.dk, kt + jb * a.dk * BK, s + jb * 4 * BK, nv);
     mask_tile(a, i0, j0, s + jb * 4 * BK, nv);
   }

@@ -84,16 +84,15 @@ GRASPRT_OP_CASES(attention_cases) {
       // session 5: with more than 512 KiB of q rows per batch, forward
       // tasks are groups of up to 16 query tiles running every head (two
       // batches, partial last group and tile, fused map; 1024 x 128
-      // channels = exactly 512 KiB: one tile per task, 1025: grouped); a
-      // last key block of one live vector is folded into the previous
-      // block's score pass (72 = 64 + 8 keys: folded on both ISAs, causal
-      // rows reach it; 81 = 64 + 17: not folded; 129 = 2 x 64 + 1)
+      // channels = exactly 512 KiB: one tile per task, 1025: grouped); last
+      // key blocks of one live vector (72 = 64 + 8 keys on both ISAs, causal
+      // rows reaching it; 129 = 2 x 64 + 1) and of two (81 = 64 + 17)
       {2, 1030, 77, 2, 64, 64, false, true, "grouped_b2_1030x77"},
       {1, 1024, 9, 2, 64, 64, false, false, "q_512KiB_per_tile"},
       {1, 1025, 9, 2, 64, 64, false, false, "q_512KiB_plus_row_grouped"},
-      {1, 70, 72, 2, 16, 16, true, true, "fold_keys72_causal"},
-      {1, 9, 81, 2, 24, 24, false, true, "keys81_nofold"},
-      {1, 6, 129, 1, 40, 40, false, false, "fold_keys129"},
+      {1, 70, 72, 2, 16, 16, true, true, "tail_keys72_causal"},
+      {1, 9, 81, 2, 24, 24, false, true, "tail_keys81"},
+      {1, 6, 129, 1, 40, 40, false, false, "tail_keys129"},
   };
   std::vector<OpCase> v;
   uint64_t seed = 7000;
