@@ -81,16 +81,16 @@ inline void row_stats(const float* x, int64_t m, float eps, float* mean, float* 
   *rstd = static_cast<float>(1.0 / std::sqrt(m2 / static_cast<double>(m) + static_cast<double>(eps)));
 }
 
-// SiLU and its derivative with the lean sigmoid (vec_math: exp2 by
-// vreduceps + scalef, rcp14 + Newton; ~1e-7..1e-6 relative): the sigmoid's
-// op count is what GN+SiLU's time follows.
-inline Simd::V silu_v(Simd::V z) { return Simd::mul(z, Simd::sigmoid_lean(z)); }
+// SiLU's derivative sigmoid(z) (1 + z (1 - sigmoid(z))), as s + z (s - s^2):
+// no 1 - s, and finite where 1 + 2^t overflows (s = 0 there).
 inline Simd::V silu_grad_v(Simd::V z) {
-  const Simd::V s = Simd::sigmoid_lean(z), one = Simd::set1(1.0f);
-  return Simd::mul(s, Simd::fmadd(z, Simd::sub(one, s), one));
+  const Simd::V s = Simd::sigmoid_div(z);
+  return Simd::fmadd(z, Simd::fnmadd(s, s, s), s);
 }
 
-// y = x * a + b (then SiLU) over n elements with broadcast a, b. `stream`:
+// y = x * a + b over n elements with broadcast a, b; with `silu`, the caller
+// passes a and b times -log2 e and y = silu_neg_log2e(x * a + b), i.e. SiLU
+// of the affine map with the exp's scale folded in (one op less). `stream`:
 // non-temporal stores for outputs far larger than the caches (no read for
 // ownership of y's lines, which would otherwise cost a third memory pass);
 // only for full vectors at 64-byte-aligned addresses, plain stores elsewhere.
@@ -101,18 +101,18 @@ inline void affine_span(const float* x, float* y, int64_t n, Simd::V a, Simd::V 
   if (kStream)
     for (; i < n && (reinterpret_cast<uintptr_t>(y + i) % 64) != 0; ++i) {
       Simd::V z = Simd::fmadd(Simd::load(x + i, 1), a, b);
-      if (silu) z = silu_v(z);
+      if (silu) z = Simd::silu_neg_log2e(z);
       Simd::store(y + i, z, 1);
     }
   for (; i + W <= n; i += W) {
     Simd::V z = Simd::fmadd(Simd::load(x + i), a, b);
-    if (silu) z = silu_v(z);
+    if (silu) z = Simd::silu_neg_log2e(z);
     if (kStream) Simd::store_stream(y + i, z);
     else Simd::store(y + i, z);
   }
   if (i < n) {
     Simd::V z = Simd::fmadd(Simd::load(x + i, n - i), a, b);
-    if (silu) z = silu_v(z);
+    if (silu) z = Simd::silu_neg_log2e(z);
     Simd::store(y + i, z, n - i);
   }
 }
@@ -127,7 +127,7 @@ inline void affine_channels(const float* x, float* y, const float* gamma, const 
     Simd::V z = Simd::mul(Simd::sub(Simd::load(x + c, left), mv), rv);
     if (gamma) z = Simd::mul(z, Simd::load(gamma + c, left));
     if (beta) z = Simd::add(z, Simd::load(beta + c, left));
-    if (silu) z = silu_v(z);
+    if (silu) z = Simd::silu_neg_log2e(Simd::mul(z, Simd::set1(Simd::kNegLog2e)));
     Simd::store(y + c, z, left);
   }
 }
@@ -169,8 +169,12 @@ void norm_rows(const float* x, float* y, const float* gamma, const float* beta, 
       // before it is needed
       for (int64_t cr = 0; cr < cg; ++cr) {
         const int64_t c = cg - 1 - cr;
-        const float a = (gamma ? gamma[c0 + c] : 1.0f) * rstd[j];
-        const float b = (beta ? beta[c0 + c] : 0.0f) - mean[j] * a;
+        float a = (gamma ? gamma[c0 + c] : 1.0f) * rstd[j];
+        float b = (beta ? beta[c0 + c] : 0.0f) - mean[j] * a;
+        if (silu) {
+          a *= Simd::kNegLog2e;
+          b *= Simd::kNegLog2e;
+        }
         if (stream)
           affine_span<true>(xr + c * s, yr + c * s, s, Simd::set1(a), Simd::set1(b), silu);
         else
@@ -182,13 +186,6 @@ void norm_rows(const float* x, float* y, const float* gamma, const float* beta, 
 }
 
 namespace {
-
-// One vector of the SiLU VJP's g = dy * silu'(gamma xhat + beta) * gamma,
-// and xhat = (x - mean) rstd.
-inline Simd::V silu_vjp_g(Simd::V xv, Simd::V dyv, Simd::V mv, Simd::V rv, Simd::V g, Simd::V b, Simd::V* xh) {
-  *xh = Simd::mul(Simd::sub(xv, mv), rv);
-  return Simd::mul(Simd::mul(dyv, silu_grad_v(Simd::fmadd(*xh, g, b))), g);
-}
 
 // Per-row sums of the plain (no SiLU) VJP, fused with the statistics so
 // x and dy are each read from memory once before the final pass: chunk by
@@ -300,8 +297,9 @@ inline GivenSums plain_vjp_sums_given(const float* xr, const float* dyr, const f
 // stats, plain_vjp_sums_given), then the final pass reads x and dy again
 // (2 reads, then 2 reads + 1 write of the row).
 // SiLU: g needs the statistics first, so: statistics (skipped with saved
-// stats); pass 1 writes g into dx and sums; the final pass turns dx into the
-// result in place.
+// stats); pass 1 writes h = dy silu'(z) (g = gamma h) into dx and sums; the
+// final pass turns dx into the result in place. Recomputing h in the final
+// pass instead of storing it was measured slower (session 4).
 void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const float* dy, float* dx, int64_t r0, int64_t r1,
                    int64_t groups, int64_t cg, int64_t s, float eps, bool silu, bool stream, const float* stats) {
   constexpr int W = Simd::kW;
@@ -335,30 +333,42 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
       } else {
         row_stats(xr, m, eps, &mean, &rstd);
       }
+      // h = dy silu'(z), z = gamma rstd (x - mean) + beta, goes into dx; the
+      // sums take gamma per channel (s > 1: sum gamma h = gamma sum h), and
+      // (x - mean) instead of xhat (rstd applied once, below)
       const Simd::V mv = Simd::set1(mean), rv = Simd::set1(rstd);
       Simd::V sg = Simd::zero(), sgx = Simd::zero();
       for (int64_t c = 0; c < spans; ++c) {
-        const Simd::V gb = Simd::set1(s == 1 ? 1.0f : (gamma ? gamma[c0 + c] : 1.0f));
-        const Simd::V bb = Simd::set1(s == 1 ? 0.0f : (beta ? beta[c0 + c] : 0.0f));
+        const float gc = s == 1 || !gamma ? 1.0f : gamma[c0 + c];
+        const Simd::V grb = Simd::set1(gc * rstd);
+        const Simd::V bb = Simd::set1(s == 1 || !beta ? 0.0f : beta[c0 + c]);
+        Simd::V ah = Simd::zero(), bh = Simd::zero();
         for (int64_t i = 0; i < span; i += W) {
           const int64_t left = std::min<int64_t>(W, span - i);
           const int64_t off = c * s + i;
           __builtin_prefetch(xr + off + kPrefetchAhead);
           __builtin_prefetch(dyr + off + kPrefetchAhead);
-          const Simd::V g = s == 1 ? (gamma ? Simd::load(gamma + c0 + i, left) : Simd::set1(1.0f)) : gb;
-          const Simd::V b = s == 1 ? (beta ? Simd::load(beta + c0 + i, left) : Simd::zero()) : bb;
-          Simd::V xh;
-          // lanes past `left` are 0 (masked loads)
-          const Simd::V d = silu_vjp_g(Simd::load(xr + off, left), Simd::load(dyr + off, left), mv, rv, g, b, &xh);
-          sg = Simd::add(sg, d);
-          sgx = Simd::fmadd(d, xh, sgx);
-          Simd::store(dxr + off, d, left);
+          Simd::V gr = grb, b = bb, gv = Simd::zero();
+          if (s == 1 && gamma) {  // layer-norm-like rows: gamma, beta per element
+            gv = Simd::load(gamma + c0 + i, left);
+            gr = Simd::mul(gv, rv);
+          }
+          if (s == 1 && beta) b = Simd::load(beta + c0 + i, left);
+          // lanes past `left` load 0, so dy = 0 gives h = 0 there
+          const Simd::V dev = Simd::sub(Simd::load(xr + off, left), mv);
+          Simd::V h = Simd::mul(Simd::load(dyr + off, left), silu_grad_v(Simd::fmadd(dev, gr, b)));
+          if (s == 1 && gamma) h = Simd::mul(h, gv);
+          ah = Simd::add(ah, h);
+          bh = Simd::fmadd(h, dev, bh);
+          Simd::store(dxr + off, h, left);
         }
+        sg = Simd::fmadd(Simd::set1(gc), ah, sg);
+        sgx = Simd::fmadd(Simd::set1(gc), bh, sgx);
       }
       mean_d = mean;
       rstd_d = rstd;
       mg = static_cast<double>(Simd::hsum(sg)) * inv_m;
-      mgxh = static_cast<double>(Simd::hsum(sgx)) * inv_m;
+      mgxh = static_cast<double>(Simd::hsum(sgx)) * rstd_d * inv_m;
     }
     // dx = rstd g + kx (x - mean) + k0; x is centred first: folding the mean
     // into k0 cancels badly when |mean| >> std (tiny groups, offset inputs).
@@ -367,10 +377,10 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
     const Simd::V mv = Simd::set1(static_cast<float>(mean_d));
     const float rstd = static_cast<float>(rstd_d);
     // the final pass goes over the spans last to first (see norm_rows)
-    if (silu) {
-      const Simd::V rv = Simd::set1(rstd);
+    if (silu) {  // dx holds h (gamma applied already when s == 1)
       for (int64_t cr = 0; cr < spans; ++cr) {
         const int64_t c = spans - 1 - cr;
+        const Simd::V rv = Simd::set1(rstd * (s == 1 || !gamma ? 1.0f : gamma[c0 + c]));
         for (int64_t i = c * span; i < (c + 1) * span; i += W) {
           const int64_t left = std::min<int64_t>(W, (c + 1) * span - i);
           const Simd::V t = Simd::fmadd(Simd::sub(Simd::load(xr + i, left), mv), kx, k0);

@@ -29,6 +29,7 @@ struct Simd {
   static GRASPRT_AVX2 V mul(V a, V b) { return _mm256_mul_ps(a, b); }
   static GRASPRT_AVX2 V div(V a, V b) { return _mm256_div_ps(a, b); }
   static GRASPRT_AVX2 V fmadd(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
+  static GRASPRT_AVX2 V fnmadd(V a, V b, V c) { return _mm256_fnmadd_ps(a, b, c); }  // c - a b
   static GRASPRT_AVX2 V fmsub(V a, V b, V c) { return _mm256_fmsub_ps(a, b, c); }
   static GRASPRT_AVX2 V max(V a, V b) { return _mm256_max_ps(a, b); }
   static GRASPRT_AVX2 float hsum(V v) { return hsum256(v); }
@@ -37,6 +38,13 @@ struct Simd {
   static GRASPRT_AVX2 V sigmoid(V v) { return sigmoid256(v); }
   // AVX2 has no vreduceps/vscalefps: the lean sigmoid is the rcp one there
   static GRASPRT_AVX2 V sigmoid_lean(V v) { return sigmoid_rcp256(v); }
+  // GN + SiLU (see simd_avx512.hpp): here through the rcp sigmoid
+  static constexpr float kNegLog2e = -1.44269504088896341f;
+  static GRASPRT_AVX2 V silu_neg_log2e(V t) {
+    const V z = _mm256_mul_ps(t, _mm256_set1_ps(-0.693147180559945309f));
+    return _mm256_mul_ps(z, sigmoid_rcp256(z));
+  }
+  static GRASPRT_AVX2 V sigmoid_div(V v) { return sigmoid_rcp256(v); }
   static GRASPRT_AVX2 V erf(V v) { return erf256(v); }
   static GRASPRT_AVX2 V tanh(V v) { return tanh256(v); }
   static GRASPRT_AVX2 V load_fill(const float* p, int64_t n, float fill) {

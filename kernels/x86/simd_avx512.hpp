@@ -33,6 +33,7 @@ struct Simd {
   static GRASPRT_AVX512 V mul(V a, V b) { return _mm512_mul_ps(a, b); }
   static GRASPRT_AVX512 V div(V a, V b) { return _mm512_div_ps(a, b); }
   static GRASPRT_AVX512 V fmadd(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+  static GRASPRT_AVX512 V fnmadd(V a, V b, V c) { return _mm512_fnmadd_ps(a, b, c); }  // c - a b
   static GRASPRT_AVX512 V fmsub(V a, V b, V c) { return _mm512_fmsub_ps(a, b, c); }
   static GRASPRT_AVX512 V max(V a, V b) { return max512(a, b); }
   static GRASPRT_AVX512 float hsum(V v) { return hsum512(v); }
@@ -41,6 +42,11 @@ struct Simd {
   static GRASPRT_AVX512 V sigmoid(V v) { return sigmoid512(v); }
   // cheapest sigmoid within ~1e-6 relative (GN + SiLU); -Inf -> ~6e-39
   static GRASPRT_AVX512 V sigmoid_lean(V v) { return sigmoid_exp2_512(v); }
+  // GN + SiLU: silu(z) from t = -z log2 e (silu_neg_log2e512), and the
+  // divide sigmoid (sigmoid_div512) for its VJP
+  static constexpr float kNegLog2e = -1.44269504088896341f;
+  static GRASPRT_AVX512 V silu_neg_log2e(V t) { return silu_neg_log2e512(t); }
+  static GRASPRT_AVX512 V sigmoid_div(V v) { return sigmoid_div512(v); }
   static GRASPRT_AVX512 V erf(V v) { return erf512(v); }
   static GRASPRT_AVX512 V tanh(V v) { return tanh512(v); }
   // 2^v (exp2_512: vreduceps + degree 5 + scalef; no clamps needed).

@@ -90,6 +90,45 @@ GRASPRT_AVX512 __m512 sigmoid_exp2_512(__m512 x) {
   return _mm512_fmadd_ps(r, _mm512_fnmadd_ps(d, r, one), r);
 }
 
+// 2^t * k for a constant k folded into exp2_512's coefficients (one
+// rounding each, ~6e-8 relative): same accuracy and limits as exp2_512
+// times k, without the extra multiply.
+GRASPRT_AVX512 __m512 exp2_scaled512(__m512 t, float k) {
+  const __m512 f = _mm512_maskz_reduce_ps(kAll16, t, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+  __m512 p = _mm512_set1_ps(0.00187757669f * k);
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.00898934063f * k));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.0558263175f * k));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.240153611f * k));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.693153083f * k));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(0.99999994f * k));
+  return _mm512_maskz_scalef_ps(kAll16, p, t);
+}
+
+// SiLU from t = -z log2 e (callers fold -log2 e into the affine map that
+// produces z, e.g. GN's gamma * rstd and beta): z sigmoid(z) = z / (1 +
+// 2^t) = t / (c (1 + 2^t)) with c = -log2 e. 9 vector ops after t (reduce,
+// 5 FMA, scalef, add, divide): on Zen 5 one vdivps beats rcp14 + Newton
+// (measured 1.54 vs 2.23 ns per vector for GN + SiLU's loop). No clamps:
+// t >= 128 (z < -88.7) overflows 2^t to Inf and gives -0 (|silu| < 1e-36
+// there); t = -Inf (z = +Inf) gives +Inf; t = +Inf (z = -Inf) gives NaN,
+// as z * sigmoid(z) = -Inf * 0 does; NaN propagates. Accuracy: exp2's 9e-8
+// plus the rounding of t (|t| * 6e-8 relative on 2^t, i.e. ~1e-7 for |z| <=
+// 1, ~6e-7 at |z| = 10); measured in Norm.LeanSiluAndSigmoidAccuracy.
+GRASPRT_AVX512 __m512 silu_neg_log2e512(__m512 t) {
+  constexpr float c = -1.44269504088896341f;
+  const __m512 d = _mm512_add_ps(_mm512_set1_ps(c), exp2_scaled512(t, c));
+  return _mm512_div_ps(t, d);
+}
+
+// sigmoid(x) = 1 / (1 + 2^(-x log2 e)) with exp2_512 and a divide: 10
+// vector ops, exact limits (x = -Inf gives 0, +Inf gives 1), NaN
+// propagates; accuracy as silu_neg_log2e512.
+GRASPRT_AVX512 __m512 sigmoid_div512(__m512 x) {
+  const __m512 one = _mm512_set1_ps(1.0f);
+  const __m512 e = exp2_512(_mm512_mul_ps(x, _mm512_set1_ps(-1.44269504088896341f)));
+  return _mm512_div_ps(one, _mm512_add_ps(one, e));
+}
+
 GRASPRT_AVX512 __m512 tanh512(__m512 x) {
   const __m512 one = _mm512_set1_ps(1.0f), two = _mm512_set1_ps(2.0f);
   return _mm512_sub_ps(one, _mm512_div_ps(two, _mm512_add_ps(exp512(_mm512_mul_ps(two, x)), one)));

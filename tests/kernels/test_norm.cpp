@@ -1,4 +1,6 @@
 // Harness cases for kernels/norm.hpp plus argument-error checks.
+#include "kernels/x86/vec_math_avx512.hpp"  // first: see there
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -183,6 +185,79 @@ TEST(Norm, SavedStatisticsGiveTheSameVjp) {
         else
           EXPECT_LT(rel_l2(dx1, dx0), 1e-6) << what;
       }
+}
+
+// The AVX-512 GN + SiLU math (vec_math_avx512.hpp) over a strided sweep of
+// every float bit pattern (1 in 4099: all exponents, both signs, NaN, Inf,
+// denormals) plus the specials, against f64: silu_neg_log2e512(t) vs
+// silu(-t ln 2) (its own error, without the rounding of t) and
+// sigmoid_div512(z) vs sigmoid(z) (with it). Measured: silu 2.5e-7 max
+// relative (|silu| >= 1e-30; below, absolute < 1e-36), sigmoid 3.7e-6 at
+// z = -68 from the rounding of t, <= 1e-6 for |z| <= 10.
+__attribute__((target("avx512f,avx512bw,avx512vl,avx512dq,fma"))) void lean_silu_sigmoid(
+    const float* t, const float* z, float* silu, float* sig) {
+  _mm512_storeu_ps(silu, kernels::x86::silu_neg_log2e512(_mm512_loadu_ps(t)));
+  _mm512_storeu_ps(sig, kernels::x86::sigmoid_div512(_mm512_loadu_ps(z)));
+}
+
+TEST(Norm, LeanSiluAndSigmoidAccuracy) {
+  if (cpu_features().best < Isa::kAvx512) GTEST_SKIP() << "no AVX-512 (or GRASPRT_ISA cap)";
+  std::vector<float> zs = {0.0f,   -0.0f,   INFINITY, -INFINITY, NAN,  -88.0f, -104.0f, 89.0f,
+                           1e-30f, -1e-30f, 10.0f,    -10.0f,    0.5f, -0.5f,  127.9f,  -127.9f};
+  for (uint64_t b = 0; b < (uint64_t{1} << 32); b += 4099) {
+    float v;
+    const auto bits = static_cast<uint32_t>(b);
+    std::memcpy(&v, &bits, 4);
+    zs.push_back(v);
+  }
+  while (zs.size() % 16) zs.push_back(1.0f);
+  double silu_rel = 0, silu_tail = 0, sig_rel = 0, sig_rel10 = 0;
+  int64_t mismatches = 0;
+  for (size_t i = 0; i < zs.size(); i += 16) {
+    float t[16], silu[16], sig[16];
+    for (int l = 0; l < 16; ++l) t[l] = zs[i + l] * -1.44269504088896341f;
+    lean_silu_sigmoid(t, &zs[i], silu, sig);
+    for (int l = 0; l < 16; ++l) {
+      const double z = -static_cast<double>(t[l]) * 0.693147180559945309;  // what t encodes
+      const double ref = std::isinf(z) ? (z > 0 ? INFINITY : NAN) : z / (1.0 + std::exp(-z));
+      const double zz = zs[i + l], sref = 1.0 / (1.0 + std::exp(-zz));
+      if (std::isnan(ref) != std::isnan(silu[l]) || std::isnan(sref) != std::isnan(sig[l]) ||
+          (std::isinf(ref) && silu[l] != ref)) {
+        if (++mismatches < 5)
+          ADD_FAILURE() << "z " << zz << ": silu " << silu[l] << " vs " << ref << ", sigmoid "
+                        << sig[l] << " vs " << sref;
+        continue;
+      }
+      if (std::isnan(ref) || std::isinf(ref)) continue;
+      if (std::abs(ref) >= 1e-30)
+        silu_rel = std::max(silu_rel, std::abs(silu[l] - ref) / std::abs(ref));
+      else
+        silu_tail = std::max(silu_tail, std::abs(silu[l] - ref));
+      if (sref >= 1e-30) {
+        const double e = std::abs(sig[l] - sref) / sref;
+        sig_rel = std::max(sig_rel, e);
+        if (std::abs(zz) <= 10) sig_rel10 = std::max(sig_rel10, e);
+      } else {
+        EXPECT_LT(sig[l], 1e-30) << "z " << zz;
+      }
+    }
+  }
+  EXPECT_EQ(mismatches, 0);
+  EXPECT_LT(silu_rel, 4e-7);
+  EXPECT_LT(silu_tail, 1e-36);
+  EXPECT_LT(sig_rel, 5e-6);
+  EXPECT_LT(sig_rel10, 1.5e-6);
+  // the limits the kernels rely on
+  float t[16], z[16], silu[16], sig[16];
+  for (int l = 0; l < 16; ++l) {
+    z[l] = l < 8 ? -INFINITY : INFINITY;
+    t[l] = l < 8 ? INFINITY : -INFINITY;
+  }
+  lean_silu_sigmoid(t, z, silu, sig);
+  EXPECT_TRUE(std::isnan(silu[0]));  // -Inf * sigmoid(-Inf) = -Inf * 0
+  EXPECT_EQ(silu[8], INFINITY);
+  EXPECT_EQ(sig[0], 0.0f);
+  EXPECT_EQ(sig[8], 1.0f);
 }
 
 TEST(Norm, RejectsStatisticsOfTheWrongShape) {
