@@ -29,13 +29,26 @@ inline float vsum(const float* p, int64_t n) {
   return Simd::hsum(Simd::add(Simd::add(a0, a1), Simd::add(a2, a3)));
 }
 
-// Sum of (p[i] - m)^2.
+// Sum of (p[i] - m)^2, 4 accumulators: with 2, the FMA latency (4 cycles)
+// bounded the pass to 2 cycles per vector (measured ~0.6 ns of GN 1280@8^2's
+// ~4 ns per vector on one core).
 inline float vsumsq_dev(const float* p, int64_t n, float m) {
   using V = Simd::V;
   constexpr int W = Simd::kW;
   const V mv = Simd::set1(m);
-  V a0 = Simd::zero(), a1 = Simd::zero();
+  V a0 = Simd::zero(), a1 = Simd::zero(), a2 = Simd::zero(), a3 = Simd::zero();
   int64_t i = 0;
+  for (; i + 4 * W <= n; i += 4 * W) {
+    const V d0 = Simd::sub(Simd::load(p + i), mv), d1 = Simd::sub(Simd::load(p + i + W), mv);
+    const V d2 = Simd::sub(Simd::load(p + i + 2 * W), mv),
+            d3 = Simd::sub(Simd::load(p + i + 3 * W), mv);
+    a0 = Simd::fmadd(d0, d0, a0);
+    a1 = Simd::fmadd(d1, d1, a1);
+    a2 = Simd::fmadd(d2, d2, a2);
+    a3 = Simd::fmadd(d3, d3, a3);
+  }
+  a0 = Simd::add(a0, a2);
+  a1 = Simd::add(a1, a3);
   for (; i + 2 * W <= n; i += 2 * W) {
     const V d0 = Simd::sub(Simd::load(p + i), mv), d1 = Simd::sub(Simd::load(p + i + W), mv);
     a0 = Simd::fmadd(d0, d0, a0);
@@ -104,6 +117,17 @@ inline void affine_span(const float* x, float* y, int64_t n, Simd::V a, Simd::V 
       if (silu) z = Simd::silu_neg_log2e(z);
       Simd::store(y + i, z, 1);
     }
+  // 4 vectors per step: short spans (U-Net 8x8: 4 vectors per channel)
+  // otherwise leave the divides of one channel waiting on loop overhead
+  for (; i + 4 * W <= n; i += 4 * W) {
+    Simd::V z[4];
+    for (int k = 0; k < 4; ++k) z[k] = Simd::fmadd(Simd::load(x + i + k * W), a, b);
+    if (silu)
+      for (int k = 0; k < 4; ++k) z[k] = Simd::silu_neg_log2e(z[k]);
+    for (int k = 0; k < 4; ++k)
+      if (kStream) Simd::store_stream(y + i + k * W, z[k]);
+      else Simd::store(y + i + k * W, z[k]);
+  }
   for (; i + W <= n; i += W) {
     Simd::V z = Simd::fmadd(Simd::load(x + i), a, b);
     if (silu) z = Simd::silu_neg_log2e(z);
@@ -288,6 +312,56 @@ inline GivenSums plain_vjp_sums_given(const float* xr, const float* dyr, const f
   return {a, bc};
 }
 
+// Pass 1 of the SiLU VJP over one row: h = dy silu'(z), z = gamma rstd
+// (x - mean) + beta, is stored into dx; returns sum gamma h and sum gamma h
+// (x - mean) (xhat's rstd is applied once by the caller). kPerElem: rows of
+// s == 1 (gamma/beta per element; h includes gamma, the final pass then
+// scales by rstd only); otherwise gamma per channel multiplies the channel's
+// sums, not each element. gamma/beta: this row's cg values or null.
+struct SiluSums {
+  double sg, sgx;
+};
+
+template <bool kPerElem>
+inline SiluSums silu_vjp_pass1(const float* xr, const float* dyr, float* dxr, const float* gamma,
+                               const float* beta, int64_t cg, int64_t s, float mean, float rstd) {
+  constexpr int W = Simd::kW;
+  const int64_t span = kPerElem ? cg : s, spans = kPerElem ? 1 : cg;
+  const Simd::V mv = Simd::set1(mean), rv = Simd::set1(rstd);
+  Simd::V sg = Simd::zero(), sgx = Simd::zero();
+  for (int64_t c = 0; c < spans; ++c) {
+    const float gc = kPerElem || !gamma ? 1.0f : gamma[c];
+    const Simd::V grb = Simd::set1(gc * rstd);
+    const Simd::V bb = Simd::set1(kPerElem || !beta ? 0.0f : beta[c]);
+    Simd::V ah = Simd::zero(), bh = Simd::zero();
+    const float* xc = xr + c * s;
+    const float* dc = dyr + c * s;
+    float* hc = dxr + c * s;
+    for (int64_t i = 0; i < span; i += W) {
+      const int64_t left = std::min<int64_t>(W, span - i);
+      __builtin_prefetch(xc + i + kPrefetchAhead);
+      __builtin_prefetch(dc + i + kPrefetchAhead);
+      Simd::V gr = grb, b = bb, gv = Simd::zero();
+      if (kPerElem && gamma) {
+        gv = Simd::load(gamma + i, left);
+        gr = Simd::mul(gv, rv);
+      }
+      if (kPerElem && beta) b = Simd::load(beta + i, left);
+      // lanes past `left` load 0, so dy = 0 gives h = 0 there
+      const Simd::V dev = Simd::sub(Simd::load(xc + i, left), mv);
+      Simd::V h = Simd::mul(Simd::load(dc + i, left), silu_grad_v(Simd::fmadd(dev, gr, b)));
+      if (kPerElem && gamma) h = Simd::mul(h, gv);
+      ah = Simd::add(ah, h);
+      bh = Simd::fmadd(h, dev, bh);
+      if (left == W) Simd::store(hc + i, h);
+      else Simd::store(hc + i, h, left);
+    }
+    sg = Simd::fmadd(Simd::set1(gc), ah, sg);
+    sgx = Simd::fmadd(Simd::set1(gc), bh, sgx);
+  }
+  return {static_cast<double>(Simd::hsum(sg)), static_cast<double>(Simd::hsum(sgx))};
+}
+
 }  // namespace
 
 // dx for rows [r0, r1): with xhat = (x - mean) rstd, z = gamma xhat + beta,
@@ -333,42 +407,14 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
       } else {
         row_stats(xr, m, eps, &mean, &rstd);
       }
-      // h = dy silu'(z), z = gamma rstd (x - mean) + beta, goes into dx; the
-      // sums take gamma per channel (s > 1: sum gamma h = gamma sum h), and
-      // (x - mean) instead of xhat (rstd applied once, below)
-      const Simd::V mv = Simd::set1(mean), rv = Simd::set1(rstd);
-      Simd::V sg = Simd::zero(), sgx = Simd::zero();
-      for (int64_t c = 0; c < spans; ++c) {
-        const float gc = s == 1 || !gamma ? 1.0f : gamma[c0 + c];
-        const Simd::V grb = Simd::set1(gc * rstd);
-        const Simd::V bb = Simd::set1(s == 1 || !beta ? 0.0f : beta[c0 + c]);
-        Simd::V ah = Simd::zero(), bh = Simd::zero();
-        for (int64_t i = 0; i < span; i += W) {
-          const int64_t left = std::min<int64_t>(W, span - i);
-          const int64_t off = c * s + i;
-          __builtin_prefetch(xr + off + kPrefetchAhead);
-          __builtin_prefetch(dyr + off + kPrefetchAhead);
-          Simd::V gr = grb, b = bb, gv = Simd::zero();
-          if (s == 1 && gamma) {  // layer-norm-like rows: gamma, beta per element
-            gv = Simd::load(gamma + c0 + i, left);
-            gr = Simd::mul(gv, rv);
-          }
-          if (s == 1 && beta) b = Simd::load(beta + c0 + i, left);
-          // lanes past `left` load 0, so dy = 0 gives h = 0 there
-          const Simd::V dev = Simd::sub(Simd::load(xr + off, left), mv);
-          Simd::V h = Simd::mul(Simd::load(dyr + off, left), silu_grad_v(Simd::fmadd(dev, gr, b)));
-          if (s == 1 && gamma) h = Simd::mul(h, gv);
-          ah = Simd::add(ah, h);
-          bh = Simd::fmadd(h, dev, bh);
-          Simd::store(dxr + off, h, left);
-        }
-        sg = Simd::fmadd(Simd::set1(gc), ah, sg);
-        sgx = Simd::fmadd(Simd::set1(gc), bh, sgx);
-      }
+      const float* gr = gamma ? gamma + c0 : nullptr;
+      const float* br = beta ? beta + c0 : nullptr;
+      const SiluSums t = s == 1 ? silu_vjp_pass1<true>(xr, dyr, dxr, gr, br, cg, 1, mean, rstd)
+                                : silu_vjp_pass1<false>(xr, dyr, dxr, gr, br, cg, s, mean, rstd);
+      mg = t.sg * inv_m;
+      mgxh = t.sgx * rstd * inv_m;
       mean_d = mean;
       rstd_d = rstd;
-      mg = static_cast<double>(Simd::hsum(sg)) * inv_m;
-      mgxh = static_cast<double>(Simd::hsum(sgx)) * rstd_d * inv_m;
     }
     // dx = rstd g + kx (x - mean) + k0; x is centred first: folding the mean
     // into k0 cancels badly when |mean| >> std (tiny groups, offset inputs).
