@@ -373,7 +373,7 @@ inline SiluSums silu_vjp_pass1(const float* xr, const float* dyr, float* dxr, co
 // SiLU: g needs the statistics first, so: statistics (skipped with saved
 // stats); pass 1 writes h = dy silu'(z) (g = gamma h) into dx and sums; the
 // final pass turns dx into the result in place. Recomputing h in the final
-// pass instead of storing it was measured slower (session 4).
+// pass instead of storing it was measured slower (sessions 4 and 5).
 void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const float* dy, float* dx, int64_t r0, int64_t r1,
                    int64_t groups, int64_t cg, int64_t s, float eps, bool silu, bool stream, const float* stats) {
   constexpr int W = Simd::kW;
