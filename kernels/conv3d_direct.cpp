@@ -33,25 +33,35 @@ bool Conv3dDirect::supports(int64_t kd, int64_t kh, int64_t kw, int stride, int 
   return (stride == 1 || stride == 2) && kd <= 7 && kh <= 7 && kw <= 7;
 }
 
+int64_t conv3d_ci_block(int64_t kd, int64_t steps) {
+  // Chunks pay at the VAE shapes (docs/kernels-conv2d.md, session 5) but
+  // cost 1280 -> 1280 @8^2 (lane rows, its 2.9 MB pack streamed from L3)
+  // 6.5 -> 7.2-10.5 ms, so wider inputs keep one chunk.
+  int64_t cb = kd > 1 || steps > 512 ? steps : 64;
+  return std::max<int64_t>(1, std::min(cb, steps));
+}
+
 Result<Conv3dDirect> Conv3dDirect::create(const float* w, int64_t cout, int64_t cin, int64_t kd,
                                           int64_t kh, int64_t kw, bool bf16) {
   Conv3dDirect d;
   d.cout_ = cout;
   d.cin_ = cin;
+  d.kd_ = kd;
   d.taps_ = kd * kh * kw;
   d.bf16_ = bf16;
   const int64_t ncob = (cout + kConv3dCb - 1) / kConv3dCb;
   const int64_t steps = bf16 ? (cin + 1) / 2 : cin;
+  d.ci_block_ = conv3d_ci_block(kd, steps);
   const size_t elems = static_cast<size_t>(ncob * d.taps_ * steps * kConv3dCb);
   GRASPRT_ASSIGN_OR_RETURN(d.w_, AlignedBuffer::allocate_zeroed(elems * 4));
-  // w [co][ci][tap] -> [co / Cb][tap][ci (or pair)][co % Cb]
+  // w [co][ci][tap] -> [co / Cb][ci chunk][tap][ci (or pair)][co % Cb]
   for (int64_t co = 0; co < cout; ++co)
     for (int64_t ci = 0; ci < cin; ++ci)
       for (int64_t t = 0; t < d.taps_; ++t) {
         const float v = w[(co * cin + ci) * d.taps_ + t];
         const int64_t cob = co / kConv3dCb, c = co % kConv3dCb;
         const size_t at = static_cast<size_t>(
-            ((cob * d.taps_ + t) * steps + (bf16 ? ci / 2 : ci)) * kConv3dCb + c);
+            conv3d_w_offset(cob, t, bf16 ? ci / 2 : ci, d.taps_, steps, d.ci_block_) + c);
         if (bf16) {
           auto* dst = reinterpret_cast<uint16_t*>(d.w_.data());
           dst[2 * at + (ci & 1)] = f32_to_bf16(v);
@@ -130,7 +140,7 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                               const ConvGeometry& g) const {
   const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
   const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
-  const int64_t chunk = cob_chunk(g);
+  const Conv3dSchedule sc = schedule(g, rows);
   const Conv3dDirectJob job{&g,
                             xp,
                             w_.data(),
@@ -138,7 +148,7 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             yb,
                             steps,
                             tiles(g),
-                            chunk,
+                            sc.chunk,
                             0,
                             0,
                             rows.wp,
@@ -146,8 +156,10 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             g.ih * steps * rows.wp,
                             rows.halo,
                             xp + 4 * packed_elems(g, steps, rows),
-                            w_parity(g)};
-  parallel_for((ncob + chunk - 1) / chunk * g.od * job.tiles, [&](int64_t i0, int64_t i1) {
+                            w_parity(g),
+                            sc.band,
+                            ci_block_};
+  parallel_for(conv3d_items(job, ncob), [&](int64_t i0, int64_t i1) {
     if (bf16_)
       bf16_conv3d_direct_avx512bf16(job, i0, i1);
     else
@@ -155,14 +167,54 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
   });
 }
 
-int64_t Conv3dDirect::cob_chunk(const ConvGeometry& g) {
+Conv3dSchedule conv3d_schedule(const ConvGeometry& g, int64_t tiles, int64_t wp, int64_t steps,
+                               size_t block) {
   const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
-  // Few tiles (2-D convs on small images, where the weights outweigh the
-  // image): one output-channel block per item, tiles fastest, so that the
-  // block's weights are reused from L2 by every tile and both threads get
-  // work (1280 -> 1280 @8x8 has 3 tiles). Otherwise a tile runs every block
-  // while its input rows stay in cache (the conv3d and larger 2-D shapes).
-  return g.od * tiles(g) >= 32 ? ncob : 1;
+  constexpr size_t kL2 = size_t{1} << 20;  // per core (AMD EPYC here)
+  if (static_cast<size_t>(ncob) * block <= kL2 / 2) {
+    // Few tiles (2-D convs on small images): one block per item, tiles
+    // fastest, both threads busy (1280 -> 1280 @8x8 has 3 tiles). Otherwise
+    // a tile runs every block while its input rows stay in cache (conv3d).
+    if (g.od * tiles >= 32) return {ncob, 1};
+    return {1, tiles};
+  }
+  // Weights beyond L2: streamed once per band instead of once per tile
+  // (512 -> 512 @64^2: 9.4 MB x 88 tiles = 830 MB per call, bound by the
+  // memory once its bandwidth drops to ~50 GB/s). The band's input rows
+  // (every channel) must stay in L2 for the whole chunk.
+  const int64_t s = g.sh, vr = (g.ow + 15) / 16;
+  auto footprint = [&](int64_t band) {
+    int64_t rows = 0, bytes_per_row = 0;
+    if (band <= vr) {
+      rows = (kConv3dNv - 1) * s + g.kh;
+      const int64_t cols = std::min(wp, band * 16 * g.sw + g.kw - 1);
+      // Whole lines, no allowance for an unaligned row start: by this count
+      // 512 -> 512 @64^2 runs bands of 2 tiles (491 KB), measured 57.8 ms
+      // vs 64.3 with one tile per item.
+      bytes_per_row = (cols * 4 + 63) / 64 * 64;
+    } else {
+      const int64_t m = (band + vr - 1) / vr;
+      rows = std::min(g.ih, (m * kConv3dNv - 1) * s + g.kh);
+      bytes_per_row = wp * 4;
+    }
+    return static_cast<size_t>(g.kd * rows * steps * bytes_per_row);
+  };
+  const size_t budget = std::max(kL2 / 4, kL2 - std::min(kL2, 2 * block + (size_t{128} << 10)));
+  int64_t band = 1;
+  for (int64_t b = 2; b <= std::min(vr, tiles); ++b)
+    if (vr % b == 0 && footprint(b) <= budget) band = b;
+  for (int64_t b = 2 * vr; b <= tiles && band == vr; b += vr)
+    if (footprint(b) <= budget) band = b;  // whole row groups
+  // Enough items for an even static split (<= 1/32 imbalance).
+  const int64_t nb = (tiles + band - 1) / band;
+  const int64_t chunks = std::clamp<int64_t>((64 + g.od * nb - 1) / (g.od * nb), 1, ncob);
+  return {(ncob + chunks - 1) / chunks, band};
+}
+
+Conv3dSchedule Conv3dDirect::schedule(const ConvGeometry& g, Conv3dRows rows) const {
+  const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
+  return conv3d_schedule(g, tiles(g), rows.wp, steps,
+                         sizeof(float) * static_cast<size_t>(taps_ * steps * kConv3dCb));
 }
 
 int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
@@ -176,15 +228,16 @@ void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
     const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
     float* xp = reinterpret_cast<float*>(scratch);
     const int64_t tiles = conv3d_tiles(nvec);
-    Conv3dDirectJob job{&g, xp,   w_.data(), bias, nullptr, g.cin, tiles,   tiles >= 32 ? ncob : 1,
-                        r,  nvec, 16,        0,    0,       0,     nullptr, false};
+    Conv3dDirectJob job{
+        &g, xp, w_.data(), bias,    nullptr, g.cin, tiles,    tiles >= 32 ? ncob : 1, r, nvec, 16,
+        0,  0,  0,         nullptr, false,   1,     ci_block_};
     for (int64_t b = 0; b < n; ++b) {
       const float* xb = x + b * g.cin * g.in_plane();
       parallel_for(taps * nvec, [&](int64_t i0, int64_t i1) {
         f32_pack_lane_rows_avx512(xb, g, r, nvec, i0, i1, xp);
       });
       job.y = y + b * g.cout * g.p();
-      parallel_for((ncob + job.cob_chunk - 1) / job.cob_chunk * job.tiles,
+      parallel_for(conv3d_items(job, ncob),
                    [&](int64_t i0, int64_t i1) { f32_conv3d_direct_avx512(job, i0, i1); });
     }
     return;

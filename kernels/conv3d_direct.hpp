@@ -14,10 +14,10 @@
 // multiplied by broadcast weights. Stride 2 loads 32 input floats per vector
 // and keeps the even lanes. Stores are masked at the end of each output row.
 //
-// Weights are packed once at create() as [Cout/kCb][taps][Cin][kCb] (the
-// last block zero-padded). bf16: weights and activations rounded to bf16,
-// channel pairs interleaved in the repack ([D][H][Cin/2][Wp][2]) and
-// multiplied with vdpbf16ps: one instruction per pair of input channels.
+// Weights are packed once at create() as [Cout/kCb][Cin/64][taps][64][kCb]
+// (conv3d_w_offset, conv3d_ci_block; the last block zero-padded). bf16: weights and activations
+// rounded to bf16, channel pairs interleaved in the repack ([D][H][Cin/2][Wp][2]) and multiplied
+// with vdpbf16ps: one instruction per pair of input channels.
 //
 // Threads: a static split of the (image, output plane, tile) items; each
 // output element is summed by one thread in a fixed order (bias, then taps in
@@ -64,7 +64,34 @@ struct Conv3dDirectJob {
   // ci_stride / 2 long; see f32_pack_rows_parity_avx512): one load per vector
   // instead of two loads and a permute.
   bool w_parity;
+  // Tiles per band: an item runs its chunk's blocks one at a time over a
+  // band of consecutive tiles (row-major within the plane), so each block's
+  // weights stream in once per band (see Conv3dDirect::band). 1: one tile
+  // per item, all its blocks.
+  int64_t band;
+  // Input-channel steps per weight chunk (see conv3d_w_offset): a tile runs
+  // every tap over one chunk, then the next, so the chunk's input rows stay
+  // in L1 (2-D: 5 rows x 64 channels x 2 lines = 40 KB, vs 320 KB for all
+  // 512 channels, which came from L2 at every load).
+  int64_t ci_block;
 };
+// Element offset of packed weight (block cob, tap, input step) in the pack
+// [Cout/kCb][Cin/cb][taps][cb][kCb] (the last chunk holds the remaining
+// steps): each chunk of a block is one contiguous run.
+inline int64_t conv3d_w_offset(int64_t cob, int64_t tap, int64_t step, int64_t taps, int64_t steps,
+                               int64_t cb) {
+  const int64_t c0 = step / cb * cb, len = steps - c0 < cb ? steps - c0 : cb;
+  return (cob * taps * steps + c0 * taps + tap * len + step - c0) * kConv3dCb;
+}
+// Input steps per weight chunk for a kernel of depth kd (f32 channels or bf16
+// pairs): 64 for 2-D convs of at most 512 steps; all of them (one chunk) for
+// wider ones and for 3-D ones, whose tiles read kD x 5 rows per channel and
+// whose Cin is 32-64.
+int64_t conv3d_ci_block(int64_t kd, int64_t steps);
+// Work items of job j: (output-channel chunk, output plane, band of tiles).
+inline int64_t conv3d_items(const Conv3dDirectJob& j, int64_t ncob) {
+  return (ncob + j.cob_chunk - 1) / j.cob_chunk * j.g->od * ((j.tiles + j.band - 1) / j.band);
+}
 // Row layout of the repack for geometry g: Wp = halo + W + right halo, so
 // that every lane an output pixel uses is inside its padded row (zeros in
 // the halo) and loads need no masks.
@@ -72,6 +99,18 @@ struct Conv3dRows {
   int64_t halo, wp;
 };
 Conv3dRows conv3d_rows(const ConvGeometry& g);
+// How run_packed splits a plane's tiles over items (see Conv3dDirectJob):
+// output-channel blocks per chunk and tiles per band.
+struct Conv3dSchedule {
+  int64_t chunk, band;
+};
+// For geometry g with `tiles` tiles per plane, input rows wp elements wide,
+// `steps` input-channel steps and `block` bytes of packed weights per
+// output-channel block. Weights that fit half of L2 keep one tile per item
+// (many-tile planes) or one block per item over all tiles (few tiles);
+// larger ones run bands whose input rows fit L2 next to two weight blocks.
+Conv3dSchedule conv3d_schedule(const ConvGeometry& g, int64_t tiles, int64_t wp, int64_t steps,
+                               size_t block);
 // Largest kernel volume the direct kernel takes (7 per axis).
 inline constexpr int kMaxTaps = 343;
 
@@ -144,7 +183,7 @@ class Conv3dDirect {
 
  private:
   static int64_t tiles(const ConvGeometry& g);
-  static int64_t cob_chunk(const ConvGeometry& g);
+  Conv3dSchedule schedule(const ConvGeometry& g, Conv3dRows rows) const;
   // Output rows per vector in lane-rows mode, or 0 (see Conv3dDirectJob).
   int64_t lane_rows(const ConvGeometry& g) const;
   // The forward's row layout: f32 3-D convs of stride 2 split rows by
@@ -154,9 +193,12 @@ class Conv3dDirect {
   Conv3dRows forward_rows(const ConvGeometry& g) const;
   // dx blocks per re-packed group in run_flipped (1 on few-tile planes).
   int64_t flip_group_blocks(const ConvGeometry& f) const;
+  // run_flipped re-packs into one slab shared by the threads (large weights
+  // on row-tile planes) instead of one per thread.
+  bool flip_shared(const ConvGeometry& f) const;
   void repack_flipped(int64_t b0, int64_t b1, float* slab) const;
   AlignedBuffer w_;
-  int64_t cout_ = 0, cin_ = 0, taps_ = 0;
+  int64_t cout_ = 0, cin_ = 0, kd_ = 1, taps_ = 0, ci_block_ = 0;
   bool bf16_ = false;
 };
 

@@ -17,6 +17,13 @@ namespace {
 // block, each in a different page), so groups of blocks read longer runs.
 constexpr size_t kFlipSlabBytes = size_t{256} << 10;
 constexpr size_t kFewTileSlabBytes = size_t{3} << 20;
+// Weights beyond half of L2 on planes of row tiles: one slab shared by the
+// threads, re-packed by both, then run with the forward's band schedule
+// (conv3d_schedule), so each block streams once per band, not once per tile
+// (512 -> 512 @64^2: 1 block per 256 KiB slab read the 8.6 MB dy pack once
+// per block, 64x per call). Bounded: a group of blocks at most this big.
+constexpr size_t kSharedSlabBytes = size_t{4} << 20;
+constexpr size_t kL2HalfBytes = size_t{512} << 10;
 
 size_t align64(size_t b) {
   return (b + 63) / 64 * 64;
@@ -54,12 +61,21 @@ size_t slab_bytes(const ConvGeometry& f, int64_t blocks) {
 
 }  // namespace
 
+bool Conv3dDirect::flip_shared(const ConvGeometry& f) const {
+  return f32_lane_rows(f) == 0 && w_.size() > kL2HalfBytes;
+}
+
 int64_t Conv3dDirect::flip_group_blocks(const ConvGeometry& f) const {
   const int64_t ncob = (f.cout + kConv3dCb - 1) / kConv3dCb;
+  const size_t block = sizeof(float) * static_cast<size_t>(taps_ * f.cin * kConv3dCb);
+  if (flip_shared(f)) {  // equal groups of at most kSharedSlabBytes
+    const int64_t most = std::max<int64_t>(1, static_cast<int64_t>(kSharedSlabBytes / block));
+    const int64_t groups = (ncob + most - 1) / most;
+    return (ncob + groups - 1) / groups;
+  }
   // The forward runs one block per item on few-tile planes (2-D convs on
   // small images) and every block per tile otherwise; here as many blocks
   // as fit the slab.
-  const size_t block = sizeof(float) * static_cast<size_t>(taps_ * f.cin * kConv3dCb);
   const bool few = f.od * plane_tiles(f) < 32;
   const size_t target = few ? kFewTileSlabBytes : kFlipSlabBytes;
   // Few tiles: keep >= 4 groups per thread, or the split is uneven.
@@ -71,40 +87,45 @@ void Conv3dDirect::repack_flipped(int64_t b0, int64_t b1, float* slab) const {
   // slab[b - b0][t'][co][c] = W[co][8b + c][taps - 1 - t'] (0 past Cin).
   const int64_t ncb = (cout_ + kConv3dCb - 1) / kConv3dCb;
   const int64_t steps = bf16_ ? (cin_ + 1) / 2 : cin_;
-  // Blocks innermost: the group's source is one contiguous run per (tap, cb),
-  // each in another page; the hardware prefetchers do not follow that
-  // stride, so the run kPrefetchAhead steps ahead is requested now.
+  // The slab uses the chunked layout of a pack with cout_ input steps.
+  const int64_t fcb = conv3d_ci_block(kd_, cout_);
+  const int64_t block_elems = taps_ * cout_ * kConv3dCb;
+  // Blocks innermost: the group's source is one run of 8 x 8 weights per
+  // (tap, cb, block), each in another page; the hardware prefetchers do not
+  // follow that stride, so the runs kPrefetchAhead steps ahead are
+  // requested now.
   constexpr int64_t kPrefetchAhead = 8;
-  const int64_t run_bytes = (bf16_ ? 2 : 4) * (b1 - b0) * kConv3dCb * kConv3dCb;
-  auto run_start = [&](int64_t step) {  // step = t * ncb + cb
-    const int64_t t = step / ncb, cb = step % ncb;
-    const int64_t at =
-        ((cb * taps_ + taps_ - 1 - t) * steps + (bf16_ ? b0 * 4 : b0 * 8)) * kConv3dCb;
-    return reinterpret_cast<const char*>(w_.data()) + 4 * at;  // f32, or a bf16 pair
+  const int64_t run_bytes = (bf16_ ? 2 : 4) * kConv3dCb * kConv3dCb;
+  auto src_at = [&](int64_t cb, int64_t ft, int64_t b) {  // element of (cb, tap ft, ci 8b)
+    return conv3d_w_offset(cb, ft, bf16_ ? b * 4 : b * 8, taps_, steps, ci_block_);
   };
   for (int64_t t = 0; t < taps_; ++t) {
     const int64_t ft = taps_ - 1 - t;  // the forward's tap
     for (int64_t cb = 0; cb < ncb; ++cb) {
       if (const int64_t ahead = t * ncb + cb + kPrefetchAhead; ahead < taps_ * ncb) {
-        const char* p = run_start(ahead);
-        for (int64_t o = 0; o < run_bytes; o += 64) __builtin_prefetch(p + o, 0, 3);
+        const int64_t at = ahead / ncb, acb = ahead % ncb;
+        for (int64_t b = b0; b < b1; ++b) {
+          const char* p =
+              reinterpret_cast<const char*>(w_.data()) + 4 * src_at(acb, taps_ - 1 - at, b);
+          for (int64_t o = 0; o < run_bytes; o += 64) __builtin_prefetch(p + o, 0, 3);
+        }
       }
       const int dst_rows = static_cast<int>(std::min<int64_t>(kConv3dCb, cout_ - cb * kConv3dCb));
       for (int64_t b = b0; b < b1; ++b) {
         const int src_rows = static_cast<int>(std::min<int64_t>(kConv3dCb, cin_ - b * kConv3dCb));
-        float* dst = slab + ((b - b0) * taps_ + t) * cout_ * kConv3dCb + cb * kConv3dCb * kConv3dCb;
+        float* dst = slab + (b - b0) * block_elems +
+                     conv3d_w_offset(0, t, cb * kConv3dCb, taps_, cout_, fcb);
         if (!bf16_) {
-          const float* src = reinterpret_cast<const float*>(w_.data()) +
-                             ((cb * taps_ + ft) * cin_ + b * kConv3dCb) * kConv3dCb;
+          const float* src = reinterpret_cast<const float*>(w_.data()) + src_at(cb, ft, b);
           f32_transpose_8x8_avx512(src, src_rows, dst, dst_rows);
           continue;
         }
-        // bf16 pairs [cb][tap][ci / 2][co % 8][ci & 1], widened.
+        // bf16 pairs [cb][chunk][tap][ci / 2][co % 8][ci & 1], widened.
         const auto* src = reinterpret_cast<const uint16_t*>(w_.data());
         for (int j = 0; j < dst_rows; ++j)
           for (int c = 0; c < kConv3dCb; ++c) {
             const int64_t ci = b * kConv3dCb + c;
-            const int64_t at = ((cb * taps_ + ft) * steps + ci / 2) * kConv3dCb + j;
+            const int64_t at = conv3d_w_offset(cb, ft, ci / 2, taps_, steps, ci_block_) + j;
             dst[j * kConv3dCb + c] = c < src_rows ? bf16_to_f32(src[2 * at + (ci & 1)]) : 0.0f;
           }
       }
@@ -113,8 +134,8 @@ void Conv3dDirect::repack_flipped(int64_t b0, int64_t b1, float* slab) const {
 }
 
 size_t Conv3dDirect::flipped_scratch_bytes(const ConvGeometry& f) const {
-  return align64(dy_pack_bytes(f)) +
-         static_cast<size_t>(std::max(num_threads(), 1)) * slab_bytes(f, flip_group_blocks(f));
+  const size_t slabs = flip_shared(f) ? 1 : static_cast<size_t>(std::max(num_threads(), 1));
+  return align64(dy_pack_bytes(f)) + slabs * slab_bytes(f, flip_group_blocks(f));
 }
 
 void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const ConvGeometry& f,
@@ -136,6 +157,8 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
   job.x = xp;
   job.cin_steps = f.cin;
   job.tiles = plane_tiles(f);
+  job.band = 1;
+  job.ci_block = conv3d_ci_block(f.kd, f.cin);
   if (r) {
     job.lane_rows = r;
     job.nvec = nvec;
@@ -161,6 +184,29 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
       std::memset(xp + image, 0, sizeof(float) * static_cast<size_t>(64 + zero_elems(f, rows)));
     }
     float* dxb = dx + b * f.cout * f.p();
+    if (flip_shared(f)) {
+      float* slab_f = reinterpret_cast<float*>(slabs);
+      const int64_t block_elems = taps_ * f.cin * kConv3dCb;
+      for (int64_t grp = 0; grp < groups; ++grp) {
+        const int64_t b0 = grp * blocks, b1 = std::min(ncob, b0 + blocks);
+        parallel_for(b1 - b0, [&](int64_t k0, int64_t k1) {
+          repack_flipped(b0 + k0, b0 + k1, slab_f + k0 * block_elems);
+        });
+        ConvGeometry gs = f;
+        gs.cout = std::min(f.cout, b1 * kConv3dCb) - b0 * kConv3dCb;
+        Conv3dDirectJob js = job;
+        js.g = &gs;
+        js.w = slab_f;
+        js.y = dxb + b0 * kConv3dCb * f.od * out_plane;
+        const Conv3dSchedule sc = conv3d_schedule(gs, job.tiles, rows.wp, f.cin,
+                                                  sizeof(float) * static_cast<size_t>(block_elems));
+        js.cob_chunk = sc.chunk;
+        js.band = sc.band;
+        parallel_for(conv3d_items(js, b1 - b0),
+                     [&](int64_t i0, int64_t i1) { f32_conv3d_direct_avx512(js, i0, i1); });
+      }
+      continue;
+    }
     const int64_t items = groups * per_group;
     parallel_for(threads, [&](int64_t c0, int64_t c1) {
       for (int64_t c = c0; c < c1; ++c) {

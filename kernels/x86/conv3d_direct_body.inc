@@ -84,32 +84,42 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
       for (int v = 0; v < NV; ++v) acc[v][c] = init;
     }
     const T* wc = static_cast<const T*>(j.w) + cob * taps * steps * kCb;
-    for (int t = 0; t < nt; ++t) {
-      const T* ptr[NV];
+    // Chunks outer, taps inner (the chunk's input rows stay in L1), except
+    // in lane-rows mode: its pack holds each tap's rows apart, so there taps
+    // stay outer and each tap's channels are one sequential stream.
+    const int64_t nch = (steps + j.ci_block - 1) / j.ci_block;
+    const bool tap_outer = j.lane_rows != 0;
+    const int64_t n1 = tap_outer ? nt : nch, n2 = tap_outer ? nch : nt;
+    for (int64_t i1 = 0; i1 < n1; ++i1)
+      for (int64_t i2 = 0; i2 < n2; ++i2) {
+        const int64_t t = tap_outer ? i1 : i2, c0 = (tap_outer ? i2 : i1) * j.ci_block;
+        const int64_t len = std::min(j.ci_block, steps - c0);
+        const T* ptr[NV];
 #pragma GCC unroll 4
-      for (int v = 0; v < NV; ++v) ptr[v] = base[t][v];
-      const T* wt = wc + wtap[t] * steps * kCb;
+        for (int v = 0; v < NV; ++v) ptr[v] = base[t][v] + c0 * cs;
+        // The chunk's weights are [taps][len][kCb].
+        const T* wt = wc + c0 * taps * kCb + wtap[t] * len * kCb;
 #pragma GCC unroll 2
-      for (int64_t ci = 0; ci < steps; ++ci) {
-        __m512 xv[NV];
+        for (int64_t ci = 0; ci < len; ++ci) {
+          __m512 xv[NV];
 #pragma GCC unroll 4
-        for (int v = 0; v < NV; ++v) {
-          if constexpr (S == 1 || PAR) {
-            xv[v] = P::load(ptr[v]);
-          } else {
-            const __m512 lo = P::load(ptr[v]);
-            const __m512 hi = P::load(ptr[v] + 16);
-            xv[v] = _mm512_permutex2var_ps(lo, even, hi);
+          for (int v = 0; v < NV; ++v) {
+            if constexpr (S == 1 || PAR) {
+              xv[v] = P::load(ptr[v]);
+            } else {
+              const __m512 lo = P::load(ptr[v]);
+              const __m512 hi = P::load(ptr[v] + 16);
+              xv[v] = _mm512_permutex2var_ps(lo, even, hi);
+            }
+            ptr[v] += cs;
           }
-          ptr[v] += cs;
-        }
 #pragma GCC unroll 8
-        for (int c2 = 0; c2 < kCb; ++c2)
+          for (int c2 = 0; c2 < kCb; ++c2)
 #pragma GCC unroll 4
-          for (int v = 0; v < NV; ++v) acc[v][c2] = P::madd(acc[v][c2], xv[v], wt + c2);
-        wt += kCb;
+            for (int v = 0; v < NV; ++v) acc[v][c2] = P::madd(acc[v][c2], xv[v], wt + c2);
+          wt += kCb;
+        }
       }
-    }
 #pragma GCC unroll 4
     for (int v = 0; v < NV; ++v) {
       float* yv = yc + oh[v] * g.ow + ow0[v];
@@ -122,36 +132,52 @@ GRASPRT_CONV3D_TARGET void conv_tile(const Conv3dDirectJob& j, int64_t b, int64_
 }
 
 template <class P, int S, bool PAR>
-GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
+GRASPRT_CONV3D_TARGET void run_tile(const Conv3dDirectJob& j, int64_t od, int64_t t, int64_t cob0,
+                                    int64_t cob1) {
   const ConvGeometry& g = *j.g;
   const int64_t vr = (g.ow + 15) / 16;  // vector columns per output row
   const int64_t groups = j.tiles / vr;  // groups of kNv rows
+  const int64_t grp = t / vr, col = t % vr, b = 0;
+  const int64_t rows = j.lane_rows ? j.nvec : g.oh;  // vector rows of the plane
+  int64_t oh0 = grp * kNv;
+  int64_t nv = std::min<int64_t>(kNv, rows - oh0);
+  if (rows % kNv == 1 && rows > kNv && grp >= groups - 2) {  // 3+1 rows -> 2+2
+    oh0 = rows - 4 + (grp - (groups - 2)) * 2;
+    nv = 2;
+  }
+  switch (nv) {
+    case 3:
+      conv_tile<P, S, PAR, 3>(j, b, od, oh0, col * 16, cob0, cob1);
+      break;
+    case 2:
+      conv_tile<P, S, PAR, 2>(j, b, od, oh0, col * 16, cob0, cob1);
+      break;
+    default:
+      conv_tile<P, S, PAR, 1>(j, b, od, oh0, col * 16, cob0, cob1);
+      break;
+  }
+}
+
+// Item i is (chunk, plane, band) with the band fastest (conv3d_items).
+template <class P, int S, bool PAR>
+GRASPRT_CONV3D_TARGET void run_items_s(const Conv3dDirectJob& j, int64_t i0, int64_t i1) {
+  const ConvGeometry& g = *j.g;
   const int64_t ncob = (g.cout + kCb - 1) / kCb;
-  const int64_t per_chunk = g.od * j.tiles;
+  const int64_t nb = (j.tiles + j.band - 1) / j.band;
   for (int64_t i = i0; i < i1; ++i) {
-    const int64_t t = i % j.tiles;
-    const int64_t od = (i % per_chunk) / j.tiles, b = 0;
-    const int64_t cob0 = i / per_chunk * j.cob_chunk;
+    const int64_t bi = i % nb, od = (i / nb) % g.od;
+    const int64_t cob0 = i / (nb * g.od) * j.cob_chunk;
     const int64_t cob1 = std::min(ncob, cob0 + j.cob_chunk);
-    const int64_t grp = t / vr, col = t % vr;
-    const int64_t rows = j.lane_rows ? j.nvec : g.oh;  // vector rows of the plane
-    int64_t oh0 = grp * kNv;
-    int64_t nv = std::min<int64_t>(kNv, rows - oh0);
-    if (rows % kNv == 1 && rows > kNv && grp >= groups - 2) {  // 3+1 rows -> 2+2
-      oh0 = rows - 4 + (grp - (groups - 2)) * 2;
-      nv = 2;
+    const int64_t t0 = bi * j.band, t1 = std::min(j.tiles, t0 + j.band);
+    if (t1 - t0 == 1) {
+      run_tile<P, S, PAR>(j, od, t0, cob0, cob1);
+      continue;
     }
-    switch (nv) {
-      case 3:
-        conv_tile<P, S, PAR, 3>(j, b, od, oh0, col * 16, cob0, cob1);
-        break;
-      case 2:
-        conv_tile<P, S, PAR, 2>(j, b, od, oh0, col * 16, cob0, cob1);
-        break;
-      default:
-        conv_tile<P, S, PAR, 1>(j, b, od, oh0, col * 16, cob0, cob1);
-        break;
-    }
+    // Blocks outer, tiles inner: one block's weights are read from memory
+    // once per band and from L2 by its other tiles, while the band's input
+    // rows stay in L2 for the whole chunk.
+    for (int64_t cob = cob0; cob < cob1; ++cob)
+      for (int64_t t = t0; t < t1; ++t) run_tile<P, S, PAR>(j, od, t, cob, cob + 1);
   }
 }
 

@@ -1,0 +1,89 @@
+// Harness cases for the blocked schedule of the direct kernel on 2-D convs
+// (session 5, docs/kernels-conv2d.md): weights in input-channel chunks of 64
+// ([Cout/8][Cin/64][taps][64][8], the last chunk shorter), a tile running
+// every tap over one chunk before the next; weights above half of L2 run as
+// bands of tiles (each output-channel block streamed once per band), and
+// their stride-1 VJP re-packs the flipped weights into one shared slab per
+// group of blocks and runs the same band schedule. Shapes: Cin and Cout not
+// multiples of 64 (136 = 64 + 64 + 8 channels, 68 bf16 pairs = 64 + 4),
+// weights above 512 KB (band schedule), a plane whose last band is partial
+// (256 channels at 26 x 40: bands of 15 + 12 tiles), stride 2, lane rows
+// (8 x 8, 7 x 5: taps outer over the chunked weights), bf16. Plus
+// bit-identity across thread counts on the band path.
+#include <gtest/gtest.h>
+
+#include "kernels/conv.hpp"
+#include "tests/common/op_harness.hpp"
+#include "tests/kernels/conv_case_ops.hpp"
+
+namespace grasprt::testing {
+namespace {
+
+struct Case2 {
+  int64_t n, cin, cout, h, w;
+  int k, stride, pad;
+  bool bias;
+};
+
+std::vector<OpCase> cases(const std::vector<Case2>& table, uint64_t seed, bool bf16) {
+  std::vector<OpCase> v;
+  for (const Case2& cc : table) {
+    OpCase c;
+    c.op = "conv";
+    c.label = std::string(bf16 ? "blocked2d_bf16_" : "blocked2d_") + "n" + std::to_string(cc.n) +
+              "_ci" + std::to_string(cc.cin) + "_co" + std::to_string(cc.cout) + "_" +
+              std::to_string(cc.h) + "x" + std::to_string(cc.w) + "_k" + std::to_string(cc.k) +
+              "s" + std::to_string(cc.stride) + "p" + std::to_string(cc.pad) +
+              (cc.bias ? "" : "_nobias");
+    c.attrs = {{"stride", cc.stride}, {"padding", cc.pad}};
+    c.inputs = {case_input({cc.n, cc.cin, cc.h, cc.w}, ++seed),
+                case_input({cc.cout, cc.cin, cc.k, cc.k}, ++seed, 0.2f)};
+    if (cc.bias) c.inputs.push_back(case_input({cc.cout}, ++seed));
+    c.differentiable = std::vector<bool>(c.inputs.size(), false);
+    c.differentiable[0] = true;
+    auto o = [&](int64_t s) { return (s + 2 * cc.pad - cc.k) / cc.stride + 1; };
+    c.output_shapes = {Shape{cc.n, cc.cout, o(cc.h), o(cc.w)}};
+    c.seed = seed;
+    // Finite differences (slow in f64) on the smallest cases; autograd on all.
+    c.finite_diff = cc.cin * cc.cout * cc.h * cc.w <= 40000;
+    set_conv_ops(c, kernels::ConvParams{cc.stride, cc.pad}, bf16, cc.cin * cc.k * cc.k);
+    v.push_back(std::move(c));
+  }
+  return v;
+}
+
+const std::vector<Case2>& table() {
+  static const std::vector<Case2> t = {
+      {1, 256, 64, 26, 40, 3, 1, 1,
+       true},  // band schedule: bands of 15 + 12 tiles; VJP shared slab
+      {1, 130, 126, 21, 25, 3, 2, 1, true},  // stride 2 on the band schedule (VJP col2im)
+      {1, 136, 120, 8, 8, 3, 1, 1, true},    // lane rows, 2 rows per vector, chunks 64+64+8
+      {1, 72, 20, 7, 5, 3, 1, 1, false},     // lane rows 3 rows per vector, chunks 64 + 8
+      {2, 80, 12, 6, 19, 3, 1, 1, true},     // small weights (one-tile items), chunks 64 + 16
+      {1, 136, 24, 9, 12, 3, 1, 0, false},   // bf16: 68 pairs = 64 + 4; VJP padding 2
+  };
+  return t;
+}
+
+GRASPRT_OP_CASES(conv2d_blocked_cases) {
+  return cases(table(), 9900, false);
+}
+
+GRASPRT_OP_CASES(conv2d_blocked_bf16_cases) {
+  return cases({table()[4], table()[5]}, 9950, true);
+}
+
+TEST(Conv2dDirectBlocked, BandPathBitIdenticalAcrossThreadCounts) {
+  const Tensor wt = case_input({64, 256, 3, 3}, 11, 0.2f), b = case_input({64}, 12);
+  const Tensor x = case_input({1, 256, 26, 40}, 13);
+  auto conv = kernels::Conv::create(wt, b, {1, 1}).value();
+  expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
+}
+
+TEST(Conv2dDirectBlocked, ExactScratchArenaSuffices) {
+  expect_forward_fits_exact_arena(case_input({64, 256, 3, 3}, 14, 0.2f),
+                                  case_input({1, 256, 26, 40}, 15), 1);
+}
+
+}  // namespace
+}  // namespace grasprt::testing
