@@ -184,6 +184,17 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
       std::memset(xp + image, 0, sizeof(float) * static_cast<size_t>(64 + zero_elems(f, rows)));
     }
     float* dxb = dx + b * f.cout * f.p();
+    // The group of blocks [b0, b1) as a conv of its own: its channels (gs),
+    // its flipped slab w, its dx planes.
+    auto group_job = [&](int64_t b0, int64_t b1, const float* w, ConvGeometry& gs) {
+      gs = f;
+      gs.cout = std::min(f.cout, b1 * kConv3dCb) - b0 * kConv3dCb;
+      Conv3dDirectJob js = job;
+      js.g = &gs;
+      js.w = w;
+      js.y = dxb + b0 * kConv3dCb * f.od * out_plane;
+      return js;
+    };
     if (flip_shared(f)) {
       float* slab_f = reinterpret_cast<float*>(slabs);
       const int64_t block_elems = taps_ * f.cin * kConv3dCb;
@@ -192,12 +203,8 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
         parallel_for(b1 - b0, [&](int64_t k0, int64_t k1) {
           repack_flipped(b0 + k0, b0 + k1, slab_f + k0 * block_elems);
         });
-        ConvGeometry gs = f;
-        gs.cout = std::min(f.cout, b1 * kConv3dCb) - b0 * kConv3dCb;
-        Conv3dDirectJob js = job;
-        js.g = &gs;
-        js.w = slab_f;
-        js.y = dxb + b0 * kConv3dCb * f.od * out_plane;
+        ConvGeometry gs;
+        Conv3dDirectJob js = group_job(b0, b1, slab_f, gs);
         const Conv3dSchedule sc = conv3d_schedule(gs, job.tiles, rows.wp, f.cin,
                                                   sizeof(float) * static_cast<size_t>(block_elems));
         js.cob_chunk = sc.chunk;
@@ -217,13 +224,8 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
           const int64_t end = std::min(rg.end, (grp + 1) * per_group);
           const int64_t b0 = grp * blocks, b1 = std::min(ncob, b0 + blocks);
           repack_flipped(b0, b1, mine);
-          // The group as a conv of its own: its channels, its slab, its dx planes.
-          ConvGeometry gs = f;
-          gs.cout = std::min(f.cout, b1 * kConv3dCb) - b0 * kConv3dCb;
-          Conv3dDirectJob js = job;
-          js.g = &gs;
-          js.w = mine;
-          js.y = dxb + b0 * kConv3dCb * f.od * out_plane;
+          ConvGeometry gs;
+          Conv3dDirectJob js = group_job(b0, b1, mine, gs);
           js.cob_chunk = b1 - b0;
           f32_conv3d_direct_avx512(js, i - grp * per_group, end - grp * per_group);
           i = end;

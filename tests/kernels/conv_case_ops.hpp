@@ -7,6 +7,9 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
+#include <vector>
+
 #include "engine/cpu_features.hpp"
 #include "kernels/conv.hpp"
 #include "tests/common/op_harness.hpp"
@@ -82,6 +85,43 @@ inline void set_conv_ops(OpCase& c, const kernels::ConvParams& params, bool bf16
                               kernels::WeightPrecision::kF32, kernels::VjpWeights::kFromForward));
     return conv.vjp_input(cot[0], g[0]);
   };
+}
+
+// One 2-D conv harness case per row of a table (n, Cin, Cout, H, W, k,
+// stride, padding, bias): labels `<name>_` / `<name>_bf16_` + the shape,
+// seeds from `seed` on, x differentiable, finite differences on the small
+// cases (slow in f64) and autograd on all.
+struct Conv2dCase {
+  int64_t n, cin, cout, h, w;
+  int k, stride, pad;
+  bool bias;
+};
+
+inline std::vector<OpCase> conv2d_cases(const std::vector<Conv2dCase>& table, uint64_t seed,
+                                        bool bf16, const std::string& name) {
+  std::vector<OpCase> v;
+  for (const Conv2dCase& cc : table) {
+    OpCase c;
+    c.op = "conv";
+    c.label = name + (bf16 ? "_bf16_" : "_") + "n" + std::to_string(cc.n) + "_ci" +
+              std::to_string(cc.cin) + "_co" + std::to_string(cc.cout) + "_" +
+              std::to_string(cc.h) + "x" + std::to_string(cc.w) + "_k" + std::to_string(cc.k) +
+              "s" + std::to_string(cc.stride) + "p" + std::to_string(cc.pad) +
+              (cc.bias ? "" : "_nobias");
+    c.attrs = {{"stride", cc.stride}, {"padding", cc.pad}};
+    c.inputs = {case_input({cc.n, cc.cin, cc.h, cc.w}, ++seed),
+                case_input({cc.cout, cc.cin, cc.k, cc.k}, ++seed, 0.2f)};
+    if (cc.bias) c.inputs.push_back(case_input({cc.cout}, ++seed));
+    c.differentiable = std::vector<bool>(c.inputs.size(), false);
+    c.differentiable[0] = true;
+    auto o = [&](int64_t s) { return (s + 2 * cc.pad - cc.k) / cc.stride + 1; };
+    c.output_shapes = {Shape{cc.n, cc.cout, o(cc.h), o(cc.w)}};
+    c.seed = seed;
+    c.finite_diff = cc.cin * cc.cout * cc.h * cc.w <= 40000;
+    set_conv_ops(c, kernels::ConvParams{cc.stride, cc.pad}, bf16, cc.cin * cc.k * cc.k);
+    v.push_back(std::move(c));
+  }
+  return v;
 }
 
 }  // namespace grasprt::testing

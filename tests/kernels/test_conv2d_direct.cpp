@@ -20,41 +20,8 @@ namespace {
 
 using kernels::KernelPath;
 
-struct Case2 {
-  int64_t n, cin, cout, h, w;
-  int k, stride, pad;
-  bool bias;
-};
-
-std::vector<OpCase> cases2(const std::vector<Case2>& table, uint64_t seed, bool bf16) {
-  std::vector<OpCase> v;
-  for (const Case2& cc : table) {
-    OpCase c;
-    c.op = "conv";
-    c.label = std::string(bf16 ? "direct2d_bf16_" : "direct2d_") + "n" + std::to_string(cc.n) +
-              "_ci" + std::to_string(cc.cin) + "_co" + std::to_string(cc.cout) + "_" +
-              std::to_string(cc.h) + "x" + std::to_string(cc.w) + "_k" + std::to_string(cc.k) +
-              "s" + std::to_string(cc.stride) + "p" + std::to_string(cc.pad) +
-              (cc.bias ? "" : "_nobias");
-    c.attrs = {{"stride", cc.stride}, {"padding", cc.pad}};
-    c.inputs = {case_input({cc.n, cc.cin, cc.h, cc.w}, ++seed),
-                case_input({cc.cout, cc.cin, cc.k, cc.k}, ++seed, 0.2f)};
-    if (cc.bias) c.inputs.push_back(case_input({cc.cout}, ++seed));
-    c.differentiable = std::vector<bool>(c.inputs.size(), false);
-    c.differentiable[0] = true;
-    auto o = [&](int64_t s) { return (s + 2 * cc.pad - cc.k) / cc.stride + 1; };
-    c.output_shapes = {Shape{cc.n, cc.cout, o(cc.h), o(cc.w)}};
-    c.seed = seed;
-    // Finite differences (slow in f64) on the smaller cases; autograd on all.
-    c.finite_diff = cc.cin * cc.cout * cc.h * cc.w <= 40000;
-    set_conv_ops(c, kernels::ConvParams{cc.stride, cc.pad}, bf16, cc.cin * cc.k * cc.k);
-    v.push_back(std::move(c));
-  }
-  return v;
-}
-
-const std::vector<Case2>& table() {
-  static const std::vector<Case2> t = {
+const std::vector<Conv2dCase>& table() {
+  static const std::vector<Conv2dCase> t = {
       {1, 16, 13, 7, 5, 3, 1, 1, true},     // 7x5: lane rows, 3 rows (15 lanes) per vector
       {1, 16, 13, 7, 9, 3, 1, 1, true},     // 7x9 image: 3 + 2 + 2 rows, Cout 8 + 5
       {2, 17, 9, 9, 17, 3, 2, 1, true},     // stride 2, odd H/W, batch 2, OW 9
@@ -74,11 +41,12 @@ const std::vector<Case2>& table() {
 }
 
 GRASPRT_OP_CASES(conv2d_direct_cases) {
-  return cases2(table(), 9500, false);
+  return conv2d_cases(table(), 9500, false, "direct2d");
 }
 
 GRASPRT_OP_CASES(conv2d_direct_bf16_cases) {
-  return cases2({table()[1], table()[2], table()[3], table()[10], table()[12]}, 9700, true);
+  return conv2d_cases({table()[1], table()[2], table()[3], table()[10], table()[12]}, 9700, true,
+                      "direct2d");
 }
 
 TEST(Conv2dDirect, TakenFor3x3ConvsOnAvx512) {

@@ -19,41 +19,8 @@
 namespace grasprt::testing {
 namespace {
 
-struct Case2 {
-  int64_t n, cin, cout, h, w;
-  int k, stride, pad;
-  bool bias;
-};
-
-std::vector<OpCase> cases(const std::vector<Case2>& table, uint64_t seed, bool bf16) {
-  std::vector<OpCase> v;
-  for (const Case2& cc : table) {
-    OpCase c;
-    c.op = "conv";
-    c.label = std::string(bf16 ? "blocked2d_bf16_" : "blocked2d_") + "n" + std::to_string(cc.n) +
-              "_ci" + std::to_string(cc.cin) + "_co" + std::to_string(cc.cout) + "_" +
-              std::to_string(cc.h) + "x" + std::to_string(cc.w) + "_k" + std::to_string(cc.k) +
-              "s" + std::to_string(cc.stride) + "p" + std::to_string(cc.pad) +
-              (cc.bias ? "" : "_nobias");
-    c.attrs = {{"stride", cc.stride}, {"padding", cc.pad}};
-    c.inputs = {case_input({cc.n, cc.cin, cc.h, cc.w}, ++seed),
-                case_input({cc.cout, cc.cin, cc.k, cc.k}, ++seed, 0.2f)};
-    if (cc.bias) c.inputs.push_back(case_input({cc.cout}, ++seed));
-    c.differentiable = std::vector<bool>(c.inputs.size(), false);
-    c.differentiable[0] = true;
-    auto o = [&](int64_t s) { return (s + 2 * cc.pad - cc.k) / cc.stride + 1; };
-    c.output_shapes = {Shape{cc.n, cc.cout, o(cc.h), o(cc.w)}};
-    c.seed = seed;
-    // Finite differences (slow in f64) on the smallest cases; autograd on all.
-    c.finite_diff = cc.cin * cc.cout * cc.h * cc.w <= 40000;
-    set_conv_ops(c, kernels::ConvParams{cc.stride, cc.pad}, bf16, cc.cin * cc.k * cc.k);
-    v.push_back(std::move(c));
-  }
-  return v;
-}
-
-const std::vector<Case2>& table() {
-  static const std::vector<Case2> t = {
+const std::vector<Conv2dCase>& table() {
+  static const std::vector<Conv2dCase> t = {
       {1, 256, 64, 26, 40, 3, 1, 1,
        true},  // band schedule: bands of 15 + 12 tiles; VJP shared slab
       {1, 130, 126, 21, 25, 3, 2, 1, true},  // stride 2 on the band schedule (VJP col2im)
@@ -66,11 +33,11 @@ const std::vector<Case2>& table() {
 }
 
 GRASPRT_OP_CASES(conv2d_blocked_cases) {
-  return cases(table(), 9900, false);
+  return conv2d_cases(table(), 9900, false, "blocked2d");
 }
 
 GRASPRT_OP_CASES(conv2d_blocked_bf16_cases) {
-  return cases({table()[4], table()[5]}, 9950, true);
+  return conv2d_cases({table()[4], table()[5]}, 9950, true, "blocked2d");
 }
 
 TEST(Conv2dDirectBlocked, BandPathBitIdenticalAcrossThreadCounts) {
