@@ -19,9 +19,11 @@ add_compile_options(-ffp-contract=off)
 if(GRASPRT_SANITIZE)
   # UBSan's vptr check instruments every polymorphic access and costs about a
   # quarter of the sanitizer build's compile time; the engine has almost no
-  # class hierarchies, so it is the one UBSan check left out.
+  # class hierarchies, so it is the one UBSan check left out. -g1 (line
+  # tables only) keeps file:line in every sanitizer report and compiles ~15 %
+  # faster than -g (safetensors.cpp: 24 vs 28 s); no report needs locals.
   add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr
-    -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+    -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1)
   add_link_options(-fsanitize=address,undefined -fno-sanitize=vptr)
 endif()
 

@@ -13,7 +13,7 @@ case "$flavour" in
   asan)
     # Sanitizer build: tests only, -O1 keeps it fast enough for the suite.
     cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" -DGRASPRT_SANITIZE=ON -DGRASPRT_WERROR=ON \
+      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DGRASPRT_SANITIZE=ON -DGRASPRT_WERROR=ON \
       -DGRASPRT_BUILD_BENCH=OFF "$@" ;;
   fuzz)
     CC=clang CXX=clang++ cmake -S . -B build/fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
