@@ -366,16 +366,30 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   // One parallel region: static shares of the K packing, a barrier, then
   // static shares of the tiles (the small shapes, e.g. 64^2 or the small
   // config's 16^2, spent a visible part of a call in a second fork / join).
+  // When every rank's tiles are whole (batch, head)s (heads outermost and
+  // the shares end on head boundaries: the small config's 4 heads on 2
+  // threads), each rank packs just its own heads and needs no barrier (the
+  // wait for the slower rank's packing was ~0.5-1.5 us of a 4-20 us call).
+  auto own_heads = [&](int n) {
+    if (!heads_outer) return false;
+    for (int c = 1; c < n; ++c)
+      if (static_chunk(tasks, c, n).begin % groups != 0) return false;
+    return true;
+  };
   const int nt = static_cast<int>(std::min<int64_t>(num_threads(), tasks));
   if (nt <= 1) {
     pack_heads(0, d.b * d.h);
     run_tiles(0, tasks);
   } else {
     parallel_region(nt, [&](int c, int n) {
-      const Range pr = static_chunk(d.b * d.h, c, n);
-      pack_heads(pr.begin, pr.end);
-      team_barrier();
       const Range tr = static_chunk(tasks, c, n);
+      if (own_heads(n)) {
+        pack_heads(tr.begin / groups, tr.end / groups);
+      } else {
+        const Range pr = static_chunk(d.b * d.h, c, n);
+        pack_heads(pr.begin, pr.end);
+        team_barrier();
+      }
       run_tiles(tr.begin, tr.end);
     });
   }

@@ -356,10 +356,65 @@ inline void accumulate_pairs(const float* p, int64_t n, const float* kc, int64_t
     for (int r = 0; r < 4; ++r) sv[r] = in_register(Simd::load(p + r * BK + u * W));
     pair_steps(std::make_integer_sequence<int, kPairD>{}, sv, kc + u * W * kPairD, o);
   }
+  if (d == kPairD && acc_ld == kPairD && rows == 4) {
+    // Two rows per vector, unmasked: a masked load does not forward from the
+    // masked store of the previous key block (perf annotate: the VJP's dQ
+    // add was its hottest instruction); same sums, bit for bit.
+    for (int r = 0; r < 4; r += 2) {
+      float* dr = acc + r * kPairD;
+      Simd::store(dr, Simd::add(Simd::load(dr), fold_halves2(Simd::add(o[0][r], o[1][r]),
+                                                             Simd::add(o[0][r + 1], o[1][r + 1]))));
+    }
+    return;
+  }
   for (int64_t r = 0; r < rows; ++r) {
     const Simd::V f = Simd::fold_halves(Simd::add(o[0][r], o[1][r]));
     float* dr = acc + r * acc_ld;
     Simd::store(dr, Simd::add(Simd::load(dr, d), f), d);
+  }
+}
+
+// Forward P V for head dims <= kPairD: every key block of a whole-row tile
+// (s: blocks of 4 x BK probabilities, kend keys; vc as kc above) with the
+// accumulators in registers throughout; f[r] lanes [0, d) = row r's sum.
+// (Per block, the rows' masked store and reload stalled the tile.)
+inline void accumulate_pairs_whole(const float* s, int64_t kend, const float* vc, Simd::V* f) {
+  Simd::V o[2][4];
+  for (int x = 0; x < 2; ++x)
+    for (int r = 0; r < 4; ++r) o[x][r] = Simd::zero();
+  for (int64_t j0 = 0; j0 < kend; j0 += BK) {
+    const float* p = s + (j0 / BK) * 4 * BK;
+    const int nv = live_vectors(std::min<int64_t>(BK, kend - j0));
+    for (int u = 0; u < nv; ++u) {
+      Simd::V sv[4];
+      for (int r = 0; r < 4; ++r) sv[r] = in_register(Simd::load(p + r * BK + u * W));
+      pair_steps(std::make_integer_sequence<int, kPairD>{}, sv, vc + (j0 + u * W) * kPairD, o);
+    }
+  }
+  for (int r = 0; r < 4; ++r) f[r] = Simd::fold_halves(Simd::add(o[0][r], o[1][r]));
+}
+
+// Inverse of attn_pack for the transposed small-head accumulators: src
+// blocks of d x BK (keys in lanes) -> dst rows j (stride ld) for j < len,
+// W keys x W channels at a time through transpose_tile (a scalar strided
+// gather was ~12 % of the small-config VJP).
+inline void unpack_rows(const float* src, int64_t len, int64_t d, float* dst, int64_t ld) {
+  const int64_t blocks = (len + BK - 1) / BK;
+  for (int64_t jb = 0; jb < blocks; ++jb) {
+    const float* blk = src + jb * d * BK;
+    for (int64_t kv = 0; kv < BK / W; ++kv) {
+      const int64_t j0 = jb * BK + kv * W;
+      const int64_t n = std::clamp<int64_t>(len - j0, 0, W);
+      if (n == 0) break;
+      for (int64_t e0 = 0; e0 < d; e0 += W) {
+        const int64_t ne = std::min<int64_t>(W, d - e0);
+        Simd::V r[W];
+        for (int64_t i = 0; i < W; ++i)
+          r[i] = i < ne ? Simd::load(blk + (e0 + i) * BK + kv * W) : Simd::zero();
+        transpose_tile(r);
+        for (int64_t i = 0; i < n; ++i) Simd::store(dst + (j0 + i) * ld + e0, r[i], ne);
+      }
+    }
   }
 }
 
@@ -375,9 +430,8 @@ int64_t attn_pair_dim() {
 
 void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
   const int64_t padded = (len + BK - 1) / BK * BK;
-  for (int64_t j = 0; j < padded; ++j)
-    for (int64_t e = 0; e < kPairD; ++e)
-      dst[j * kPairD + e] = j < len && e < d ? src[j * ld + e] : 0.0f;
+  for (int64_t j = 0; j < padded; ++j)  // one masked load / store per key
+    Simd::store(dst + j * kPairD, j < len ? Simd::load(src + j * ld, d) : Simd::zero(), kPairD);
 }
 
 // W keys x W channels at a time, transposed in registers (transpose_tile,
@@ -455,21 +509,25 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
       }
   }
   hsum_rows(sum, l);
-  std::fill(acc, acc + 4 * a.dv, 0.0f);
-  for (int64_t jb = 0; jb < blocks; ++jb) {
-    const int64_t j0 = jb * BK;
-    if (vc)  // head dims <= kPairD: two keys per vector
-      accumulate_pairs(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vc + j0 * kPairD, a.dv,
-                       acc, a.dv, 4);
-    else
+  Simd::V pv[4];  // head dims <= kPairD: the rows of P V, two keys per vector
+  if (vc) {
+    accumulate_pairs_whole(s, kend, vc, pv);
+  } else {
+    std::fill(acc, acc + 4 * a.dv, 0.0f);
+    for (int64_t jb = 0; jb < blocks; ++jb) {
+      const int64_t j0 = jb * BK;
       accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, a.dv,
                       acc, a.dv);
+    }
   }
   for (int64_t r = 0; r < rows; ++r) {
     const Simd::V inv = Simd::set1(1.0f / l[r]);
-    for (int64_t c = 0; c < a.dv; c += W)
-      Simd::store(ob + (i0 + r) * ldv + c, Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)),
-                  a.dv - c);
+    if (vc)
+      Simd::store(ob + (i0 + r) * ldv, Simd::mul(inv, pv[r]), a.dv);
+    else
+      for (int64_t c = 0; c < a.dv; c += W)
+        Simd::store(ob + (i0 + r) * ldv + c,
+                    Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)), a.dv - c);
     // scores in base 2: lse = m2 ln 2 + ln l
     lse_row[r] = m[r] == __builtin_inff()
                      ? m[r]
@@ -518,9 +576,8 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
 namespace {
 // Lk > kWholeRowKeys: the online (FlashAttention) recurrence over key
 // blocks, O(d) state per row (qp: the tile's rows scaled by `scale`).
-void fwd_tile_online(const AttnDims& a, const float* qp, const float* kt, const float* v,
-                     int64_t b, int64_t h, int64_t i0, int64_t rows, float* acc, float* out,
-                     float* lse) {
+void fwd_tile_online(const AttnDims& a, const float* qp, const float* kt, const float* v, int64_t b,
+                     int64_t h, int64_t i0, int64_t rows, float* acc, float* out, float* lse) {
   alignas(64) float s[4 * BK];
   const int64_t ldv = a.h * a.dv;
   std::fill(acc, acc + 4 * a.dv, 0.0f);
@@ -786,8 +843,8 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
             for (int64_t c = n; c < live_vectors(nb) * W; ++c)
               ps[r * BK + c] = dps[r * BK + c] = 0.0f;
           }
-          if (kc) {  // dQ rows += dS K, two keys per vector
-            accumulate_pairs(dps, n, kc + j0 * kPairD, a.dk, dqc + i0 * ldq, ldq, rows);
+          if (kc) {  // dQ rows += dS K, two keys per vector (private rows: whole tiles)
+            accumulate_pairs(dps, n, kc + j0 * kPairD, a.dk, dqc + i0 * ldq, ldq, 4);
           } else if (dqb) {          // dQ rows += dS K (unscaled; scaled once at the end)
             if (rows == 4 || dqp) {  // (the private rows are whole tiles)
               accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqc + i0 * ldq, ldq);
@@ -829,11 +886,6 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
     }
   }
   // transposed small-head accumulators -> key rows
-  for (int64_t j = 0; j < a.lk; ++j) {
-    const int64_t blk = j / BK, jj = j % BK;
-    if (dkt)
-      for (int64_t e = 0; e < a.dk; ++e) dkb[j * ldk_out + e] = dkt[(blk * a.dk + e) * BK + jj];
-    if (dvt)
-      for (int64_t e = 0; e < a.dv; ++e) dvb[j * ldv_out + e] = dvt[(blk * a.dv + e) * BK + jj];
-  }
+  if (dkt) unpack_rows(dkt, a.lk, a.dk, dkb, ldk_out);
+  if (dvt) unpack_rows(dvt, a.lk, a.dv, dvb, ldv_out);
 }

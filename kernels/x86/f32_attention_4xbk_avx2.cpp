@@ -31,6 +31,11 @@ inline void transpose_tile(__m256* r) {
     r[4 + k] = _mm256_permute2f128_ps(s[k], s[4 + k], 0x31);
   }
 }
+// Lanes [0, 4): the sum of a's halves; lanes [4, 8): of b's (see the
+// avx512 file).
+inline __m256 fold_halves2(__m256 a, __m256 b) {
+  return _mm256_add_ps(_mm256_permute2f128_ps(a, b, 0x20), _mm256_permute2f128_ps(a, b, 0x31));
+}
 }  // namespace
 #include "kernels/x86/attention_body.inc"
 }  // namespace grasprt::kernels::x86::avx2

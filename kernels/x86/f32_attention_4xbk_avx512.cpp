@@ -40,6 +40,12 @@ inline void transpose_tile(__m512* r) {
   }
   for (int i = 0; i < 16; ++i) r[i] = t[i];
 }
+// Lanes [0, 8): the sum of a's halves; lanes [8, 16): of b's (as
+// Simd::fold_halves of each, bit for bit): two rows of 8 channels in one
+// vector, so they are added and stored unmasked.
+inline __m512 fold_halves2(__m512 a, __m512 b) {
+  return _mm512_add_ps(_mm512_shuffle_f32x4(a, b, 0x44), _mm512_shuffle_f32x4(a, b, 0xEE));
+}
 }  // namespace
 #include "kernels/x86/attention_body.inc"
 }  // namespace grasprt::kernels::x86::avx512
