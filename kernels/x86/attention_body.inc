@@ -444,6 +444,10 @@ void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst,
     for (int64_t kv = 0; kv < BK / W; ++kv) {
       const int64_t j0 = jb * BK + kv * W;
       const int64_t n = std::clamp<int64_t>(len - j0, 0, W);  // live keys of this vector
+      if (n == 0) {  // padding past the last key (77 = 64 + 13: 3 of the block's 4 vectors)
+        for (int64_t c = 0; c < d; ++c) Simd::store(blk + c * BK + kv * W, Simd::zero());
+        continue;
+      }
       for (int64_t e0 = 0; e0 < d; e0 += W) {
         const int64_t ne = std::min<int64_t>(W, d - e0);
         Simd::V r[W];
