@@ -93,6 +93,12 @@ GRASPRT_OP_CASES(attention_cases) {
       {1, 70, 72, 2, 16, 16, true, true, "tail_keys72_causal"},
       {1, 9, 81, 2, 24, 24, false, true, "tail_keys81"},
       {1, 6, 129, 1, 40, 40, false, false, "tail_keys129"},
+      // session 6: forward shares that are whole heads pack their own heads
+      // without a barrier (4 heads x 3 tiles on 2 threads); 3 heads x 3 tiles
+      // split mid-head keep the shared packing and the barrier (both with the
+      // d 8 paired P V and the VJP's two-rows-per-vector dQ)
+      {1, 10, 40, 4, 8, 8, false, false, "heads4_own_pack_d8"},
+      {1, 10, 40, 3, 8, 8, false, false, "heads3_shared_pack_d8"},
   };
   std::vector<OpCase> v;
   uint64_t seed = 7000;
