@@ -17,6 +17,7 @@
 
 #include "bench/common/guidance_case.hpp"
 #include "engine/npy.hpp"
+#include "engine/region_profile.hpp"
 #include "engine/threads.hpp"
 #include "kernels/concat.hpp"
 #include "models/diffusion/ddim_sampler.hpp"
@@ -79,6 +80,22 @@ Fixture& fixture() {
   return f;
 }
 
+// GRASPRT_REGION_PROFILE=PREFIX (engine/region_profile.hpp): the planned
+// passes write their per-region table to PREFIX-<label>.txt (the last call of
+// the benchmark, i.e. the measured run, wins).
+void start_region_profile() {
+  if (grasprt::region_profile_enabled()) grasprt::region_profile_reset();
+}
+void write_region_profile(const benchmark::State& st, const char* label) {
+  if (!grasprt::region_profile_enabled()) return;
+  const std::string path =
+      std::string(std::getenv("GRASPRT_REGION_PROFILE")) + "-" + label + ".txt";
+  if (FILE* f = std::fopen(path.c_str(), "w")) {
+    grasprt::region_profile_write(f, static_cast<int64_t>(st.iterations()), label);
+    std::fclose(f);
+  }
+}
+
 void report_torch(benchmark::State& st, const char* key) {
   const Fixture& f = fixture();
   if (!f.torch.is_object() || !f.torch.contains(key)) return;
@@ -100,7 +117,10 @@ void BM_UNetForwardPlanned(benchmark::State& st) {
   Fixture& f = fixture();
   gd::UNetMemory mem;
   grasprt::Tensor out = f.unet->forward(f.sample, 333, f.ctx).value();
+  benchmark::DoNotOptimize(f.unet->forward(f.sample, 333, f.ctx, mem, out));  // warm
+  start_region_profile();
   for (auto _ : st) benchmark::DoNotOptimize(f.unet->forward(f.sample, 333, f.ctx, mem, out));
+  write_region_profile(st, "forward_planned");
   st.counters["planned_bytes"] = static_cast<double>(mem.plan.peak_bytes());
   report_torch(st, "unet_forward_s");
 }
@@ -122,9 +142,13 @@ void BM_GuidedStepPlanned(benchmark::State& st) {
   gd::GuidanceMemory mem;
   gd::GuidanceGrad out;  // reused, as ddim_run does: no allocation per step
   const gd::GuidanceSpec g = grasprt::bench::guidance_case();
+  benchmark::DoNotOptimize(
+      gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g, out));  // warm
+  start_region_profile();
   for (auto _ : st)
     benchmark::DoNotOptimize(
         gd::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, g, out));
+  write_region_profile(st, "guided_planned");
   report_torch(st, "guided_step_s");
 }
 BENCHMARK(BM_GuidedStepPlanned)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();

@@ -58,6 +58,7 @@ Result<Tensor> BackwardContext::grad_input(int i) {
 void Tape::begin() {
   nodes_.clear();
   vars_.clear();
+  saved_views_.clear();
   saved_high_ = std::max(saved_high_, saved_used_);
   // After warm-up the arena is one block big enough for the largest pass.
   if (chunks_.size() > 1 || (!chunks_.empty() && chunks_.back().size() < saved_high_)) {
@@ -86,8 +87,7 @@ TapeNode* Tape::record(const char* name, BackwardFn vjp, std::initializer_list<c
   bool any = false;
   for (const Var* v : in) any = any || (v != nullptr && v->tracked());
   if (!any) return nullptr;
-  TapeNode& n = nodes_.emplace_back();
-  n = TapeNode{};
+  TapeNode& n = nodes_.emplace_back();  // value-initialised: fields at their defaults
   n.name = name;
   n.backward = vjp;
   n.n_in = static_cast<int>(in.size());
@@ -130,7 +130,8 @@ Status Tape::save(TapeNode* node, const Tensor& t) {
   GRASPRT_ASSIGN_OR_RETURN(std::byte * p, arena_take(t.nbytes()));
   Tensor copy = Tensor::borrow(static_cast<void*>(p), t.shape(), t.dtype());
   GRASPRT_RETURN_IF_ERROR(copy.copy_from(t));
-  node->saved[static_cast<size_t>(node->n_saved++)] = std::move(copy);
+  node->saved[static_cast<size_t>(node->n_saved++)] = static_cast<int32_t>(saved_views_.size());
+  saved_views_.push_back(std::move(copy));
   return Status::ok();
 }
 
@@ -138,7 +139,8 @@ Status Tape::save_borrowed(TapeNode* node, const Tensor& t) {
   if (node == nullptr || node->n_saved >= kTapeMaxSaved)
     return make_error(ErrorCode::kInternal, "tape: save_borrowed() on a null node or more than " +
                                                 std::to_string(kTapeMaxSaved) + " saved tensors");
-  node->saved[static_cast<size_t>(node->n_saved++)] = t;
+  node->saved[static_cast<size_t>(node->n_saved++)] = static_cast<int32_t>(saved_views_.size());
+  saved_views_.push_back(t);
   return Status::ok();
 }
 
@@ -149,7 +151,8 @@ Result<Tensor> Tape::alloc_saved(TapeNode* node, const Shape& shape, DType dtype
   GRASPRT_ASSIGN_OR_RETURN(std::byte * p,
                            arena_take(static_cast<size_t>(shape.numel()) * dtype_size(dtype)));
   Tensor t = Tensor::borrow(static_cast<void*>(p), shape, dtype);
-  node->saved[static_cast<size_t>(node->n_saved++)] = t;
+  node->saved[static_cast<size_t>(node->n_saved++)] = static_cast<int32_t>(saved_views_.size());
+  saved_views_.push_back(t);
   return t;
 }
 

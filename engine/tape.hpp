@@ -77,14 +77,18 @@ struct TapeNode {
   std::array<int32_t, kTapeMaxInputs> in{};
   std::array<int32_t, kTapeMaxOutputs> out{};
   int n_in = 0, n_out = 0, n_saved = 0;
-  std::array<Tensor, kTapeMaxSaved> saved;
+  // Indices of the node's saved tensors in the tape's list (BackwardContext::
+  // saved reads them): the node itself stays ~150 bytes. With the tensors
+  // inline (8 x ~200 bytes) a U-Net pass's ~400 nodes wrote ~0.7 MB of cold
+  // node memory per guided step (docs/diffusion.md "Session 6").
+  std::array<int32_t, kTapeMaxSaved> saved{};
   std::array<double, kTapeMaxParams> params{};
 };
 
 class BackwardContext {
  public:
   const TapeNode& node() const { return *node_; }
-  const Tensor& saved(int i) const { return node_->saved[static_cast<size_t>(i)]; }
+  const Tensor& saved(int i) const;
   double param(int i) const { return node_->params[static_cast<size_t>(i)]; }
   // Shape/dtype of input i are those of grad_input(i).
   bool wants(int i) const;
@@ -178,6 +182,7 @@ class Tape {
   bool borrow_saves_ = false;
   std::vector<TapeNode> nodes_;
   std::vector<VarInfo> vars_;
+  std::vector<Tensor> saved_views_;  // every node's saved tensors, in save order
   // saved-tensor arena
   std::vector<AlignedBuffer> chunks_;
   size_t chunk_used_ = 0;  // bytes used in chunks_.back()
@@ -194,5 +199,9 @@ class Tape {
   std::vector<size_t> key_scratch_;
   int64_t allocations_ = 0;
 };
+
+inline const Tensor& BackwardContext::saved(int i) const {
+  return tape_->saved_views_[static_cast<size_t>(node_->saved[static_cast<size_t>(i)])];
+}
 
 }  // namespace grasprt

@@ -158,7 +158,13 @@ void ThreadPool::worker_loop(int rank, uint32_t seen) {
     const int team = static_cast<int>(g & 0xff);
     if (rank >= team) continue;
     tls_team = team;
-    body_(ctx_, rank, team);
+    if (profile_ && rank < kProfiledRanks) {
+      rank_times_[rank].begin = now_ns();
+      body_(ctx_, rank, team);
+      rank_times_[rank].end = now_ns();
+    } else {
+      body_(ctx_, rank, team);
+    }
     tls_team = 0;
     if (remaining_.fetch_sub(1, std::memory_order_seq_cst) == 1)
       wake_if_sleeping(remaining_, remaining_sleepers_);
@@ -177,15 +183,21 @@ void ThreadPool::run(int t, int workers, RegionBody body, const void* ctx) {
   if (team > 255) team = 255;
   body_ = body;
   ctx_ = ctx;
+  const int64_t publish = profile_ ? now_ns() : 0;
   remaining_.store(static_cast<uint32_t>(team - 1), std::memory_order_relaxed);
   arrived_.store(0, std::memory_order_relaxed);
   const uint32_t g = generation_.load(std::memory_order_relaxed);
   generation_.store((((g >> 8) + 1) << 8) | static_cast<uint32_t>(team), std::memory_order_seq_cst);
   wake_if_sleeping(generation_, generation_sleepers_);
   tls_team = team;
+  if (profile_) rank_times_[0].begin = now_ns();
   body(ctx, 0, team);
+  if (profile_) rank_times_[0].end = now_ns();
   tls_team = 0;
   wait_until(remaining_, remaining_sleepers_, busy_spin_ns_, [](uint32_t v) { return v == 0; });
+  if (profile_)
+    region_profile_record(reinterpret_cast<const void*>(reinterpret_cast<uintptr_t>(body)), team,
+                          publish, rank_times_[0].end, rank_times_, now_ns());
 }
 
 void ThreadPool::barrier(int team) {

@@ -40,9 +40,20 @@
 
 #include <pthread.h>
 
+#include "engine/region_profile.hpp"
 #include "engine/threads.hpp"
 
 namespace grasprt::detail {
+
+// One rank's body start and end (engine/region_profile.hpp), on its own
+// cache line: each rank writes only its own.
+struct alignas(64) RankTimes {
+  int64_t begin = 0;
+  int64_t end = 0;
+};
+bool region_profile_requested();
+void region_profile_record(const void* site, int team, int64_t publish, int64_t caller_end,
+                           const RankTimes* ranks, int64_t join_done);
 
 class ThreadPool {
  public:
@@ -73,12 +84,15 @@ class ThreadPool {
   // affinity of the thread that opens it: pin_to_cores uses this).
   void restart();
 
+  // True when region profiling is on (fixed at construction).
+  bool profiling() const { return profile_; }
+
   ~ThreadPool();
   ThreadPool(const ThreadPool&) = delete;
   ThreadPool& operator=(const ThreadPool&) = delete;
 
  private:
-  ThreadPool() = default;
+  ThreadPool() : profile_(region_profile_requested()) {}
   static void* worker_entry(void* arg);
   void worker_loop(int rank, uint32_t seen);
   void resize_locked(int workers);
@@ -107,6 +121,9 @@ class ThreadPool {
   alignas(64) std::atomic<uint32_t> arrived_{0};
   alignas(64) std::atomic<uint32_t> phase_{0};
   std::atomic<int> phase_sleepers_{0};
+
+  const bool profile_;
+  RankTimes rank_times_[kProfiledRanks];
 };
 
 }  // namespace grasprt::detail

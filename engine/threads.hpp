@@ -54,6 +54,11 @@ void parallel_for(int64_t total, Fn&& fn, int64_t min_grain = 1) {
   int t = num_threads();
   if (min_grain > 1 && total / min_grain < t)
     t = static_cast<int>(total / min_grain > 0 ? total / min_grain : 1);
+  // Never more chunks than items: with total < t the static chunks are the
+  // same single items either way, but an empty chunk would hold a whole
+  // rank idle at the join (e.g. a 2-D conv's pack over its depth of 1 ran
+  // entirely on rank 1 while the caller waited).
+  if (total < t) t = static_cast<int>(total);
   if (t <= 1) {
     fn(int64_t{0}, total);
     return;

@@ -4,8 +4,16 @@
 #include <cmath>
 #include <string>
 
+#include "engine/threads.hpp"
+
 namespace grasprt::diffusion {
 namespace {
+
+// Rows of the 256-cell maps per work item: the f64 softmax of 256 rows x
+// ~75 tokens (~19K exp, ~0.4 ms) is the largest serial part of a guided
+// step at the small config (docs/diffusion.md "Session 6"); per row the
+// same operations in the same order, so any split gives the same bits.
+constexpr int64_t kRowGrain = 16;
 
 int reflect(int i, int n) {
   if (i < 0) return -i;
@@ -134,15 +142,20 @@ Status attention_loss(std::span<const float> cross, int n, std::span<const float
   std::vector<double>& at = sc.at;
   if (!key_tokens.empty()) {
     at.resize(P * C);
-    for (size_t p = 0; p < P; ++p) {
-      const float* row = cross.data() + p * N + 1;
-      double mx = -INFINITY;
-      for (size_t c = 0; c < C; ++c) mx = std::max(mx, o.softmax_scale * row[c]);
-      double sum = 0;
-      for (size_t c = 0; c < C; ++c)
-        sum += (at[p * C + c] = std::exp(o.softmax_scale * row[c] - mx));
-      for (size_t c = 0; c < C; ++c) at[p * C + c] /= sum;
-    }
+    parallel_for(
+        static_cast<int64_t>(P),
+        [&](int64_t p0, int64_t p1) {
+          for (auto p = static_cast<size_t>(p0); p < static_cast<size_t>(p1); ++p) {
+            const float* row = cross.data() + p * N + 1;
+            double mx = -INFINITY;
+            for (size_t c = 0; c < C; ++c) mx = std::max(mx, o.softmax_scale * row[c]);
+            double sum = 0;
+            for (size_t c = 0; c < C; ++c)
+              sum += (at[p * C + c] = std::exp(o.softmax_scale * row[c] - mx));
+            for (size_t c = 0; c < C; ++c) at[p * C + c] /= sum;
+          }
+        },
+        kRowGrain);
   }
   for (int s : key_tokens) {
     const size_t col = static_cast<size_t>(s - 1);
@@ -182,7 +195,7 @@ Status attention_loss(std::span<const float> cross, int n, std::span<const float
   v.loss = o.lambda * v.text_loss + (1.0 - o.lambda) * v.image_loss;
 
   if (!d_cross.empty()) {
-    std::fill(d_cross.begin(), d_cross.end(), 0.0f);
+    if (key_tokens.empty()) std::fill(d_cross.begin(), d_cross.end(), 0.0f);
     if (!key_tokens.empty()) {
       std::vector<double>& d_at = sc.d_at;
       d_at.assign(P * C, 0.0);
@@ -194,13 +207,22 @@ Status attention_loss(std::span<const float> cross, int n, std::span<const float
             sc.token_cell[i] / grid, sc.token_cell[i] % grid, g, grid, k, ks,
             [&](int cell, double gv) { d_at[static_cast<size_t>(cell) * C + col] += gv; });
       }
-      for (size_t p = 0; p < P; ++p) {  // softmax VJP per row, then the scale
-        double dot = 0;
-        for (size_t c = 0; c < C; ++c) dot += d_at[p * C + c] * at[p * C + c];
-        for (size_t c = 0; c < C; ++c)
-          d_cross[p * N + 1 + c] =
-              static_cast<float>(o.softmax_scale * at[p * C + c] * (d_at[p * C + c] - dot));
-      }
+      parallel_for(
+          static_cast<int64_t>(P),
+          [&](int64_t p0, int64_t p1) {
+            for (auto p = static_cast<size_t>(p0); p < static_cast<size_t>(p1); ++p) {
+              // softmax VJP per row, then the scale; columns 0 and n-1 get 0
+              double dot = 0;
+              for (size_t c = 0; c < C; ++c) dot += d_at[p * C + c] * at[p * C + c];
+              float* dr = d_cross.data() + p * N;
+              dr[0] = 0.0f;
+              dr[N - 1] = 0.0f;
+              for (size_t c = 0; c < C; ++c)
+                dr[1 + c] =
+                    static_cast<float>(o.softmax_scale * at[p * C + c] * (d_at[p * C + c] - dot));
+            }
+          },
+          kRowGrain);
     }
   }
   if (!d_self.empty()) {
@@ -208,7 +230,14 @@ Status attention_loss(std::span<const float> cross, int n, std::span<const float
     // (the rest of d_self is 0, as the double map's would be).
     std::vector<double>& d = sc.d_self;
     d.resize(self_attn.size());
-    std::fill(d_self.begin(), d_self.end(), 0.0f);
+    parallel_for(
+        static_cast<int64_t>(P),
+        [&](int64_t p0, int64_t p1) {
+          std::fill(d_self.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(p0) * P),
+                    d_self.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(p1) * P),
+                    0.0f);
+        },
+        kRowGrain);
     for (int h : corner_cells)
       std::fill_n(d.begin() + static_cast<std::ptrdiff_t>(static_cast<size_t>(h) * P), P, 0.0);
     for (size_t i = 0; i < v.corner_max.size(); ++i) {

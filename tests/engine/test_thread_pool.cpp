@@ -53,6 +53,38 @@ TEST(ThreadPool, ChunksMatchTheInlineSplitBitForBit) {
   set_num_threads(2);
 }
 
+// Fewer items than threads: one chunk per item (the same single items as the
+// t-way split, so the same bits), never an empty chunk holding a rank idle;
+// one item runs inline on the caller (no region).
+TEST(ThreadPool, FewerItemsThanThreadsGetOneChunkEach) {
+  set_num_threads(2);
+  std::thread::id ran_on;
+  int calls = 0;
+  parallel_for(1, [&](int64_t b, int64_t e) {
+    EXPECT_EQ(b, 0);
+    EXPECT_EQ(e, 1);
+    EXPECT_FALSE(detail::in_region());
+    ran_on = std::this_thread::get_id();
+    ++calls;
+  });
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(ran_on, std::this_thread::get_id());
+  set_num_threads(4);
+  std::atomic<int> hits[3] = {0, 0, 0};
+  std::atomic<int> team{0};
+  std::thread::id item0;
+  parallel_for(3, [&](int64_t b, int64_t e) {
+    EXPECT_EQ(e, b + 1);
+    hits[b].fetch_add(1);
+    team.store(detail::ThreadPool::current_team());
+    if (b == 0) item0 = std::this_thread::get_id();
+  });
+  for (auto& h : hits) EXPECT_EQ(h.load(), 1);
+  EXPECT_EQ(team.load(), 3);                     // a team of 3, not 4 with one idle
+  EXPECT_EQ(item0, std::this_thread::get_id());  // item 0 on rank 0, the caller
+  set_num_threads(2);
+}
+
 TEST(ThreadPool, EachRankRunsOnItsOwnThreadAndResizes) {
   for (int threads : {3, 2, 4, 2}) {
     set_num_threads(threads);
