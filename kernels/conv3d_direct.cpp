@@ -9,11 +9,15 @@
 namespace grasprt::kernels {
 
 void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, Conv3dRows rows,
-                   int64_t d0, int64_t d1, float* dst) {
+                   int64_t d0, int64_t d1, int64_t c0, int64_t c1, float* dst) {
   const int64_t plane = h * w, vol = d * plane;
+  // Rows outer, channels inner: the destination is written as one sequential
+  // stream. (Channels outer, reading each plane sequentially, measured slower:
+  // 32 -> 64 @64^3 s2 14.1-15.0 -> 18.0-18.2 ms, its rows of 66 floats then
+  // share partly written lines with rows written 64 rows later.)
   for (int64_t id = d0; id < d1; ++id)
     for (int64_t ih = 0; ih < h; ++ih)
-      for (int64_t ci = 0; ci < cin; ++ci) {
+      for (int64_t ci = c0; ci < c1; ++ci) {
         float* row = dst + ((id * h + ih) * cin + ci) * rows.wp;
         std::fill(row, row + rows.halo, 0.0f);
         std::memcpy(row + rows.halo, src + ci * vol + id * plane + ih * w,
@@ -36,7 +40,9 @@ bool Conv3dDirect::supports(int64_t kd, int64_t kh, int64_t kw, int stride, int 
 int64_t conv3d_ci_block(int64_t kd, int64_t steps) {
   // Chunks pay at the VAE shapes (docs/kernels-conv2d.md, session 5) but
   // cost 1280 -> 1280 @8^2 (lane rows, its 2.9 MB pack streamed from L3)
-  // 6.5 -> 7.2-10.5 ms, so wider inputs keep one chunk.
+  // 6.5 -> 7.2-10.5 ms, so wider inputs keep one chunk. Session 6 measured
+  // chunks at 640 -> 640 @16^2 (neutral) and 1280 @8^2 run as channel passes
+  // with partial sums in y (6.0 -> 6.9-7.8 ms): not kept.
   int64_t cb = kd > 1 || steps > 512 ? steps : 64;
   return std::max<int64_t>(1, std::min(cb, steps));
 }
@@ -120,15 +126,16 @@ size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g, Conv3dRows rows) const
 void Conv3dDirect::pack(const float* xb, const ConvGeometry& g, Conv3dRows rows,
                         std::byte* dst) const {
   const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
-  parallel_for(g.id, [&](int64_t d0, int64_t d1) {
+  for_pack_items(g.id, steps, [&](int64_t d0, int64_t d1, int64_t c0, int64_t c1) {
     if (w_parity(g))
-      f32_pack_rows_parity_avx512(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1,
+      f32_pack_rows_parity_avx512(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1, c0, c1,
                                   reinterpret_cast<float*>(dst));
     else if (bf16_)
-      bf16_pack_rows_avx512bf16(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1,
+      bf16_pack_rows_avx512bf16(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1, c0, c1,
                                 reinterpret_cast<uint32_t*>(dst));
     else
-      f32_pack_rows(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1, reinterpret_cast<float*>(dst));
+      f32_pack_rows(xb, g.cin, g.id, g.ih, g.iw, rows, d0, d1, c0, c1,
+                    reinterpret_cast<float*>(dst));
   });
   // The tails and the zero rows (32-bit elements).
   const int64_t image = packed_elems(g, steps, rows) - 64;

@@ -25,11 +25,13 @@
 // every thread count.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 
 #include "engine/aligned_buffer.hpp"
 #include "engine/status.hpp"
+#include "engine/threads.hpp"
 #include "kernels/conv_geometry.hpp"
 
 namespace grasprt::kernels {
@@ -130,19 +132,41 @@ void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64
 // Repacks an image [Cin][D][H][W] into [D][H][Cin][Wp] rows (zero halo, see
 // Conv3dRows) for input planes [d0, d1): f32, or bf16 pairs of channels 2c,
 // 2c+1 (zero past Cin) as [D][H][ceil(Cin/2)][Wp] (round to nearest even).
+// Channels (f32) or channel pairs (bf16) [c0, c1) only.
 void f32_pack_rows(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w, Conv3dRows rows,
-                   int64_t d0, int64_t d1, float* dst);
+                   int64_t d0, int64_t d1, int64_t c0, int64_t c1, float* dst);
+// Runs fn(d0, d1, c0, c1) in parallel over a split of `planes` input planes x
+// `steps` channel steps that covers each (plane, step) once (2-D images,
+// a single plane, are split by channel).
+template <class Fn>
+void for_pack_items(int64_t planes, int64_t steps, const Fn& fn) {
+  // 2-D images are one plane: split their channels, or one thread packs it
+  // all (256 -> 256 @128^2: 16.8 MB) while the other waits.
+  if (planes >= 2 * num_threads()) {
+    parallel_for(planes, [&](int64_t d0, int64_t d1) { fn(d0, d1, int64_t{0}, steps); });
+    return;
+  }
+  const int64_t parts = std::clamp<int64_t>(steps / 8, 1, 16);
+  parallel_for(planes * parts, [&](int64_t i0, int64_t i1) {
+    for (int64_t i = i0; i < i1; ++i) {
+      const int64_t d = i / parts, p = i % parts;
+      fn(d, d + 1, steps * p / parts, steps * (p + 1) / parts);
+    }
+  });
+}
 // Stride-2 forward variant of f32_pack_rows: each padded row (rows.wp even)
 // is stored as its even columns then its odd columns, rows.wp / 2 each, so
 // the pixels a stride-2 output vector reads for one tap are contiguous.
 void f32_pack_rows_parity_avx512(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w,
-                                 Conv3dRows rows, int64_t d0, int64_t d1, float* dst);
+                                 Conv3dRows rows, int64_t d0, int64_t d1, int64_t c0, int64_t c1,
+                                 float* dst);
 // dst[c][r] = src[r][c] for an 8 x 8 tile of floats (rows of 8, contiguous):
 // rows r >= src_rows read as 0, only the first dst_rows rows of dst are
 // written. AVX-512.
 void f32_transpose_8x8_avx512(const float* src, int src_rows, float* dst, int dst_rows);
 void bf16_pack_rows_avx512bf16(const float* src, int64_t cin, int64_t d, int64_t h, int64_t w,
-                               Conv3dRows rows, int64_t d0, int64_t d1, uint32_t* dst);
+                               Conv3dRows rows, int64_t d0, int64_t d1, int64_t c0, int64_t c1,
+                               uint32_t* dst);
 
 class Conv3dDirect {
  public:

@@ -177,8 +177,8 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
         f32_pack_lane_rows_avx512(dyb, f, r, nvec, i0, i1, xp);
       });
     } else {
-      parallel_for(f.id, [&](int64_t d0, int64_t d1) {
-        f32_pack_rows(dyb, f.cin, f.id, f.ih, f.iw, rows, d0, d1, xp);
+      for_pack_items(f.id, f.cin, [&](int64_t d0, int64_t d1, int64_t c0, int64_t c1) {
+        f32_pack_rows(dyb, f.cin, f.id, f.ih, f.iw, rows, d0, d1, c0, c1, xp);
       });
       const int64_t image = image_elems(f, rows) - 64;
       std::memset(xp + image, 0, sizeof(float) * static_cast<size_t>(64 + zero_elems(f, rows)));

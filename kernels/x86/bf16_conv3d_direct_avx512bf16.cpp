@@ -35,15 +35,17 @@ GRASPRT_CONV3D_TARGET void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& 
 
 GRASPRT_CONV3D_TARGET void bf16_pack_rows_avx512bf16(const float* src, int64_t cin, int64_t d,
                                                      int64_t h, int64_t w, Conv3dRows rows,
-                                                     int64_t d0, int64_t d1, uint32_t* dst) {
+                                                     int64_t d0, int64_t d1, int64_t c0, int64_t c1,
+                                                     uint32_t* dst) {
   alignas(64) static constexpr uint16_t kIdx[32] = {0,  16, 1,  17, 2,  18, 3,  19, 4,  20, 5,
                                                     21, 6,  22, 7,  23, 8,  24, 9,  25, 10, 26,
                                                     11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
   const __m512i interleave = _mm512_load_si512(kIdx);
   const int64_t pairs = (cin + 1) / 2, plane = h * w, vol = d * plane;
+  // Pairs [c0, c1) only.
   for (int64_t id = d0; id < d1; ++id)
     for (int64_t ih = 0; ih < h; ++ih)
-      for (int64_t cp = 0; cp < pairs; ++cp) {
+      for (int64_t cp = c0; cp < c1; ++cp) {
         const float* s0 = src + 2 * cp * vol + id * plane + ih * w;
         const float* s1 = 2 * cp + 1 < cin ? s0 + vol : nullptr;
         uint32_t* row = dst + ((id * h + ih) * pairs + cp) * rows.wp;

@@ -30,7 +30,8 @@ GRASPRT_CONV3D_TARGET void f32_conv3d_direct_avx512(const Conv3dDirectJob& job, 
 
 GRASPRT_CONV3D_TARGET void f32_pack_rows_parity_avx512(const float* src, int64_t cin, int64_t d,
                                                        int64_t h, int64_t w, Conv3dRows rows,
-                                                       int64_t d0, int64_t d1, float* dst) {
+                                                       int64_t d0, int64_t d1, int64_t c0,
+                                                       int64_t c1, float* dst) {
   const __m512i even = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
   const __m512i odd = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
   const int64_t plane = h * w, vol = d * plane, half = rows.wp / 2;
@@ -41,9 +42,10 @@ GRASPRT_CONV3D_TARGET void f32_pack_rows_parity_avx512(const float* src, int64_t
   alignas(64) float pad[kLocal + 32];
   const bool local = rows.wp <= kLocal;
   if (local) std::fill(pad, pad + kLocal + 32, 0.0f);
+  // Rows outer, as in f32_pack_rows: one sequential stream of writes.
   for (int64_t id = d0; id < d1; ++id)
     for (int64_t ih = 0; ih < h; ++ih)
-      for (int64_t ci = 0; ci < cin; ++ci) {
+      for (int64_t ci = c0; ci < c1; ++ci) {
         const float* in = src + ci * vol + id * plane + ih * w;
         float* row = dst + ((id * h + ih) * cin + ci) * rows.wp;
         if (local) {
@@ -66,9 +68,9 @@ GRASPRT_CONV3D_TARGET void f32_pack_rows_parity_avx512(const float* src, int64_t
         // Wide rows: padded columns 2k, 2k + 1 are input columns 2k - halo,
         // 2k + 1 - halo (zero outside [0, W); masked-off lanes are not read).
         for (int64_t k = 0; k < half; k += 16) {
-          const int64_t c0 = 2 * k - rows.halo;
-          const __m512 lo = _mm512_maskz_loadu_ps(lane_mask(c0, w), in + c0);
-          const __m512 hi = _mm512_maskz_loadu_ps(lane_mask(c0 + 16, w), in + c0 + 16);
+          const int64_t col0 = 2 * k - rows.halo;
+          const __m512 lo = _mm512_maskz_loadu_ps(lane_mask(col0, w), in + col0);
+          const __m512 hi = _mm512_maskz_loadu_ps(lane_mask(col0 + 16, w), in + col0 + 16);
           const __mmask16 m = lane_mask(k, half);
           _mm512_mask_storeu_ps(row + k, m, _mm512_permutex2var_ps(lo, even, hi));
           _mm512_mask_storeu_ps(row + half + k, m, _mm512_permutex2var_ps(lo, odd, hi));

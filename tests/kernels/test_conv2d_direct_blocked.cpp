@@ -28,6 +28,12 @@ const std::vector<Conv2dCase>& table() {
       {1, 72, 20, 7, 5, 3, 1, 1, false},     // lane rows 3 rows per vector, chunks 64 + 8
       {2, 80, 12, 6, 19, 3, 1, 1, true},     // small weights (one-tile items), chunks 64 + 16
       {1, 136, 24, 9, 12, 3, 1, 0, false},   // bf16: 68 pairs = 64 + 4; VJP padding 2
+      // Session 6: lane rows over chunked weights (the 2-D pack now split by
+      // channel across threads): stride 2 (15 x 15 -> 8 x 8) with
+      // 144 = 64 + 64 + 16, and a 1 x 1 output (16 rows per vector) with
+      // 65 = 64 + 1 channels.
+      {1, 144, 24, 15, 15, 3, 2, 1, true},
+      {1, 65, 9, 1, 1, 3, 1, 1, true},
   };
   return t;
 }
@@ -43,6 +49,15 @@ GRASPRT_OP_CASES(conv2d_blocked_bf16_cases) {
 TEST(Conv2dDirectBlocked, BandPathBitIdenticalAcrossThreadCounts) {
   const Tensor wt = case_input({64, 256, 3, 3}, 11, 0.2f), b = case_input({64}, 12);
   const Tensor x = case_input({1, 256, 26, 40}, 13);
+  auto conv = kernels::Conv::create(wt, b, {1, 1}).value();
+  expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
+}
+
+// Lane rows over chunked weights (136 = 64 + 64 + 8 channels; VJP
+// 120 = 64 + 56), weights above 512 KB.
+TEST(Conv2dDirectBlocked, LaneRowsChunkedBitIdenticalAcrossThreadCounts) {
+  const Tensor wt = case_input({120, 136, 3, 3}, 16, 0.2f), b = case_input({120}, 17);
+  const Tensor x = case_input({1, 136, 8, 8}, 18);
   auto conv = kernels::Conv::create(wt, b, {1, 1}).value();
   expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
 }

@@ -119,5 +119,26 @@ TEST(VjpWeights, GroupedFlippedRepackMatchesReference) {
   EXPECT_LE(rel_l2(vjp_in_exact_arena_at_1_and_2_threads(fast, dy, x.shape()), dr), 1e-5);
 }
 
+// Lane rows (8 x 8 output) over chunked weights (few-tile per-thread slabs,
+// 136 dx channels, 120 dy channels = 64 + 56): the per-call flipped slab
+// gives the resident pack's bits and the reference's values, at 1 and 2
+// threads, in an exactly sized arena.
+TEST(VjpWeights, LaneRowsFromForwardMatchResident) {
+  const Tensor w = case_input({120, 136, 3, 3}, 23, 0.05f);
+  const Tensor x = case_input({1, 136, 8, 8}, 24);
+  auto fast = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kBest, true,
+                                    WeightPrecision::kF32, kFromForward)
+                  .value();
+  auto res = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kBest, true,
+                                   WeightPrecision::kF32, VjpWeights::kResident)
+                 .value();
+  auto ref = kernels::Conv::create(w, Tensor(), {1, 1}, KernelPath::kReference).value();
+  const Tensor dy = case_input(fast.output_shape(x.shape()).value(), 25);
+  expect_same_vjp(fast, res, dy, x.shape());
+  Tensor dr = Tensor::empty(x.shape(), DType::kF32).value();
+  ASSERT_TRUE(ref.vjp_input(dy, dr).is_ok());
+  EXPECT_LE(rel_l2(vjp_in_exact_arena_at_1_and_2_threads(fast, dy, x.shape()), dr), 1e-5);
+}
+
 }  // namespace
 }  // namespace grasprt::testing
