@@ -7,6 +7,7 @@
 #include "engine/threads.hpp"
 #include "kernels/conv_geometry.hpp"
 #include "kernels/gemm_driver.hpp"
+#include "kernels/gemm_transpose.hpp"
 #include "kernels/tensor_args.hpp"
 
 namespace grasprt::kernels {
@@ -34,32 +35,36 @@ Result<std::byte*> scratch_ptr(size_t need, ScratchArena* arena, AlignedBuffer* 
 // of mr output channels), so a pointwise conv keeps no resident W^T.
 struct TransposedLeftPack {
   const float* data;
-  int64_t padded_out;  // the pack's padded outer (Cout rounded up to mr)
-  int64_t depth;       // its K
-  int mr;              // its panel width (the same microkernel, so == w)
+  int64_t padded_out;         // the pack's padded outer (Cout rounded up to mr)
+  int64_t depth;              // its K
+  int mr;                     // its panel width (the same microkernel, so == w)
+  const TransposeKernel* tk;  // the microkernel's ISA's transpose block
 };
 
+// Each mr x mr tile of the pack ([x rows][mr output channels], contiguous)
+// is transposed in registers into mr consecutive k rows of the A panel; a
+// panel whose columns straddle one of the pack's K blocks takes one part
+// per block (the last part also writes the zero columns past xc).
 void pack_transposed_left(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
                           float* dst) {
   const auto* s = static_cast<const TransposedLeftPack*>(ctx);
-  int64_t base[64], stride[64];
+  const int64_t mr = s->mr;
   for (int64_t p = 0; p * w < xc; ++p) {
-    const int n = static_cast<int>(std::min<int64_t>(w, xc - p * w));
-    for (int i = 0; i < n; ++i) {  // column x of W: its K block and row in the panels
-      const int64_t x = x0 + p * w + i, kb0 = x / kGemmKc * kGemmKc;
-      base[i] = kb0 * s->padded_out + (x - kb0) * s->mr;
-      stride[i] = std::min(kGemmKc, s->depth - kb0) * s->mr;
-    }
+    const int64_t n = std::min<int64_t>(w, xc - p * w);
     float* d = dst + p * kc * w;
-    int64_t q = k0 / s->mr, r = k0 % s->mr;  // output channel k0 + kk = q * mr + r
-    for (int64_t kk = 0; kk < kc; ++kk) {
-      float* dk = d + kk * w;
-      for (int i = 0; i < n; ++i) dk[i] = s->data[base[i] + q * stride[i] + r];
-      for (int i = n; i < w; ++i) dk[i] = 0.0f;
-      if (++r == s->mr) {
-        r = 0;
-        ++q;
+    for (int64_t i = 0; i < n;) {
+      const int64_t x = x0 + p * w + i, kb0 = x / kGemmKc * kGemmKc;
+      const int64_t kcb = std::min(kGemmKc, s->depth - kb0);
+      const int64_t part = std::min(n - i, kb0 + kcb - x);
+      const int64_t cols_out = i + part == n ? w - i : part;
+      const float* blk = s->data + kb0 * s->padded_out + (x - kb0) * mr;
+      for (int64_t o = k0; o < k0 + kc;) {  // output channel o = q * mr + r
+        const int64_t q = o / mr, oe = std::min((q + 1) * mr, k0 + kc);
+        transpose_region(*s->tk, blk + q * kcb * mr + (o - q * mr), mr, part, oe - o,
+                         d + (o - k0) * w + i, w, cols_out);
+        o = oe;
       }
+      i += part;
     }
   }
 }
@@ -413,7 +418,7 @@ Status Conv::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) cons
                              scratch_ptr(gemm_driver_scratch_bytes(uk, f.cout, f.p(), f.k(), false,
                                                                    false, num_threads()),
                                          scratch, &own));
-    const TransposedLeftPack wsrc{w_.data(), w_.padded_outer(), cin_, uk.mr};
+    const TransposedLeftPack wsrc{w_.data(), w_.padded_outer(), cin_, uk.mr, uk.transpose};
     // Threads split dx's rows (input channels) so that no two gather all of W^T.
     const GemmThreadSplit split =
         gemm_thread_split(uk.mr, uk.nr, f.cout, f.p(), f.k(), false, true);

@@ -152,7 +152,8 @@ Status Linear::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const 
     const size_t need = gemm_bf16_scratch_bytes(rows, out_, in_, false, true, num_threads());
     AlignedBuffer own;
     GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, take_scratch(scratch, need, &own, kOp));
-    StridedX sx{x.data<float>(), in_, 1};  // X(row, k) = x[row, k]
+    // X(row, k) = x[row, k], panels moved by the ISA's register transpose.
+    StridedX sx{x.data<float>(), in_, 1, wt_.ukernel().transpose};
     gemm_drive_bf16(rows, out_, in_, Bf16OperandSource{nullptr, 0, pack_strided, &sx},
                     Bf16OperandSource{wt16_.data(), wt16_.padded_outer()}, c, buf);
     return Status::ok();

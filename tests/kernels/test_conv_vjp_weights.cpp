@@ -6,6 +6,7 @@
 // harness cases do not reach (grouped dx blocks on many-tile planes).
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cstring>
 
 #include "kernels/conv.hpp"
@@ -63,9 +64,16 @@ TEST(VjpWeights, DirectConvVjpKeepsNoSecondPack) {
 
 // A pointwise conv's VJP gathers W^T from the forward's GEMM pack per call
 // (threads split dx's channels): no second pack, the reference's result, and
-// the same bits at 1 and 2 threads.
-TEST(VjpWeights, PointwiseConvVjpReadsTheForwardPack) {
-  const Tensor w = case_input({44, 270, 1, 1}, 18, 0.1f), x = case_input({2, 270, 9, 13}, 19);
+// the same bits at 1 and 2 threads. Cin = 270: A panels straddle the pack's
+// K block at 256; Cout = 270: the VJP's second K block starts at 256, inside
+// a 12-channel panel of the pack.
+class PointwiseVjp : public ::testing::TestWithParam<std::array<int64_t, 2>> {};
+INSTANTIATE_TEST_SUITE_P(VjpWeights, PointwiseVjp,
+                         ::testing::Values(std::array<int64_t, 2>{44, 270},
+                                           std::array<int64_t, 2>{270, 270}));
+TEST_P(PointwiseVjp, ConvVjpReadsTheForwardPack) {
+  const int64_t cout = GetParam()[0], cin = GetParam()[1];
+  const Tensor w = case_input({cout, cin, 1, 1}, 18, 0.1f), x = case_input({2, cin, 9, 13}, 19);
   auto fwd = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kBest, false).value();
   auto fast = kernels::Conv::create(w, Tensor(), {1, 0}, KernelPath::kBest, true,
                                     WeightPrecision::kF32, kFromForward)
