@@ -39,15 +39,11 @@ void to_bf16_pairs(const float* src, int64_t panels, int64_t kc, int w, uint16_t
   }
 }
 
-// Packs X rows [x0, x0 + xc) x depths [k0, k0 + kc) via the f32 PackFn, one
-// panel at a time, so the f32 staging panel (kc x w) stays in L1/L2.
+// Packs X rows [x0, x0 + xc) x depths [k0, k0 + kc) via the f32 PackFn.
 void pack_block(const Bf16OperandSource& s, int64_t x0, int64_t xc, int64_t k0, int64_t kc, int w,
                 float* tmp, uint16_t* dst) {
-  const int64_t panel = ((kc + 1) / 2) * w * 2;
-  for (int64_t p = 0; p * w < xc; ++p) {
-    s.pack(s.ctx, x0 + p * w, std::min<int64_t>(w, xc - p * w), k0, kc, w, tmp);
-    to_bf16_pairs(tmp, 1, kc, w, dst + p * panel);
-  }
+  s.pack(s.ctx, x0, xc, k0, kc, w, tmp);
+  to_bf16_pairs(tmp, (xc + w - 1) / w, kc, w, dst);
 }
 
 const uint16_t* prepacked_block(const Bf16OperandSource& s, int64_t x0, int64_t k0, int64_t kc,
@@ -68,13 +64,15 @@ void drive_range(int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
                  const Buffers& buf) {
   if (m0 >= m1 || n0 >= n1) return;
   constexpr int MR = kBf16Mr, NR = kBf16Nr;
-  const GemmBlocking bl{gemm_blocking(MR, NR).mc, gemm_blocking(MR, NR).nc, kBf16Kc};
+  const GemmBlocking bl = gemm_blocking(MR, NR);
   // A packed per call against a prepacked B (linear): one N block, so each
-  // A block is converted and packed once instead of once per N block (the
+  // A block is transposed and rounded once instead of once per N block (the
   // B block then streams from L3 per A block, which costs less than the
-  // repeated f32 transpose + bf16 rounding at short K such as 320).
+  // repeated A pack at short K such as 320).
   const int64_t nc_max = b.prepacked && !a.prepacked ? n1 - n0 : balanced_block(n1 - n0, bl.nc, NR);
   const int64_t mc_max = balanced_block(m1 - m0, bl.mc, MR);
+  // This thread's C does not stay in L2 (1 MiB here) between K blocks.
+  const bool prefetch_c = (m1 - m0) * (n1 - n0) * int64_t{sizeof(float)} > (int64_t{1} << 20);
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < k; pc += bl.kc) {
@@ -92,6 +90,7 @@ void drive_range(int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
           for (int64_t ir = 0; ir < mc; ir += MR) {
             const int mr = static_cast<int>(std::min<int64_t>(MR, mc - ir));
             TileInit init;
+            init.prefetch_c = prefetch_c;
             init.accumulate = pc > 0 || c.accumulate;
             if (!init.accumulate) {
               init.row_bias = c.row_bias ? c.row_bias + ic + ir : nullptr;
@@ -112,17 +111,14 @@ struct Sizes {
   size_t per_thread() const { return tmp + a + b; }
 };
 Sizes sizes(int64_t m, int64_t n, int64_t k, bool a_packed, bool b_packed) {
-  const GemmBlocking bl{gemm_blocking(kBf16Mr, kBf16Nr).mc, gemm_blocking(kBf16Mr, kBf16Nr).nc,
-                        kBf16Kc};
+  const GemmBlocking bl = gemm_blocking(kBf16Mr, kBf16Nr);
   const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
   const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), kBf16Mr));
   const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), kBf16Nr));
   const int64_t kc2 = round_up(kc, 2);
   Sizes s{0, 0, 0};
-  // One f32 staging panel (pack_block converts panel by panel).
-  s.tmp =
-      align64(sizeof(float) *
-              static_cast<size_t>((a_packed && b_packed ? 0 : std::max(kBf16Mr, kBf16Nr)) * kc));
+  s.tmp = align64(sizeof(float) *
+                  static_cast<size_t>(std::max(a_packed ? 0 : mc, b_packed ? 0 : nc) * kc));
   if (!a_packed) s.a = align64(sizeof(uint16_t) * static_cast<size_t>(mc * kc2));
   if (!b_packed) s.b = align64(sizeof(uint16_t) * static_cast<size_t>(nc * kc2));
   return s;
@@ -161,15 +157,15 @@ Result<PackedBf16Operand> PackedBf16Operand::pack(const MatrixView& m, PackedOpe
   GRASPRT_ASSIGN_OR_RETURN(
       p.buf_, AlignedBuffer::allocate(std::max<size_t>(
                   64, sizeof(uint16_t) * static_cast<size_t>(p.padded_outer_ * kpad))));
-  GRASPRT_ASSIGN_OR_RETURN(AlignedBuffer tmp,
-                           AlignedBuffer::allocate(std::max<size_t>(
-                               64, sizeof(float) * static_cast<size_t>(w * kBf16Kc))));
+  GRASPRT_ASSIGN_OR_RETURN(
+      AlignedBuffer tmp, AlignedBuffer::allocate(std::max<size_t>(
+                             64, sizeof(float) * static_cast<size_t>(p.padded_outer_ * kGemmKc))));
   StridedX sx = left ? StridedX{m.data, m.row_stride, m.col_stride}
                      : StridedX{m.data, m.col_stride, m.row_stride};
   const Bf16OperandSource src{nullptr, 0, pack_strided, &sx};
   uint16_t* dst = reinterpret_cast<uint16_t*>(p.buf_.data());
-  for (int64_t k0 = 0; k0 < p.depth_; k0 += kBf16Kc) {
-    const int64_t kcb = std::min(kBf16Kc, p.depth_ - k0);
+  for (int64_t k0 = 0; k0 < p.depth_; k0 += kGemmKc) {
+    const int64_t kcb = std::min(kGemmKc, p.depth_ - k0);
     pack_block(src, 0, p.outer_, k0, kcb, w, reinterpret_cast<float*>(tmp.data()),
                dst + k0 * p.padded_outer_);
   }

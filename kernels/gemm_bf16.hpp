@@ -6,7 +6,7 @@
 // Packed bf16 panels pair consecutive K values: an A panel is
 // ceil(kc/2) x MR x 2 (a[(k/2) * MR * 2 + i * 2 + k % 2]), a B panel
 // ceil(kc/2) x NR x 2; an odd last K is zero-padded. A prepacked operand is
-// stored in K blocks of kBf16Kc.
+// stored in K blocks of kGemmKc like the f32 one.
 #pragma once
 
 #include <cstddef>
@@ -29,11 +29,6 @@ void bf16_pack_pairs_avx512(const float* src, int64_t panels, int64_t kc, int w,
 
 inline constexpr int kBf16Mr = 12;
 inline constexpr int kBf16Nr = 32;
-// K block of the bf16 driver and packs: twice the f32 one, so a B
-// micropanel is the same 32 KiB (one L1) and K <= 512 (linear K = 320,
-// 1 x 1 convs up to 512 channels) runs as one block: each C tile is
-// written once instead of read back from L3 for a short second block.
-inline constexpr int64_t kBf16Kc = 2 * kGemmKc;
 
 // True when this CPU (and GRASPRT_ISA) allow the vdpbf16ps path.
 bool bf16_gemm_available();

@@ -22,6 +22,10 @@ struct TileInit {
   bool accumulate = false;          // true: C += A*B; false: C = A*B (+ biases)
   const float* row_bias = nullptr;  // mr values added per row (only when !accumulate)
   const float* col_bias = nullptr;  // nr values added per column (only when !accumulate)
+  // bf16 kernel only: prefetch the C tile's lines at the start (the f32
+  // kernels always do). Pays off when C is too big for L2 (linear
+  // 1024 x 2560: 10 MB, 1.2x), costs ~5 % when it fits (conv 1280 @ 8^2).
+  bool prefetch_c = false;
 };
 
 // c[i * ldc + j] for i < mr <= MR, j < nr <= NR.

@@ -14,11 +14,13 @@ GRASPRT_AVX512BF16 void bf16_gemm_12x32_avx512bf16(int64_t kp, const uint16_t* a
                                                    float* c, int64_t ldc, int mr, int nr,
                                                    const TileInit& init) {
   constexpr int MR = 12;
-  // As in f32_gemm_12x32_avx512: fetch the C tile's lines now, so the
-  // final read-modify-write (C of a big product is in L3) does not stall.
-  for (int i = 0; i < mr; ++i) {
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc + 31), _MM_HINT_T0);
+  // As in f32_gemm_12x32_avx512: fetch the C tile's lines now, so the final
+  // read-modify-write does not stall on misses (when C is not in L2).
+  if (init.prefetch_c) {
+    for (int i = 0; i < mr; ++i) {
+      _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc), _MM_HINT_T0);
+      _mm_prefetch(reinterpret_cast<const char*>(c + i * ldc + 31), _MM_HINT_T0);
+    }
   }
   __m512 acc[MR][2];
 #pragma GCC unroll 12

@@ -71,7 +71,7 @@ GRASPRT_OP_CASES(linear_bf16_cases) {
   const std::vector<LinearSize> sizes = {{5, 7, 3, true},      {13, 257, 33, true},
                                          {25, 512, 65, false}, {300, 600, 70, true},
                                          {9, 511, 40, false},  {9, 513, 40, true},
-                                         {7, 1030, 33, false}};  // kBf16Kc = 512 +- 1, 2 blocks+
+                                         {7, 1030, 33, false}};  // K = 2 kGemmKc +- 1, 4 blocks
   std::vector<OpCase> v;
   uint64_t seed = 5500;
   for (const LinearSize& s : sizes) {
