@@ -65,8 +65,14 @@ void drive_range(int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
   if (m0 >= m1 || n0 >= n1) return;
   constexpr int MR = kBf16Mr, NR = kBf16Nr;
   const GemmBlocking bl = gemm_blocking(MR, NR);
-  const int64_t nc_max = balanced_block(n1 - n0, bl.nc, NR);
+  // A packed per call against a prepacked B (linear): one N block, so each
+  // A block is transposed and rounded once instead of once per N block (the
+  // B block then streams from L3 per A block, which costs less than the
+  // repeated A pack at short K such as 320).
+  const int64_t nc_max = b.prepacked && !a.prepacked ? n1 - n0 : balanced_block(n1 - n0, bl.nc, NR);
   const int64_t mc_max = balanced_block(m1 - m0, bl.mc, MR);
+  // This thread's C does not stay in L2 (1 MiB here) between K blocks.
+  const bool prefetch_c = (m1 - m0) * (n1 - n0) * int64_t{sizeof(float)} > (int64_t{1} << 20);
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < k; pc += bl.kc) {
@@ -84,6 +90,7 @@ void drive_range(int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
           for (int64_t ir = 0; ir < mc; ir += MR) {
             const int mr = static_cast<int>(std::min<int64_t>(MR, mc - ir));
             TileInit init;
+            init.prefetch_c = prefetch_c;
             init.accumulate = pc > 0 || c.accumulate;
             if (!init.accumulate) {
               init.row_bias = c.row_bias ? c.row_bias + ic + ir : nullptr;
