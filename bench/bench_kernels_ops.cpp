@@ -104,6 +104,17 @@ void elementwise(int64_t c, int64_t h, int64_t w) {
     return std::function<void()>(
         [=] { (void)k::binary_vjp(k::BinaryOp::kAdd, *a, *b, *dy, da.get(), db.get()); });
   });
+  // da aliasing dout (the identity VJP is not copied): torch's autograd
+  // work, db = sum over H, W only (reads dout once)
+  Params pa = p;
+  pa.push_back({"alias", 1});
+  reg("add_bcast_vjp", pa, 0, n, [=] {
+    auto a = rnd(s, 1), b = rnd({1, c, 1, 1}, 2), dy = rnd(s, 3), db = rnd({1, c, 1, 1}, 5);
+    return std::function<void()>([=] {
+      Tensor da = *dy;  // a view of dout's storage
+      (void)k::binary_vjp(k::BinaryOp::kAdd, *a, *b, *dy, &da, db.get());
+    });
+  });
 }
 
 void geglu(int64_t l, int64_t hdim) {

@@ -11,6 +11,15 @@ namespace {
 
 constexpr int64_t kGrain = 1 << 14;  // elements per thread chunk at least
 
+// Outputs at least this large leave the caches anyway: the fast paths write
+// them with non-temporal stores (no read for ownership of the output lines:
+// at the VAE's 32-MiB maps that read is a third of a forward's traffic).
+// Measured in session 6 at 128 x 256^2 (see docs/kernels-ops.md).
+constexpr int64_t kStreamBytes = int64_t{16} << 20;
+bool stream_out(const Tensor& t) {
+  return t.numel() * static_cast<int64_t>(sizeof(float)) >= kStreamBytes;
+}
+
 // Reference formulas, in the tensor's precision (f32 or f64).
 template <typename T>
 T act_ref(Activation a, T x) {
@@ -95,6 +104,7 @@ Status activation(Activation act, const Tensor& x, Tensor& y, KernelPath path) {
   }
   const float* xp = x.data<float>();
   float* yp = y.data<float>();
+  const bool st = stream_out(y);
   switch (p) {
     case KernelPath::kReference:
       fwd_range(act, xp, yp, 0, n);
@@ -105,12 +115,16 @@ Status activation(Activation act, const Tensor& x, Tensor& y, KernelPath path) {
       break;
     case KernelPath::kAvx2:
       parallel_for(
-          n, [&](int64_t b, int64_t e) { x86::avx2::f32_activation(act, xp + b, yp + b, e - b); },
+          n,
+          [&](int64_t b, int64_t e) { x86::avx2::f32_activation(act, xp + b, yp + b, e - b, st); },
           kGrain);
       break;
     default:
       parallel_for(
-          n, [&](int64_t b, int64_t e) { x86::avx512::f32_activation(act, xp + b, yp + b, e - b); },
+          n,
+          [&](int64_t b, int64_t e) {
+            x86::avx512::f32_activation(act, xp + b, yp + b, e - b, st);
+          },
           kGrain);
       break;
   }
@@ -134,6 +148,7 @@ Status activation_vjp(Activation act, const Tensor& x, const Tensor& dy, Tensor&
   const float* xp = x.data<float>();
   const float* gp = dy.data<float>();
   float* dp = dx.data<float>();
+  const bool st = stream_out(dx);
   switch (p) {
     case KernelPath::kReference:
       vjp_range(act, xp, gp, dp, 0, n);
@@ -146,7 +161,7 @@ Status activation_vjp(Activation act, const Tensor& x, const Tensor& dy, Tensor&
       parallel_for(
           n,
           [&](int64_t b, int64_t e) {
-            x86::avx2::f32_activation_vjp(act, xp + b, gp + b, dp + b, e - b);
+            x86::avx2::f32_activation_vjp(act, xp + b, gp + b, dp + b, e - b, st);
           },
           kGrain);
       break;
@@ -154,7 +169,7 @@ Status activation_vjp(Activation act, const Tensor& x, const Tensor& dy, Tensor&
       parallel_for(
           n,
           [&](int64_t b, int64_t e) {
-            x86::avx512::f32_activation_vjp(act, xp + b, gp + b, dp + b, e - b);
+            x86::avx512::f32_activation_vjp(act, xp + b, gp + b, dp + b, e - b, st);
           },
           kGrain);
       break;
@@ -212,6 +227,7 @@ Status geglu(const Tensor& x, Tensor& y, KernelPath path) {
   }
   const float* xp = x.data<float>();
   float* yp = y.data<float>();
+  const bool st = stream_out(y);
   const int64_t grain = std::max<int64_t>(1, kGrain / std::max<int64_t>(h, 1));
   switch (p) {
     case KernelPath::kReference:
@@ -224,14 +240,16 @@ Status geglu(const Tensor& x, Tensor& y, KernelPath path) {
     case KernelPath::kAvx2:
       parallel_for(
           rows,
-          [&](int64_t b, int64_t e) { x86::avx2::f32_geglu(xp + b * 2 * h, yp + b * h, e - b, h); },
+          [&](int64_t b, int64_t e) {
+            x86::avx2::f32_geglu(xp + b * 2 * h, yp + b * h, e - b, h, st);
+          },
           grain);
       break;
     default:
       parallel_for(
           rows,
           [&](int64_t b, int64_t e) {
-            x86::avx512::f32_geglu(xp + b * 2 * h, yp + b * h, e - b, h);
+            x86::avx512::f32_geglu(xp + b * 2 * h, yp + b * h, e - b, h, st);
           },
           grain);
       break;
@@ -252,6 +270,7 @@ Status geglu_vjp(const Tensor& x, const Tensor& dy, Tensor& dx, KernelPath path)
   const float* xp = x.data<float>();
   const float* gp = dy.data<float>();
   float* dp = dx.data<float>();
+  const bool st = stream_out(dx);
   const int64_t grain = std::max<int64_t>(1, kGrain / std::max<int64_t>(h, 1));
   switch (p) {
     case KernelPath::kReference:
@@ -265,7 +284,7 @@ Status geglu_vjp(const Tensor& x, const Tensor& dy, Tensor& dx, KernelPath path)
       parallel_for(
           rows,
           [&](int64_t b, int64_t e) {
-            x86::avx2::f32_geglu_vjp(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h);
+            x86::avx2::f32_geglu_vjp(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h, st);
           },
           grain);
       break;
@@ -273,7 +292,7 @@ Status geglu_vjp(const Tensor& x, const Tensor& dy, Tensor& dx, KernelPath path)
       parallel_for(
           rows,
           [&](int64_t b, int64_t e) {
-            x86::avx512::f32_geglu_vjp(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h);
+            x86::avx512::f32_geglu_vjp(xp + b * 2 * h, gp + b * h, dp + b * 2 * h, e - b, h, st);
           },
           grain);
       break;

@@ -4,12 +4,37 @@
 #include <array>
 #include <cstring>
 #include <string>
+#include <type_traits>
 
 #include "engine/threads.hpp"
 #include "kernels/op_checks.hpp"
+#include "kernels/x86/elementwise_x86.hpp"
 
 namespace grasprt::kernels {
 namespace {
+
+// Outputs at least this large leave the caches anyway: the AVX paths write
+// them with non-temporal stores (no read for ownership of the output lines,
+// a third of a binary op's traffic at the VAE's 32-MiB maps; measured in
+// session 6, docs/kernels-ops.md).
+constexpr int64_t kStreamBytes = int64_t{16} << 20;
+bool stream_bytes(int64_t numel) {
+  return numel * static_cast<int64_t>(sizeof(float)) >= kStreamBytes;
+}
+
+// The ISA span kernels for f32 on the AVX paths (null: the portable loops).
+struct Isa {
+  void (*span)(BinaryOp, const float*, int64_t, const float*, int64_t, float*, int64_t, bool);
+  void (*copy)(const float*, float*, int64_t, bool);
+  float (*sum)(const float*, int64_t);
+};
+Isa isa_for(KernelPath p) {
+  if (p == KernelPath::kAvx512)
+    return {x86::avx512::f32_binary_span, x86::avx512::f32_copy, x86::avx512::f32_sum};
+  if (p == KernelPath::kAvx2)
+    return {x86::avx2::f32_binary_span, x86::avx2::f32_copy, x86::avx2::f32_sum};
+  return {nullptr, nullptr, nullptr};
+}
 
 // Output dims with per-operand element strides (0 where broadcast),
 // adjacent dims merged when both operands allow it.
@@ -75,7 +100,7 @@ inline void row_offsets(const Plan& p, int64_t r, int64_t* oa, int64_t* ob) {
 // shapes merge into one) still spreads over the threads.
 template <typename T>
 void run_rows(BinaryOp op, const Plan& p, const T* a, const T* b, T* o, int64_t w0, int64_t w1,
-              int64_t chunks) {
+              int64_t chunks, const Isa& isa, bool stream) {
   const size_t l = static_cast<size_t>(p.rank - 1);
   const int64_t len = p.n[l], sa = p.sa[l], sb = p.sb[l];
   const int64_t cw = (len + chunks - 1) / chunks;
@@ -88,6 +113,12 @@ void run_rows(BinaryOp op, const Plan& p, const T* a, const T* b, T* o, int64_t 
     const T* ar = a + oa + c0 * sa;
     const T* br = b + ob + c0 * sb;
     T* orow = o + r * len + c0;
+    if constexpr (std::is_same_v<T, float>) {
+      if (isa.span) {
+        isa.span(op, ar, sa, br, sb, orow, n, stream);
+        continue;
+      }
+    }
     // separate loops per stride pattern so each one vectorises
     if (op == BinaryOp::kAdd) {
       if (sa == 1 && sb == 1)
@@ -189,7 +220,8 @@ T row_sum(BinaryOp op, const T* g, const T* y, int64_t sy, int64_t n) {
 // is summed by one thread over the reduced index space in a fixed order, so
 // results are bit-identical for any thread count.
 template <typename T>
-void fast_reduce_grad(BinaryOp op, const Plan& p, const T* y, const T* dout, T* dx) {
+void fast_reduce_grad(BinaryOp op, const Plan& p, const T* y, const T* dout, T* dx,
+                      const Isa& isa) {
   const int last = p.rank - 1;
   std::array<int64_t, kMaxRank> so{};
   so[static_cast<size_t>(last)] = 1;
@@ -232,6 +264,12 @@ void fast_reduce_grad(BinaryOp op, const Plan& p, const T* y, const T* dout, T* 
             for (int64_t r = 0; r < red.total; ++r) {
               int64_t ro, ra, rb;
               red.offsets(r, &ro, &ra, &rb);
+              if constexpr (std::is_same_v<T, float>) {
+                if (isa.sum && op == BinaryOp::kAdd) {
+                  s += isa.sum(dout + ko + ro, len);
+                  continue;
+                }
+              }
               s += row_sum(op, dout + ko + ro, y + kb + rb, sy, len);
             }
             dx[ka] = s;
@@ -298,9 +336,11 @@ Status binary_t(BinaryOp op, const Tensor& a, const Tensor& b, Tensor& out, Kern
   constexpr int64_t kChunk = 1 << 15;  // elements per work item at least
   const int64_t chunks = std::max<int64_t>(1, inner / kChunk);
   const int64_t cw = inner == 0 ? 1 : (inner + chunks - 1) / chunks;
+  const Isa isa = isa_for(p);
+  const bool stream = stream_bytes(os.numel());
   parallel_for(
       rows * chunks,
-      [&](int64_t w0, int64_t w1) { run_rows(op, plan, ap, bp, op_, w0, w1, chunks); },
+      [&](int64_t w0, int64_t w1) { run_rows(op, plan, ap, bp, op_, w0, w1, chunks, isa, stream); },
       std::max<int64_t>(1, kChunk / std::max<int64_t>(cw, 1)));
   return Status::ok();
 }
@@ -311,21 +351,34 @@ void grad_for(BinaryOp op, const Shape& os, const Tensor& x, const Tensor& y, co
   const T* g = dout.data<T>();
   T* d = dx.data<T>();
   const int64_t n = os.numel();
+  const Isa isa = isa_for(p);
   if (p != KernelPath::kReference && x.shape() == os && (op == BinaryOp::kAdd || y.shape() == os)) {
     // no reduction: the residual-add and same-shape-mul cases, in parallel
+    if (op == BinaryOp::kAdd && static_cast<const void*>(d) == static_cast<const void*>(g))
+      return;  // dx aliases dout: the identity VJP, nothing to copy
     const T* yp = y.data<T>();
+    const bool stream = stream_bytes(n);
     parallel_for(
         n,
         [&](int64_t b0, int64_t b1) {
-          if (op == BinaryOp::kAdd)
+          if (op == BinaryOp::kAdd) {
+            if constexpr (std::is_same_v<T, float>) {
+              if (isa.copy) {
+                isa.copy(g + b0, d + b0, b1 - b0, stream);
+                return;
+              }
+            }
             std::memcpy(d + b0, g + b0, sizeof(T) * static_cast<size_t>(b1 - b0));
-          else
+          } else {
             for (int64_t i = b0; i < b1; ++i) d[i] = g[i] * yp[i];
+          }
         },
         1 << 15);
     return;
   }
   if (p == KernelPath::kReference) {
+    if (op == BinaryOp::kAdd && static_cast<const void*>(d) == static_cast<const void*>(g))
+      return;  // aliasing is only allowed without a reduction: dx == dout already
     ref_reduce_grad(op, os, x.shape(), y.shape(), y.data<T>(), g, d);
     return;
   }
@@ -333,7 +386,20 @@ void grad_for(BinaryOp op, const Shape& os, const Tensor& x, const Tensor& y, co
     std::memset(d, 0, sizeof(T) * static_cast<size_t>(x.numel()));
     return;
   }
-  fast_reduce_grad(op, make_plan(os, x.shape(), y.shape()), y.data<T>(), g, d);
+  fast_reduce_grad(op, make_plan(os, x.shape(), y.shape()), y.data<T>(), g, d, isa);
+}
+
+// A gradient buffer that shares dout's storage is allowed only where the
+// VJP is the identity (add, operand of the output's shape): dx = dout there.
+Status check_alias(BinaryOp op, const char* name, const char* grad, const Tensor& x,
+                   const Shape& os, const Tensor& dout, const Tensor* dx) {
+  if (dx == nullptr || dx->raw() != dout.raw() || dout.raw() == nullptr) return Status::ok();
+  if (op == BinaryOp::kAdd && x.shape() == os) return Status::ok();
+  return make_error(ErrorCode::kInvalidArgument, std::string(name) + ": '" + grad +
+                                                     "' may alias 'dout' only for add with an "
+                                                     "operand of the output's shape " +
+                                                     os.to_string() + " (got " +
+                                                     x.shape().to_string() + ")");
 }
 
 }  // namespace
@@ -373,6 +439,8 @@ Status binary_vjp(BinaryOp op, const Tensor& a, const Tensor& b, const Tensor& d
   GRASPRT_RETURN_IF_ERROR(check_operands(name, a, b, dout, "dout", &os));
   if (da) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape(name, "a", a, "da", *da));
   if (db) GRASPRT_RETURN_IF_ERROR(detail::check_same_shape(name, "b", b, "db", *db));
+  GRASPRT_RETURN_IF_ERROR(check_alias(op, name, "da", a, os, dout, da));
+  GRASPRT_RETURN_IF_ERROR(check_alias(op, name, "db", b, os, dout, db));
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, detail::path_for(a.dtype(), path));
   if (a.dtype() == DType::kF64) {
     if (da) grad_for<double>(op, os, a, b, dout, *da, p);

@@ -7,7 +7,12 @@
 //   (..., C) * (C) (per-channel scale).
 // binary_vjp: da = sum of dout (times b for mul) over the dimensions where
 //   a was broadcast, reshaped to a's shape; the same for db. Pass nullptr
-//   for a gradient that is not needed.
+//   for a gradient that is not needed. For add, a gradient whose operand
+//   has the output's shape is dout itself: `da` (or `db`) may then be a
+//   tensor sharing dout's storage (e.g. dout passed again) and nothing is
+//   copied, as torch's autograd returns dout for it; any other gradient
+//   aliasing dout (a broadcast operand, or mul) fails with kInvalidArgument.
+//   Large outputs (>= 16 MiB) are written with non-temporal stores.
 // scale(x, s, y): y = s * x (its VJP is scale(dy, s, dx)).
 // Errors: kShapeMismatch for shapes that do not broadcast or a wrong `out`.
 #pragma once

@@ -82,6 +82,148 @@ struct Layout {
   int64_t rows, groups, cg, s;
 };
 
+// Team schedule for group-norm rows too large for one core's L2 (the VAE's
+// 4 channels x 256^2 = 1 MiB groups): instead of one thread per row, whose
+// second pass then re-reads the row from L3/DRAM, the whole team works on one
+// row at a time, each thread on a contiguous part of it (its statistics
+// chunks), so the part it normalises was read by the statistics pass a
+// moment before and is still in its L2: DRAM sees x once. The chunk
+// statistics are merged in chunk order by every thread (a team barrier
+// between), so the statistics and the output are the bits of the one-thread
+// schedule. Measured in session 6 (docs/kernels-ops.md).
+constexpr int64_t kTeamRowBytes = int64_t{512} << 10;
+constexpr int64_t kTeamMaxChunks = 512;  // rows up to 2M elements (8 MiB)
+using x86::ChanMerge;
+using x86::ChunkStat;
+using x86::kNormStatChunk;
+using x86::VjpChunkSums;
+
+int64_t n_chunks(int64_t m) {
+  return (m + kNormStatChunk - 1) / kNormStatChunk;
+}
+bool team_rows(const Layout& l, KernelPath p) {
+  const int64_t m = l.cg * l.s;
+  return (p == KernelPath::kAvx512 || p == KernelPath::kAvx2) && l.s > 1 && num_threads() > 1 &&
+         m * static_cast<int64_t>(sizeof(float)) >= kTeamRowBytes && n_chunks(m) <= kTeamMaxChunks;
+}
+
+struct TeamFns {
+  decltype(&x86::avx512::chunk_stats) chunk_stats;
+  decltype(&x86::avx512::merge_chunks) merge_chunks;
+  decltype(&x86::avx512::finish_stats) finish_stats;
+  decltype(&x86::avx512::affine_range) affine_range;
+  decltype(&x86::avx512::vjp_given_chunk_sums) vjp_chunk_sums;
+  decltype(&x86::avx512::vjp_final_range) vjp_final_range;
+  decltype(&x86::avx512::silu_vjp_chunk_pass1) silu_pass1;
+  decltype(&x86::avx512::silu_vjp_final_range) silu_final_range;
+};
+TeamFns team_fns(KernelPath p) {
+  if (p == KernelPath::kAvx512)
+    return {x86::avx512::chunk_stats,          x86::avx512::merge_chunks,
+            x86::avx512::finish_stats,         x86::avx512::affine_range,
+            x86::avx512::vjp_given_chunk_sums, x86::avx512::vjp_final_range,
+            x86::avx512::silu_vjp_chunk_pass1, x86::avx512::silu_vjp_final_range};
+  return {x86::avx2::chunk_stats,          x86::avx2::merge_chunks,
+          x86::avx2::finish_stats,         x86::avx2::affine_range,
+          x86::avx2::vjp_given_chunk_sums, x86::avx2::vjp_final_range,
+          x86::avx2::silu_vjp_chunk_pass1, x86::avx2::silu_vjp_final_range};
+}
+
+void team_forward(const TeamFns& f, const Layout& l, const float* x, float* y, const float* gamma,
+                  const float* beta, float eps, bool silu, bool stream, float* stats) {
+  const int64_t m = l.cg * l.s, nch = n_chunks(m);
+  ChunkStat slots[2][kTeamMaxChunks];  // by row parity: no second barrier per row
+  parallel_region(num_threads(), [&](int rank, int team) {
+    const Range part = static_chunk(nch, rank, team);
+    for (int64_t r = 0; r < l.rows; ++r) {
+      const float* xr = x + r * m;
+      ChunkStat* sl = slots[r & 1];
+      f.chunk_stats(xr, m, part.begin, part.end, sl + part.begin);
+      team_barrier();
+      ChanMerge mg;
+      f.merge_chunks(sl, nch, &mg);
+      float mean, rstd;
+      f.finish_stats(mg, m, eps, &mean, &rstd);
+      if (stats && rank == 0) {
+        stats[2 * r] = mean;
+        stats[2 * r + 1] = rstd;
+      }
+      const int64_t c0 = (r % l.groups) * l.cg;
+      f.affine_range(xr, y + r * m, gamma ? gamma + c0 : nullptr, beta ? beta + c0 : nullptr, l.cg,
+                     l.s, part.begin * kNormStatChunk, std::min(m, part.end * kNormStatChunk), mean,
+                     rstd, silu, stream);
+    }
+  });
+}
+
+// The GN + SiLU VJP (s % kNormStatChunk == 0); without saved statistics
+// they are recomputed by the team first (row_stats's bits, so the result is
+// the same with or without them).
+void team_vjp_silu(const TeamFns& f, const Layout& l, const float* x, const float* dy, float* dx,
+                   const float* gamma, const float* beta, const float* stats, float eps,
+                   bool stream) {
+  const int64_t m = l.cg * l.s, nch = m / kNormStatChunk;
+  VjpChunkSums slots[2][kTeamMaxChunks];
+  ChunkStat cstats[kTeamMaxChunks];
+  parallel_region(num_threads(), [&](int rank, int team) {
+    const Range part = static_chunk(nch, rank, team);
+    for (int64_t r = 0; r < l.rows; ++r) {
+      const int64_t c0 = (r % l.groups) * l.cg;
+      const float* gr = gamma ? gamma + c0 : nullptr;
+      const float* br = beta ? beta + c0 : nullptr;
+      float mean, rstd;
+      if (stats) {
+        mean = stats[2 * r];
+        rstd = stats[2 * r + 1];
+      } else {
+        // cstats is reused per row: the barrier after pass 1 below keeps a
+        // thread from overwriting it before the other one has merged it
+        f.chunk_stats(x + r * m, m, part.begin, part.end, cstats + part.begin);
+        team_barrier();
+        ChanMerge mg;
+        f.merge_chunks(cstats, nch, &mg);
+        f.finish_stats(mg, m, eps, &mean, &rstd);
+      }
+      VjpChunkSums* sl = slots[r & 1];
+      f.silu_pass1(x + r * m, dy + r * m, dx + r * m, gr, br, l.s, mean, rstd, part.begin, part.end,
+                   sl + part.begin);
+      team_barrier();
+      double sg = 0, sgx = 0;
+      for (int64_t k = 0; k < nch; ++k) {
+        sg += sl[k].a;
+        sgx += sl[k].bc;
+      }
+      f.silu_final_range(x + r * m, dx + r * m, gr, l.cg, l.s, part.begin * kNormStatChunk,
+                         part.end * kNormStatChunk, mean, rstd, sg, sgx, stream);
+    }
+  });
+}
+
+// The plain VJP with saved statistics (s % kNormStatChunk == 0).
+void team_vjp_plain(const TeamFns& f, const Layout& l, const float* x, const float* dy, float* dx,
+                    const float* gamma, const float* stats, bool stream) {
+  const int64_t m = l.cg * l.s, nch = m / kNormStatChunk;
+  VjpChunkSums slots[2][kTeamMaxChunks];
+  parallel_region(num_threads(), [&](int rank, int team) {
+    const Range part = static_chunk(nch, rank, team);
+    for (int64_t r = 0; r < l.rows; ++r) {
+      const float* xr = x + r * m;
+      const float* dyr = dy + r * m;
+      const float* gr = gamma ? gamma + (r % l.groups) * l.cg : nullptr;
+      VjpChunkSums* sl = slots[r & 1];
+      f.vjp_chunk_sums(xr, dyr, gr, l.s, stats[2 * r], part.begin, part.end, sl + part.begin);
+      team_barrier();
+      double a = 0, bc = 0;
+      for (int64_t k = 0; k < nch; ++k) {
+        a += sl[k].a;
+        bc += sl[k].bc;
+      }
+      f.vjp_final_range(xr, dyr, dx + r * m, gr, l.cg, l.s, part.begin * kNormStatChunk,
+                        part.end * kNormStatChunk, stats[2 * r], stats[2 * r + 1], a, bc, stream);
+    }
+  });
+}
+
 Status check_affine(const char* op, const Tensor& x, const Tensor& t, const char* name, int64_t c) {
   if (!t.defined() || t.raw() == nullptr) return Status::ok();
   GRASPRT_RETURN_IF_ERROR(detail::check_float(op, name, t));
@@ -153,10 +295,17 @@ Status run_norm(const char* op, const Layout& l, const Tensor& x, const Tensor& 
         break;
     }
   };
-  if (p == KernelPath::kReference)
+  if (team_rows(l, p) && !d) {
+    team_forward(team_fns(p), l, xp, o, g, b, epsf, silu, stream, so);
+  } else if (team_rows(l, p) && silu && l.s % kNormStatChunk == 0) {
+    team_vjp_silu(team_fns(p), l, xp, d, o, g, b, si, epsf, stream);
+  } else if (team_rows(l, p) && si && l.s % kNormStatChunk == 0) {
+    team_vjp_plain(team_fns(p), l, xp, d, o, g, si, stream);
+  } else if (p == KernelPath::kReference) {
     body(0, l.rows);
-  else
+  } else {
     parallel_for(l.rows, body, grain);
+  }
   return Status::ok();
 }
 

@@ -72,6 +72,9 @@ def add_bcast(p):
 
 
 def add_bcast_vjp(p):
+    # autograd returns dout itself as a's gradient (no copy) and sums it for
+    # b's: the same work as grasprt's alias=1 row; the row without alias also
+    # copies dout into a separate da buffer (2 more passes than torch)
     return _vjp(lambda a, b: a + b, _nchw(p), [1, p["c"], 1, 1])
 
 

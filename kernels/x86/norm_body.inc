@@ -68,7 +68,44 @@ inline float vsumsq_dev(const float* p, int64_t n, float m) {
 // rows (a VAE group of 4 channels x 256^2 is 1 MiB) are done chunk by chunk,
 // each chunk's two passes hitting L1, and the chunks' (mean, M2) merged in
 // f64 (Chan et al.): the row is read from memory once instead of twice.
-constexpr int64_t kStatChunk = 4096;
+constexpr int64_t kStatChunk = kNormStatChunk;
+
+}  // namespace
+
+// Per-chunk statistics of a long row (chunks of kStatChunk, the last one
+// shorter): the chunk mean (f32) and M2 = sum (x - mean_c)^2 (f64 of the f32
+// sum), for chunks [c0, c1) of the row x[0, m).
+void chunk_stats(const float* x, int64_t m, int64_t c0, int64_t c1, ChunkStat* out) {
+  for (int64_t c = c0; c < c1; ++c) {
+    const int64_t off = c * kStatChunk, len = std::min<int64_t>(kStatChunk, m - off);
+    const float mc = vsum(x + off, len) / static_cast<float>(len);
+    out[c - c0] = {mc, static_cast<double>(vsumsq_dev(x + off, len, mc)), len};
+  }
+}
+
+// Chan et al.'s merge of chunk statistics, in chunk order (f64); one
+// out-of-line copy so every caller (row_stats, the team schedule) gets the
+// same bits.
+__attribute__((noinline)) void merge_chunks(const ChunkStat* cs, int64_t n, ChanMerge* acc) {
+  double mu = acc->mean, m2 = acc->m2;
+  int64_t seen = acc->count;
+  for (int64_t c = 0; c < n; ++c) {
+    const int64_t len = cs[c].count;
+    const double delta = static_cast<double>(cs[c].mean) - mu;
+    const double tot = static_cast<double>(seen + len);
+    mu += delta * static_cast<double>(len) / tot;
+    m2 += cs[c].m2 + delta * delta * static_cast<double>(seen) * static_cast<double>(len) / tot;
+    seen += len;
+  }
+  *acc = {mu, m2, seen};
+}
+
+void finish_stats(const ChanMerge& mg, int64_t m, float eps, float* mean, float* rstd) {
+  *mean = static_cast<float>(mg.mean);
+  *rstd = static_cast<float>(1.0 / std::sqrt(mg.m2 / static_cast<double>(m) + static_cast<double>(eps)));
+}
+
+namespace {
 
 inline void row_stats(const float* x, int64_t m, float eps, float* mean, float* rstd) {
   if (m <= kStatChunk) {
@@ -78,20 +115,14 @@ inline void row_stats(const float* x, int64_t m, float eps, float* mean, float* 
     *rstd = static_cast<float>(1.0 / std::sqrt(static_cast<double>(var) + static_cast<double>(eps)));
     return;
   }
-  double mu = 0, m2 = 0;
-  int64_t seen = 0;
-  for (int64_t c = 0; c < m; c += kStatChunk) {
-    const int64_t len = std::min<int64_t>(kStatChunk, m - c);
-    const float mc = vsum(x + c, len) / static_cast<float>(len);
-    const double m2c = static_cast<double>(vsumsq_dev(x + c, len, mc));
-    const double delta = static_cast<double>(mc) - mu;
-    const double tot = static_cast<double>(seen + len);
-    mu += delta * static_cast<double>(len) / tot;
-    m2 += m2c + delta * delta * static_cast<double>(seen) * static_cast<double>(len) / tot;
-    seen += len;
+  ChunkStat cs[64];
+  ChanMerge mg;
+  for (int64_t c = 0; c < m; c += 64 * kStatChunk) {
+    const int64_t n = std::min<int64_t>(64, (m - c + kStatChunk - 1) / kStatChunk);
+    chunk_stats(x + c, m - c, 0, n, cs);
+    merge_chunks(cs, n, &mg);
   }
-  *mean = static_cast<float>(mu);
-  *rstd = static_cast<float>(1.0 / std::sqrt(m2 / static_cast<double>(m) + static_cast<double>(eps)));
+  finish_stats(mg, m, eps, mean, rstd);
 }
 
 // SiLU's derivative sigmoid(z) (1 + z (1 - sigmoid(z))), as s + z (s - s^2):
@@ -157,6 +188,30 @@ inline void affine_channels(const float* x, float* y, const float* gamma, const 
 }
 
 }  // namespace
+
+// Elements [e0, e1) of one group-norm row (s > 1) given its statistics;
+// gamma/beta: this row's cg values or null. Channels last to first, as
+// norm_rows; the same per-element arithmetic, so the same bits.
+void affine_range(const float* xr, float* yr, const float* gamma, const float* beta, int64_t cg,
+                  int64_t s, int64_t e0, int64_t e1, float mean, float rstd, bool silu,
+                  bool stream) {
+  (void)cg;
+  if (e0 >= e1) return;
+  for (int64_t c = (e1 - 1) / s; c >= e0 / s; --c) {
+    const int64_t lo = std::max(e0, c * s), hi = std::min(e1, (c + 1) * s);
+    float a = (gamma ? gamma[c] : 1.0f) * rstd;
+    float b = (beta ? beta[c] : 0.0f) - mean * a;
+    if (silu) {
+      a *= Simd::kNegLog2e;
+      b *= Simd::kNegLog2e;
+    }
+    if (stream)
+      affine_span<true>(xr + lo, yr + lo, hi - lo, Simd::set1(a), Simd::set1(b), silu);
+    else
+      affine_span<false>(xr + lo, yr + lo, hi - lo, Simd::set1(a), Simd::set1(b), silu);
+  }
+  if (stream) Simd::store_fence();
+}
 
 // Rows are done in blocks: the statistics of up to kBlock short rows first
 // (independent reductions the core overlaps, where one row's sum -> mean ->
@@ -454,6 +509,120 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
         else
           Simd::store(dxr + off, v, left);
       }
+    }
+  }
+  if (stream) Simd::store_fence();
+}
+
+// The plain VJP's sums with the forward's mean, per chunk of kStatChunk
+// (rows with s % kStatChunk == 0, so chunks never straddle channels): A_k =
+// sum gamma dy, B_k = sum gamma dy (x - mean), exactly the f32 partial sums
+// plain_vjp_sums_given flushes to f64 at the same boundaries (same bits).
+void vjp_given_chunk_sums(const float* xr, const float* dyr, const float* gamma, int64_t s,
+                          float mean, int64_t k0, int64_t k1, VjpChunkSums* out) {
+  constexpr int W = Simd::kW;
+  const Simd::V mv = Simd::set1(mean);
+  for (int64_t k = k0; k < k1; ++k) {
+    const int64_t off = k * kStatChunk, c = off / s;
+    const Simd::V gb = Simd::set1(gamma ? gamma[c] : 1.0f);
+    Simd::V sa = Simd::zero(), sb0 = Simd::zero(), sb1 = Simd::zero();
+    for (int64_t i = 0; i < kStatChunk; i += W) {
+      __builtin_prefetch(xr + off + i + kPrefetchAhead);
+      __builtin_prefetch(dyr + off + i + kPrefetchAhead);
+      const Simd::V dv = Simd::sub(Simd::load(xr + off + i), mv);
+      const Simd::V gd = Simd::mul(gb, Simd::load(dyr + off + i));
+      sa = Simd::add(sa, gd);
+      if (i & W) sb1 = Simd::fmadd(gd, dv, sb1);
+      else sb0 = Simd::fmadd(gd, dv, sb0);
+    }
+    out[k - k0] = {static_cast<double>(Simd::hsum(sa)),
+                   static_cast<double>(Simd::hsum(Simd::add(sb0, sb1)))};
+  }
+}
+
+// The plain VJP's final pass over elements [e0, e1) of one row (s > 1),
+// from the row's total sums: the coefficients and per-element arithmetic of
+// norm_rows_vjp, so the same bits.
+void vjp_final_range(const float* xr, const float* dyr, float* dxr, const float* gamma,
+                     int64_t cg, int64_t s, int64_t e0, int64_t e1, float mean, float rstd_f,
+                     double a, double bc, bool stream) {
+  constexpr int W = Simd::kW;
+  if (e0 >= e1) return;
+  const double inv_m = 1.0 / static_cast<double>(cg * s);
+  const double rstd_d = rstd_f;
+  const double mg = a * inv_m, mgxh = bc * rstd_d * inv_m;
+  const Simd::V kx = Simd::set1(static_cast<float>(-rstd_d * rstd_d * mgxh));
+  const Simd::V k0 = Simd::set1(static_cast<float>(-rstd_d * mg));
+  const Simd::V mv = Simd::set1(mean);
+  const float rstd = static_cast<float>(rstd_d);
+  for (int64_t c = (e1 - 1) / s; c >= e0 / s; --c) {
+    const int64_t lo = std::max(e0, c * s), hi = std::min(e1, (c + 1) * s);
+    const Simd::V ab = Simd::set1(rstd * (gamma ? gamma[c] : 1.0f));
+    for (int64_t off = lo; off < hi; off += W) {
+      const int64_t left = std::min<int64_t>(W, hi - off);
+      const Simd::V t = Simd::fmadd(Simd::sub(Simd::load(xr + off, left), mv), kx, k0);
+      const Simd::V v = Simd::fmadd(Simd::load(dyr + off, left), ab, t);
+      if (stream && left == W && reinterpret_cast<uintptr_t>(dxr + off) % 64 == 0)
+        Simd::store_stream(dxr + off, v);
+      else
+        Simd::store(dxr + off, v, left);
+    }
+  }
+  if (stream) Simd::store_fence();
+}
+
+// The GN + SiLU VJP's pass 1 per chunk (s % kStatChunk == 0): h = dy
+// silu'(z) into dx, as silu_vjp_pass1, and the chunk's sum gamma h and
+// sum gamma h (x - mean) (f32 vectors per chunk, then f64 in chunk order:
+// deterministic for a team size, not the one-thread schedule's bits).
+void silu_vjp_chunk_pass1(const float* xr, const float* dyr, float* dxr, const float* gamma,
+                          const float* beta, int64_t s, float mean, float rstd, int64_t k0,
+                          int64_t k1, VjpChunkSums* out) {
+  constexpr int W = Simd::kW;
+  const Simd::V mv = Simd::set1(mean);
+  for (int64_t k = k0; k < k1; ++k) {
+    const int64_t off = k * kStatChunk, c = off / s;
+    const float gc = gamma ? gamma[c] : 1.0f;
+    const Simd::V gr = Simd::set1(gc * rstd), bb = Simd::set1(beta ? beta[c] : 0.0f);
+    Simd::V ah = Simd::zero(), bh = Simd::zero();
+    for (int64_t i = off; i < off + kStatChunk; i += W) {
+      __builtin_prefetch(xr + i + kPrefetchAhead);
+      __builtin_prefetch(dyr + i + kPrefetchAhead);
+      const Simd::V dev = Simd::sub(Simd::load(xr + i), mv);
+      const Simd::V h = Simd::mul(Simd::load(dyr + i), silu_grad_v(Simd::fmadd(dev, gr, bb)));
+      ah = Simd::add(ah, h);
+      bh = Simd::fmadd(h, dev, bh);
+      Simd::store(dxr + i, h);
+    }
+    out[k - k0] = {static_cast<double>(gc) * static_cast<double>(Simd::hsum(ah)),
+                   static_cast<double>(gc) * static_cast<double>(Simd::hsum(bh))};
+  }
+}
+
+// Its final pass over elements [e0, e1): dx (holding h) = rstd gamma h +
+// kx (x - mean) + k0, the coefficients of norm_rows_vjp from the row's sums.
+void silu_vjp_final_range(const float* xr, float* dxr, const float* gamma, int64_t cg, int64_t s,
+                          int64_t e0, int64_t e1, float mean, float rstd, double sg, double sgx,
+                          bool stream) {
+  constexpr int W = Simd::kW;
+  if (e0 >= e1) return;
+  const double inv_m = 1.0 / static_cast<double>(cg * s);
+  const double rstd_d = rstd;
+  const double mg = sg * inv_m, mgxh = sgx * rstd * inv_m;
+  const Simd::V kx = Simd::set1(static_cast<float>(-rstd_d * rstd_d * mgxh));
+  const Simd::V k0 = Simd::set1(static_cast<float>(-rstd_d * mg));
+  const Simd::V mv = Simd::set1(mean);
+  for (int64_t c = (e1 - 1) / s; c >= e0 / s; --c) {
+    const int64_t lo = std::max(e0, c * s), hi = std::min(e1, (c + 1) * s);
+    const Simd::V rv = Simd::set1(rstd * (gamma ? gamma[c] : 1.0f));
+    for (int64_t off = lo; off < hi; off += W) {
+      const int64_t left = std::min<int64_t>(W, hi - off);
+      const Simd::V t = Simd::fmadd(Simd::sub(Simd::load(xr + off, left), mv), kx, k0);
+      const Simd::V v = Simd::fmadd(Simd::load(dxr + off, left), rv, t);
+      if (stream && left == W && reinterpret_cast<uintptr_t>(dxr + off) % 64 == 0)
+        Simd::store_stream(dxr + off, v);
+      else
+        Simd::store(dxr + off, v, left);
     }
   }
   if (stream) Simd::store_fence();

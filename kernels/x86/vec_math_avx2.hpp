@@ -72,6 +72,14 @@ GRASPRT_AVX2 __m256 erf256(__m256 a) {
   return _mm256_div_ps(p, q);
 }
 
+// 2^t * k (see exp2_scaled in vec_math_avx512.hpp): AVX2 has no
+// vreduceps / vscalefps, so exp256(t ln 2) times k (exp256's accuracy and
+// limits, plus the rounding of t ln 2).
+GRASPRT_AVX2 __m256 exp2_scaled(__m256 t, float k) {
+  return _mm256_mul_ps(exp256(_mm256_mul_ps(t, _mm256_set1_ps(0.693147180559945309f))),
+                       _mm256_set1_ps(k));
+}
+
 GRASPRT_AVX2 float hsum256(__m256 v) {
   __m128 s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
   s = _mm_add_ps(s, _mm_movehl_ps(s, s));

@@ -155,6 +155,12 @@ GRASPRT_AVX512 __m512 erf512(__m512 a) {
   return _mm512_div_ps(p, q);
 }
 
+// 2^t * k under one name for the kernels written once over both ISAs
+// (activations_body.inc): exp2_scaled512 here.
+GRASPRT_AVX512 __m512 exp2_scaled(__m512 t, float k) {
+  return exp2_scaled512(t, k);
+}
+
 GRASPRT_AVX512 float hsum512(__m512 v) {
   return _mm512_reduce_add_ps(v);
 }

@@ -1,6 +1,8 @@
 // Harness cases for add/mul (broadcasting), scale, softmax and reductions.
 #include <gtest/gtest.h>
 
+#include <cstring>
+
 #include "kernels/elementwise.hpp"
 #include "kernels/reduce.hpp"
 #include "kernels/softmax.hpp"
@@ -155,6 +157,98 @@ TEST(Elementwise, RejectsShapesThatDoNotBroadcast) {
 TEST(Elementwise, RejectsWrongOutputShape) {
   Tensor a = case_input({3, 4}, 1), b = case_input({4}, 2), o = case_input({4, 3}, 3);
   EXPECT_EQ(kernels::binary(BinaryOp::kMul, a, b, o).code(), ErrorCode::kShapeMismatch);
+}
+
+// Outputs of >= 16 MiB take the non-temporal-store spans (and the add
+// VJP's streamed copy): on every fast path they must give the bits of the
+// plain-store path, i.e. of the same op on each half of the channels (8 MiB
+// each); a row length (251^2) that is not a multiple of the vector makes
+// rows start off the 64-byte alignment.
+Tensor channels(const Tensor& t, int64_t c0, int64_t nc) {
+  Shape s = t.shape();
+  const int64_t per = t.numel() / s[1];
+  s[1] = nc;
+  return Tensor::borrow(const_cast<float*>(t.data<float>()) + c0 * per, s, DType::kF32);
+}
+
+// Large inputs cheaply: one random case_input of a prime length tiled
+// over the tensor (millions of fresh normals cost seconds under ASan).
+Tensor tiled_input(const Shape& shape, uint64_t seed, float scale = 1.0f) {
+  constexpr int64_t kPeriod = 65521;
+  const Tensor base = case_input({kPeriod}, seed, scale);
+  Tensor t = Tensor::empty(shape, DType::kF32).value();
+  for (int64_t i = 0; i < t.numel(); ++i) t.data<float>()[i] = base.data<float>()[i % kPeriod];
+  return t;
+}
+
+TEST(Elementwise, StreamedLargeOutputsGiveThePlainStoreBits) {
+  KernelPath fast[3];
+  const int nfast = kernels::available_fast_paths(fast);
+  const Shape s{1, 67, 251, 251};
+  Tensor a = tiled_input(s, 41), b = tiled_input({1, 67, 1, 1}, 42), a2 = tiled_input(s, 43);
+  Tensor big = Tensor::empty(s, DType::kF32).value(), part = Tensor::empty(s, DType::kF32).value();
+  const std::pair<int64_t, int64_t> halves[2] = {{0, 33}, {33, 34}};
+  for (int i = 0; i < nfast; ++i) {
+    for (BinaryOp op : {BinaryOp::kAdd, BinaryOp::kMul}) {
+      for (const Tensor* bb : {&b, &a2}) {
+        for (bool swap : {false, true}) {  // the broadcast operand first, too
+          const Tensor& l = swap ? *bb : a;
+          const Tensor& r = swap ? a : *bb;
+          ASSERT_TRUE(kernels::binary(op, l, r, big, fast[i]).is_ok());
+          for (auto [c0, nc] : halves) {
+            Tensor o = channels(part, c0, nc);
+            ASSERT_TRUE(
+                kernels::binary(op, channels(l, c0, nc), channels(r, c0, nc), o, fast[i]).is_ok());
+          }
+          EXPECT_EQ(rel_l2_any(big, part), 0.0) << "path " << i << " swap " << swap;
+        }
+      }
+    }
+    Tensor db0 = Tensor::empty(b.shape(), DType::kF32).value();
+    Tensor db1 = Tensor::empty(b.shape(), DType::kF32).value();
+    ASSERT_TRUE(kernels::binary_vjp(BinaryOp::kAdd, a, b, a2, &big, &db0, fast[i]).is_ok());
+    for (auto [c0, nc] : halves) {
+      Tensor o = channels(part, c0, nc), dbo = channels(db1, c0, nc);
+      ASSERT_TRUE(kernels::binary_vjp(BinaryOp::kAdd, channels(a, c0, nc), channels(b, c0, nc),
+                                      channels(a2, c0, nc), &o, &dbo, fast[i])
+                      .is_ok());
+    }
+    EXPECT_EQ(rel_l2_any(big, part), 0.0) << "path " << i;
+    EXPECT_EQ(rel_l2_any(db0, db1), 0.0) << "path " << i;
+    EXPECT_EQ(rel_l2_any(big, a2), 0.0) << "path " << i;  // da = dout
+  }
+}
+
+// For add, a gradient whose operand has the output's shape may share dout's
+// storage (the identity VJP, nothing copied); any other aliasing is refused.
+TEST(Elementwise, AddVjpMayAliasDoutOnlyForTheIdentity) {
+  Tensor a = case_input({2, 5, 3, 3}, 51), b = case_input({1, 5, 1, 1}, 52);
+  Tensor dout = case_input({2, 5, 3, 3}, 53);
+  Tensor before = Tensor::empty(dout.shape(), DType::kF32).value();
+  std::memcpy(before.data<float>(), dout.data<float>(), 90 * sizeof(float));
+  Tensor db0 = Tensor::empty(b.shape(), DType::kF32).value();
+  Tensor db1 = Tensor::empty(b.shape(), DType::kF32).value();
+  Tensor da0 = Tensor::empty(a.shape(), DType::kF32).value();
+  for (KernelPath p : {KernelPath::kReference, KernelPath::kBest}) {
+    ASSERT_TRUE(kernels::binary_vjp(BinaryOp::kAdd, a, b, dout, &da0, &db0, p).is_ok());
+    Tensor da = dout;  // a view of dout's storage
+    ASSERT_TRUE(kernels::binary_vjp(BinaryOp::kAdd, a, b, dout, &da, &db1, p).is_ok());
+    EXPECT_EQ(rel_l2_any(dout, before), 0.0);  // dout untouched, da == dout
+    EXPECT_EQ(rel_l2_any(da, da0), 0.0);
+    EXPECT_EQ(rel_l2_any(db1, db0), 0.0);
+  }
+  // db aliasing dout needs a reduction: refused, naming the tensor
+  Tensor dview = Tensor::borrow(dout.data<float>(), b.shape(), DType::kF32);
+  Status st = kernels::binary_vjp(BinaryOp::kAdd, a, b, dout, nullptr, &dview);
+  EXPECT_EQ(st.code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("'db' may alias 'dout' only for add"), std::string::npos)
+      << st.message();
+  // mul: da = dout * b is not the identity
+  Tensor b2 = case_input(a.shape(), 54), da = dout;
+  st = kernels::binary_vjp(BinaryOp::kMul, a, b2, dout, &da, nullptr);
+  EXPECT_EQ(st.code(), ErrorCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("'da' may alias 'dout'"), std::string::npos) << st.message();
+  EXPECT_EQ(rel_l2_any(dout, before), 0.0);  // nothing written on error
 }
 
 TEST(Reduce, RejectsAxisOutOfRange) {
