@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "engine/cpu_features.hpp"
+#include "engine/threads.hpp"
 #include "kernels/norm.hpp"
 #include "kernels/x86/norm_x86.hpp"
 #include "tests/common/op_harness.hpp"
@@ -150,6 +151,55 @@ TEST(Norm, StreamingStoresWriteTheSameBits) {
 // recomputing (GN+SiLU: the same row_stats) or within f32 rounding (plain:
 // f32 saved stats vs its fused f64 ones), on every path, including a group
 // past the 4096-element chunk and 1-channel groups.
+// Groups of >= 512 KiB run the team schedule (both threads on one group at
+// a time, chunked statistics merged in order): the forward, its statistics
+// and the plain VJP with them are the bits of the one-thread schedule; GN +
+// SiLU's VJP is the same with or without saved statistics; all against the
+// reference. 4 x 256^2 (s % 4096 == 0: the VJPs too) and 1 x 300^2 x 4
+// channels (forward only).
+TEST(Norm, TeamScheduleForLargeGroups) {
+  if (num_threads() < 2) GTEST_SKIP() << "one thread: no team schedule";
+  struct G {
+    Shape x;
+    int64_t groups;
+  };
+  for (const G& g : std::vector<G>{{{1, 8, 256, 256}, 2}, {{1, 4, 300, 300}, 1}}) {
+    const int64_t c = g.x[1];
+    Tensor x = case_input(g.x, 61, 2.0f), dy = case_input(g.x, 62);
+    Tensor gamma = case_input({c}, 63), beta = case_input({c}, 64);
+    for (const bool silu : {false, true}) {
+      const kernels::GroupNormParams p{g.groups, 1e-5, silu};
+      auto empty = [&] { return Tensor::empty(g.x, DType::kF32).value(); };
+      Tensor y2 = empty(), y1 = empty(), yr = empty(), d2 = empty(), d1 = empty(), dr = empty();
+      Tensor d2n = empty();
+      Tensor st2 = Tensor::empty({g.groups, 2}, DType::kF32).value();
+      Tensor st1 = Tensor::empty({g.groups, 2}, DType::kF32).value();
+      const int threads = num_threads();
+      ASSERT_TRUE(kernels::group_norm(x, gamma, beta, p, y2, KernelPath::kBest, &st2).is_ok());
+      ASSERT_TRUE(
+          kernels::group_norm_vjp(x, gamma, beta, p, dy, d2, KernelPath::kBest, &st2).is_ok());
+      ASSERT_TRUE(kernels::group_norm_vjp(x, gamma, beta, p, dy, d2n, KernelPath::kBest).is_ok());
+      set_num_threads(1);
+      ASSERT_TRUE(kernels::group_norm(x, gamma, beta, p, y1, KernelPath::kBest, &st1).is_ok());
+      ASSERT_TRUE(
+          kernels::group_norm_vjp(x, gamma, beta, p, dy, d1, KernelPath::kBest, &st1).is_ok());
+      set_num_threads(threads);
+      ASSERT_TRUE(kernels::group_norm(x, gamma, beta, p, yr, KernelPath::kReference).is_ok());
+      ASSERT_TRUE(
+          kernels::group_norm_vjp(x, gamma, beta, p, dy, dr, KernelPath::kReference).is_ok());
+      const std::string what = dims(g.x) + (silu ? " silu" : "");
+      EXPECT_EQ(rel_l2_any(y2, y1), 0.0) << what;
+      EXPECT_EQ(rel_l2_any(st2, st1), 0.0) << what;
+      EXPECT_LE(rel_l2_any(y2, yr), 1e-5) << what;
+      EXPECT_LE(rel_l2_any(d2, dr), 1e-5) << what;
+      if (silu)
+        EXPECT_EQ(rel_l2_any(d2, d2n), 0.0) << what;
+      else
+        EXPECT_EQ(rel_l2_any(d2, d1), 0.0) << what;
+    }
+  }
+}
+
 TEST(Norm, SavedStatisticsGiveTheSameVjp) {
   struct G {
     Shape x;
