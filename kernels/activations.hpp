@@ -10,7 +10,8 @@
 // Tensors: contiguous, f32 (every path) or f64 (reference path only); the
 // output has the input's shape (GEGLU: last dim halved). Shapes or dtypes
 // that disagree fail with kShapeMismatch / kInvalidArgument and write nothing.
-// The fast paths run on all threads (static chunks) and never allocate.
+// The fast paths run on all threads (static chunks) and never allocate;
+// outputs of >= 16 MiB are written with non-temporal stores (same bits).
 #pragma once
 
 #include "engine/status.hpp"

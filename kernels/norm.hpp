@@ -14,6 +14,10 @@
 // with the fast forward's stats gives the same bits as recomputing them
 // (GN+SiLU) or agrees to f32 rounding (plain GN, which otherwise fuses f64
 // statistics into its sums pass); the reference VJP always recomputes.
+// Groups of >= 512 KiB (VAE) are done by the whole team one group at a time
+// (each thread on a contiguous part, so its second pass hits its L2); the
+// results are the same bits as with one thread for the forward, its stats
+// and the plain VJP with saved stats.
 // Errors: kShapeMismatch (naming the tensor, 'stats' included),
 // kInvalidArgument (dtype, groups, eps < 0). Fast paths: AVX-512/AVX2, rows
 // split over threads.
