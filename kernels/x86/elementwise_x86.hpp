@@ -12,7 +12,8 @@ namespace grasprt::kernels::x86 {
 // f32_copy: dst = src (n floats). stream: non-temporal stores for the
 // aligned full vectors (outputs far larger than the caches), fenced before
 // returning; f32_binary_span streams only where one operand is broadcast
-// (measured: see elementwise_body.inc). f32_sum: sum of n floats, 4 vector accumulators in a fixed order.
+// (measured: see elementwise_body.inc). f32_sum: sum of n floats, 4 vector accumulators in a fixed
+// order.
 #define GRASPRT_ELEMENTWISE_DECLS                                                           \
   void f32_binary_span(BinaryOp op, const float* a, int64_t sa, const float* b, int64_t sb, \
                        float* y, int64_t n, bool stream);                                   \
