@@ -33,6 +33,14 @@ Tensor case_input(const Shape& shape, uint64_t seed, float scale) {
   return t;
 }
 
+Tensor tiled_input(const Shape& shape, uint64_t seed, float scale) {
+  constexpr int64_t kPeriod = 65521;
+  const Tensor base = case_input({kPeriod}, seed, scale);
+  Tensor t = Tensor::empty(shape, DType::kF32).value();
+  for (int64_t i = 0; i < t.numel(); ++i) t.data<float>()[i] = base.data<float>()[i % kPeriod];
+  return t;
+}
+
 double element(const Tensor& t, int64_t i) {
   return t.dtype() == DType::kF64 ? t.data<double>()[i] : static_cast<double>(t.data<float>()[i]);
 }

@@ -97,6 +97,9 @@ struct OpCase {
 
 // Fresh N(0, scale^2) f32 tensor (Philox, seed) — inputs of every case.
 Tensor case_input(const Shape& shape, uint64_t seed, float scale = 1.0f);
+// Large inputs cheaply: one case_input of a prime length (65521) tiled over
+// the tensor (millions of fresh normals cost seconds under ASan).
+Tensor tiled_input(const Shape& shape, uint64_t seed, float scale = 1.0f);
 
 // Registration: a function returning a table of cases, run at start-up.
 //   GRASPRT_OP_CASES(silu_cases) { std::vector<OpCase> v; ...; return v; }

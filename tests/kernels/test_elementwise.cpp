@@ -171,16 +171,6 @@ Tensor channels(const Tensor& t, int64_t c0, int64_t nc) {
   return Tensor::borrow(const_cast<float*>(t.data<float>()) + c0 * per, s, DType::kF32);
 }
 
-// Large inputs cheaply: one random case_input of a prime length tiled
-// over the tensor (millions of fresh normals cost seconds under ASan).
-Tensor tiled_input(const Shape& shape, uint64_t seed, float scale = 1.0f) {
-  constexpr int64_t kPeriod = 65521;
-  const Tensor base = case_input({kPeriod}, seed, scale);
-  Tensor t = Tensor::empty(shape, DType::kF32).value();
-  for (int64_t i = 0; i < t.numel(); ++i) t.data<float>()[i] = base.data<float>()[i % kPeriod];
-  return t;
-}
-
 TEST(Elementwise, StreamedLargeOutputsGiveThePlainStoreBits) {
   KernelPath fast[3];
   const int nfast = kernels::available_fast_paths(fast);
