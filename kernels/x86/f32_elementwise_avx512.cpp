@@ -1,9 +1,4 @@
 // Binary element-wise spans, avx512: elementwise_body.inc compiled for this ISA.
-// GCC 12 also reports _mm512_reduce_add_ps's internal _mm256_undefined_pd
-// as -Wuninitialized here (the same false positive as in vec_math_avx512.hpp).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
 #include "kernels/x86/simd_avx512.hpp"  // first: see vec_math_avx512.hpp
 
 #include <algorithm>

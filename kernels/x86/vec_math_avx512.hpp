@@ -6,13 +6,20 @@
 #pragma once
 
 // GCC 12 reports the _mm512_undefined_* idiom inside its own intrinsics
-// headers as maybe-uninitialized (a known false positive); the warning is
-// attributed to header lines, so it is silenced before they are read. Every
-// AVX-512 kernel file includes this header first.
+// headers as maybe-uninitialized, and in some inlining contexts (-O1 with
+// the sanitizers: _mm512_unpacklo_ps, _mm512_reduce_add_ps) as uninitialized
+// (a known false positive). The warning is attributed to header lines, so
+// it is silenced only for those lines, before they are read; every AVX-512
+// kernel file includes this header first, and our own code keeps both checks.
 #if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 #include <immintrin.h>
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
 
 #define GRASPRT_AVX512 \
   __attribute__((target("avx512f,avx512bw,avx512vl,avx512dq,fma"), always_inline)) inline
