@@ -112,10 +112,7 @@ TEST(Activations, InPlaceMatchesOutOfPlace) {
 // Odd sizes (a masked tail) and GEGLU rows of 1030 (rows start off the
 // 64-byte alignment, so streamed and plain stores mix within the output).
 Tensor slice(const Tensor& t, int64_t row0, int64_t rows) {
-  Shape s = t.shape();
-  const int64_t per = t.numel() / s[0];
-  s[0] = rows;
-  return Tensor::borrow(const_cast<float*>(t.data<float>()) + row0 * per, s, DType::kF32);
+  return t.narrow(0, row0, rows).value();
 }
 
 TEST(Activations, StreamedLargeOutputsGiveThePlainStoreBits) {

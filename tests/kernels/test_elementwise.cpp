@@ -165,10 +165,7 @@ TEST(Elementwise, RejectsWrongOutputShape) {
 // each); a row length (251^2) that is not a multiple of the vector makes
 // rows start off the 64-byte alignment.
 Tensor channels(const Tensor& t, int64_t c0, int64_t nc) {
-  Shape s = t.shape();
-  const int64_t per = t.numel() / s[1];
-  s[1] = nc;
-  return Tensor::borrow(const_cast<float*>(t.data<float>()) + c0 * per, s, DType::kF32);
+  return t.narrow(1, c0, nc).value();
 }
 
 TEST(Elementwise, StreamedLargeOutputsGiveThePlainStoreBits) {
