@@ -177,11 +177,36 @@ Status Tape::plan_gradients(int32_t root, const std::vector<uint8_t>& needed) {
         last_use[static_cast<size_t>(id)] = std::max(last_use[static_cast<size_t>(id)], p);
     }
   }
+  auto has_grad = [&](size_t v) {
+    return needed[v] && (static_cast<int32_t>(v) == root || last_use[v] >= 0);
+  };
+  // Identity gradients: input v of node p takes output u's buffer when p is
+  // v's last consumer (its gradient starts there, when u's ends) and u's
+  // gradient is not wanted afterwards. Inputs precede outputs, so owners are
+  // resolved from the last var down.
+  std::vector<int32_t>& owner = grad_owner_;
+  owner.resize(nv);
+  for (size_t v = 0; v < nv; ++v) owner[v] = static_cast<int32_t>(v);
+  for (int32_t p = 0; p <= P && share_identity_grads_; ++p) {
+    const TapeNode& n = nodes_[static_cast<size_t>(p)];
+    const size_t u = static_cast<size_t>(n.out[0]);
+    if (n.identity_grad_inputs == 0 || n.n_out < 1 || !has_grad(u) || wrt_flag_[u]) continue;
+    for (int i = 0; i < n.n_in; ++i) {
+      const int32_t id = n.in[static_cast<size_t>(i)];
+      const size_t v = static_cast<size_t>(id);
+      if ((n.identity_grad_inputs >> i & 1) == 0 || id < 0 || !needed[v] || last_use[v] != p ||
+          vars_[v].shape != vars_[u].shape || vars_[v].dtype != vars_[u].dtype)
+        continue;
+      owner[v] = static_cast<int32_t>(u);
+      break;  // one input per node can own the buffer
+    }
+  }
+  for (size_t v = nv; v-- > 0;) owner[v] = owner[static_cast<size_t>(owner[v])];
   std::vector<size_t>& key = key_scratch_;  // members: no allocation after warm-up
   key.clear();
   size_t max_bytes = 64;
   for (size_t v = 0; v < nv; ++v) {
-    const bool has = needed[v] && (static_cast<int32_t>(v) == root || last_use[v] >= 0);
+    const bool has = has_grad(v);
     const size_t bytes = has ? std::max<size_t>(64, static_cast<size_t>(vars_[v].shape.numel()) *
                                                         dtype_size(vars_[v].dtype))
                              : 0;
@@ -193,17 +218,28 @@ Status Tape::plan_gradients(int32_t root, const std::vector<uint8_t>& needed) {
     key.push_back(bytes);
     key.push_back(static_cast<size_t>(first));
     key.push_back(static_cast<size_t>(last + 1));  // +1 keeps "live to end" distinct
+    key.push_back(static_cast<size_t>(owner[v]));
     if (has) max_bytes = std::max(max_bytes, bytes);
   }
   key.push_back(max_bytes);
   if (key == plan_key_) return Status::ok();
   WorkspacePlanner planner;
   grad_slot_.assign(nv, -1);
+  // A shared buffer lives from the first step of its owner to the last of
+  // the vars using it (their intervals meet end to start).
+  std::vector<int> lo(nv, 0), hi(nv, -1);
   for (size_t v = 0; v < nv; ++v) {
-    if (key[3 * v] == 0) continue;
-    grad_slot_[v] = planner.request(key[3 * v], static_cast<int>(key[3 * v + 1]),
-                                    static_cast<int>(key[3 * v + 2]) - 1, "grad");
+    if (key[4 * v] == 0) continue;
+    const size_t o = static_cast<size_t>(owner[v]);
+    const int first = static_cast<int>(key[4 * v + 1]), last = static_cast<int>(key[4 * v + 2]) - 1;
+    lo[o] = hi[o] < 0 ? first : std::min(lo[o], first);
+    hi[o] = std::max(hi[o], last);
   }
+  for (size_t v = 0; v < nv; ++v)
+    if (key[4 * v] != 0 && owner[v] == static_cast<int32_t>(v))
+      grad_slot_[v] = planner.request(key[4 * v], lo[v], hi[v], "grad");
+  for (size_t v = 0; v < nv; ++v)
+    if (key[4 * v] != 0) grad_slot_[v] = grad_slot_[static_cast<size_t>(owner[v])];
   for (int i = 0; i < kTapeMaxInputs; ++i)
     temp_slot_[static_cast<size_t>(i)] = planner.request(max_bytes, 0, P + 1, "grad temporary");
   GRASPRT_ASSIGN_OR_RETURN(grad_ws_, planner.build());

@@ -32,6 +32,10 @@
 //    graph's shape (sizes and lifetimes) stays the same.
 //  - Gradients of a Var used several times are accumulated: a VJP always
 //    overwrites the buffer grad_input() gives it; the tape adds temporaries.
+//    Where a node's VJP is the identity for an input (a residual add), that
+//    input's gradient may be the output's gradient buffer itself (see
+//    set_share_identity_grads): the VJP then finds grad_input(i) sharing
+//    grad_output(0)'s storage and must leave it as it is.
 //  - Only nodes on a path from a chosen input to the loss run their VJP.
 //  - Deterministic: nodes run in reverse recording order on the calling
 //    thread; kernels inside use static chunking.
@@ -83,6 +87,10 @@ struct TapeNode {
   // node memory per guided step (docs/diffusion.md "Session 6").
   std::array<int32_t, kTapeMaxSaved> saved{};
   std::array<double, kTapeMaxParams> params{};
+  // Bit i: input i's gradient is output 0's gradient unchanged (add with an
+  // operand of the output's shape). The tape may then give that input's
+  // gradient the output's gradient buffer, so the VJP copies nothing.
+  uint8_t identity_grad_inputs = 0;
 };
 
 class BackwardContext {
@@ -142,6 +150,12 @@ class Tape {
   // taped forward.
   void set_borrow_saves(bool on) { borrow_saves_ = on; }
   bool borrow_saves() const { return borrow_saves_; }
+  // Shared identity gradients (on by default; kept across begin()): an input
+  // marked in TapeNode::identity_grad_inputs whose gradient starts at that
+  // node (the node is its last consumer) uses the node's output gradient
+  // buffer as its own, instead of a copy of it; later contributions add into
+  // it as usual. The gradients are the same bits either way (tests compare).
+  void set_share_identity_grads(bool on) { share_identity_grads_ = on; }
   // Keeps a view of `t` on `node` without copying: the caller keeps the
   // memory alive and unchanged until backward() returns.
   Status save_borrowed(TapeNode* node, const Tensor& t);
@@ -180,6 +194,7 @@ class Tape {
 
   bool recording_ = true;
   bool borrow_saves_ = false;
+  bool share_identity_grads_ = true;
   std::vector<TapeNode> nodes_;
   std::vector<VarInfo> vars_;
   std::vector<Tensor> saved_views_;  // every node's saved tensors, in save order
@@ -196,6 +211,7 @@ class Tape {
   std::vector<uint8_t> needed_;
   std::vector<uint8_t> wrt_flag_;
   std::vector<int32_t> last_use_;
+  std::vector<int32_t> grad_owner_;  // var whose gradient buffer var v uses (v itself if none)
   std::vector<size_t> key_scratch_;
   int64_t allocations_ = 0;
 };

@@ -169,6 +169,11 @@ Result<Var> binary(Tape& tape, BinaryOp op, const Var& a, const Var& b, Tensor o
   Var y = Var::constant(out);
   if (TapeNode* n = tape.record(op == BinaryOp::kAdd ? "add" : "mul", binary_bwd, {&a, &b}, {&y})) {
     n->params = {path_param(path), static_cast<double>(static_cast<int>(op))};
+    // add's gradient for an operand of the output's shape is dout itself:
+    // the tape may hand out dout's buffer for it (binary_vjp copies nothing)
+    if (op == BinaryOp::kAdd)
+      n->identity_grad_inputs = static_cast<uint8_t>((a.value.shape() == out.shape() ? 1 : 0) |
+                                                     (b.value.shape() == out.shape() ? 2 : 0));
     // add reads only the shapes; mul reads b for da and a for db
     const bool need_a = op == BinaryOp::kMul && b.tracked();
     const bool need_b = op == BinaryOp::kMul && a.tracked();

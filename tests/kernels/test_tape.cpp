@@ -6,7 +6,10 @@
 // plus the tape's memory and pruning contracts.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstring>
 #include <deque>
+#include <vector>
 
 #include "engine/npy.hpp"
 #include "engine/tape.hpp"
@@ -279,6 +282,129 @@ TEST(Tape, GradientOfAnIntermediateSurvivesLaterSteps) {
   ASSERT_TRUE(kernels::activation_vjp(kernels::Activation::kSilu, x.value, t2, t3).is_ok());
   EXPECT_LE(rel_l2_any(gz, t2), 1e-7);
   EXPECT_LE(rel_l2_any(gx, t3), 1e-7);
+}
+
+// Residual adds: an input whose last consumer is an add takes the add's
+// output gradient buffer (Tape::set_share_identity_grads). Covered: the
+// operand that may share is not operand 0 (x is used again later), an add of
+// a var with itself, a chain of shared buffers, a broadcast operand (never
+// shared), and an intermediate asked for as an input (its buffer is not
+// given away). Gradients: the bits of the copying tape, and the hand-derived
+// formula in f64.
+struct ResidualPass {
+  Tensor gx, gt;
+};
+ResidualPass residual_pass(bool share, bool want_t, const Tensor& x0, const Tensor& c,
+                           const Tensor& bias) {
+  const Shape s = x0.shape();
+  Tape tape;
+  tape.set_share_identity_grads(share);
+  std::vector<Tensor> b;
+  for (int i = 0; i < 6; ++i) b.push_back(Tensor::empty(s, DType::kF32).value());
+  Tensor l1 = Tensor::empty({1}, DType::kF32).value();
+  ResidualPass out;
+  out.gx = Tensor::empty(s, DType::kF32).value();
+  out.gt = Tensor::empty(s, DType::kF32).value();
+  for (int pass = 0; pass < 2; ++pass) {  // the second pass reuses the cached plan
+    tape.begin();
+    const Var x = tape.input(x0);
+    const Var h = ad::activation(tape, kernels::Activation::kGelu, x, b[0]).value();
+    const Var r = ad::binary(tape, kernels::BinaryOp::kAdd, x, h, b[1]).value();
+    const Var q = ad::binary(tape, kernels::BinaryOp::kMul, r, Var::constant(c), b[2]).value();
+    const Var t = ad::binary(tape, kernels::BinaryOp::kAdd, q, q, b[3]).value();
+    const Var u = ad::binary(tape, kernels::BinaryOp::kAdd, t, Var::constant(bias), b[4]).value();
+    const Var m = ad::binary(tape, kernels::BinaryOp::kMul, u, x, b[5]).value();
+    const Var mf = ad::reshape(tape, m, {s.numel()}).value();
+    const Var l = ad::reduce(tape, kernels::ReduceOp::kSum, mf, 0, l1).value();
+    const Var wrt[] = {x, t};
+    Tensor grads[] = {out.gx, out.gt};
+    const Status st = tape.backward(l, {wrt, want_t ? 2u : 1u}, {grads, want_t ? 2u : 1u});
+    EXPECT_TRUE(st.is_ok()) << st.to_string();
+  }
+  return out;
+}
+
+TEST(Tape, ResidualAddSharesTheOutputGradientBufferWithSameBits) {
+  const Shape s{4, 37};
+  const Tensor x0 = case_input(s, 21), c = case_input(s, 22), bias = case_input({37}, 23);
+  for (const bool want_t : {false, true}) {
+    const ResidualPass shared = residual_pass(true, want_t, x0, c, bias);
+    const ResidualPass copied = residual_pass(false, want_t, x0, c, bias);
+    EXPECT_EQ(std::memcmp(shared.gx.raw(), copied.gx.raw(), shared.gx.nbytes()), 0) << want_t;
+    if (want_t) {
+      EXPECT_EQ(std::memcmp(shared.gt.raw(), copied.gt.raw(), shared.gt.nbytes()), 0);
+    }
+    // l = sum(u x), u = 2 c (x + gelu x) + bias: dl/dx = u + x 2 c (1 + gelu' x), dl/dt = x
+    double num = 0, den = 0, num_t = 0;
+    for (int64_t i = 0; i < s.numel(); ++i) {
+      const double xv = x0.data<float>()[i], cv = c.data<float>()[i];
+      const double bv = bias.data<float>()[i % 37];
+      const double cdf = 0.5 * (1 + std::erf(xv / std::sqrt(2.0)));
+      const double pdf = std::exp(-0.5 * xv * xv) / std::sqrt(2 * M_PI);
+      const double u = 2 * cv * (xv + xv * cdf) + bv;
+      const double want = u + xv * 2 * cv * (1 + cdf + xv * pdf);
+      num += (shared.gx.data<float>()[i] - want) * (shared.gx.data<float>()[i] - want);
+      den += want * want;
+      if (want_t) num_t += std::pow(shared.gt.data<float>()[i] - xv, 2);
+    }
+    EXPECT_LE(std::sqrt(num / den), 1e-6) << want_t;
+    EXPECT_LE(num_t, 0.0) << want_t;  // dl/dt = x exactly (a copy of x through the mul's VJP)
+  }
+}
+
+// An identity node whose VJP checks whether the tape shared the buffers
+// (param 0: 1 if it must have); it copies dout otherwise.
+Status ident_bwd(BackwardContext& c) {
+  GRASPRT_ASSIGN_OR_RETURN(Tensor dx, c.grad_input(0));
+  const bool shared = dx.raw() == c.grad_output(0).raw();
+  if (shared != (c.param(0) != 0))
+    return make_error(ErrorCode::kInternal, shared ? "shared, not expected" : "not shared");
+  return shared ? Status::ok() : dx.copy_from(c.grad_output(0));
+}
+Var ident(Tape& tape, const Var& x, Tensor out, bool expect_shared) {
+  EXPECT_TRUE(out.copy_from(x.value).is_ok());
+  Var y = Var::constant(out);
+  TapeNode* n = tape.record("ident", ident_bwd, {&x}, {&y});
+  n->identity_grad_inputs = 1;
+  n->params[0] = expect_shared ? 1 : 0;
+  return y;
+}
+
+TEST(Tape, IdentityGradientIsSharedOnlyFromTheLastConsumer) {
+  const Shape s{40};
+  auto buf = [&] { return Tensor::empty(s, DType::kF32).value(); };
+  Tensor l1 = Tensor::empty({1}, DType::kF32).value(), gx = buf(), gy = buf();
+  for (const bool share : {true, false}) {
+    Tape tape;
+    tape.set_share_identity_grads(share);
+    // x's last consumer is ident: shared (when on); dl/dx = 1
+    tape.begin();
+    Var x = tape.input(case_input(s, 1));
+    Var y = ident(tape, x, buf(), share);
+    Var l = ad::reduce(tape, kernels::ReduceOp::kSum, y, 0, l1).value();
+    Status st = tape.backward(l, {&x, 1}, {&gx, 1});
+    ASSERT_TRUE(st.is_ok()) << st.to_string();
+    for (int64_t i = 0; i < s.numel(); ++i) ASSERT_EQ(gx.data<float>()[i], 1.0f);
+    // x is used again after ident (by gelu): ident is not its last consumer
+    tape.begin();
+    x = tape.input(case_input(s, 1));
+    y = ident(tape, x, buf(), false);
+    const Var z = ad::activation(tape, kernels::Activation::kGelu, x, buf()).value();
+    const Var m = ad::binary(tape, kernels::BinaryOp::kMul, y, z, buf()).value();
+    l = ad::reduce(tape, kernels::ReduceOp::kSum, m, 0, l1).value();
+    st = tape.backward(l, {&x, 1}, {&gx, 1});
+    ASSERT_TRUE(st.is_ok()) << st.to_string();
+    // y asked for as well: its gradient must survive, so x gets a copy
+    tape.begin();
+    x = tape.input(case_input(s, 1));
+    y = ident(tape, x, buf(), false);
+    l = ad::reduce(tape, kernels::ReduceOp::kSum, y, 0, l1).value();
+    const Var wrt[] = {x, y};
+    Tensor grads[] = {gx, gy};
+    st = tape.backward(l, wrt, grads);
+    ASSERT_TRUE(st.is_ok()) << st.to_string();
+    for (int64_t i = 0; i < s.numel(); ++i) ASSERT_EQ(gy.data<float>()[i], 1.0f);
+  }
 }
 
 TEST(Tape, RejectsUntrackedInputsAndNonScalarLoss) {
