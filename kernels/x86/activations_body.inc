@@ -96,12 +96,20 @@ void fwd_span(const float* x, float* y, int64_t n) {
   if (i < n) Simd::store(y + i, act_fwd(A, Simd::load(x + i, n - i)), n - i);
 }
 
+// Software prefetch distance of the VJP spans (floats: 2 KiB, as the norms'
+// passes): their two input streams plus the output ran below the forward's
+// bandwidth (GELU VAE: 50 vs 67 GB/s, GEGLU 1024 x 1280 from L3).
+constexpr int64_t kVjpPrefetchAhead = 512;
+
 template <Activation A, bool kStream>
 void vjp_span(const float* x, const float* dy, float* dx, int64_t n) {
   constexpr int W = Simd::kW;
   int64_t i = 0;
-  for (; i + W <= n; i += W)
+  for (; i + W <= n; i += W) {
+    __builtin_prefetch(x + i + kVjpPrefetchAhead);
+    __builtin_prefetch(dy + i + kVjpPrefetchAhead);
     store_out<kStream>(dx + i, Simd::mul(Simd::load(dy + i), act_deriv(A, Simd::load(x + i))));
+  }
   if (i < n)
     Simd::store(dx + i,
                 Simd::mul(Simd::load(dy + i, n - i), act_deriv(A, Simd::load(x + i, n - i))),
@@ -191,6 +199,11 @@ void geglu_vjp_rows_span(const float* x, const float* dy, float* dx, int64_t row
     for (int64_t i = 0; i < h; i += W) {
       const int64_t left = std::min<int64_t>(W, h - i);
       const bool full = left == W;
+      // prefetches past the row's end touch the next row (or at most 2 KiB
+      // past the buffer: a prefetch never faults)
+      __builtin_prefetch(a + i + kVjpPrefetchAhead);
+      __builtin_prefetch(g + i + kVjpPrefetchAhead);
+      __builtin_prefetch(d + i + kVjpPrefetchAhead);
       const Simd::V gv = full ? Simd::load(g + i) : Simd::load(g + i, left);
       const Simd::V dv = full ? Simd::load(d + i) : Simd::load(d + i, left);
       const Simd::V av = full ? Simd::load(a + i) : Simd::load(a + i, left);

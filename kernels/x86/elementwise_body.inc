@@ -48,11 +48,8 @@ void span_any(BinaryOp op, const float* a, int64_t sa, const float* b, int64_t s
   }
   const bool mul = op == BinaryOp::kMul;
   if (sa == 1 && sb == 1) {
-    // two input streams and a non-temporal output stream on both cores were
-    // erratic at the VAE size (1.3 to 7.9 ms against 2.1 to 2.7 ms with plain
-    // stores, same window): plain stores here
-    if (mul) span<true, true, false>(a, b, y, n);
-    else span<false, true, false>(a, b, y, n);
+    if (mul) span<true, true, kStream>(a, b, y, n);
+    else span<false, true, kStream>(a, b, y, n);
   } else if (sa == 1) {
     if (mul) span<true, false, kStream>(a, b, y, n);
     else span<false, false, kStream>(a, b, y, n);
