@@ -97,17 +97,19 @@ void fwd_span(const float* x, float* y, int64_t n) {
 }
 
 // Software prefetch distance of the VJP spans (floats: 2 KiB, as the norms'
-// passes): their two input streams plus the output ran below the forward's
-// bandwidth (GELU VAE: 50 vs 67 GB/s, GEGLU 1024 x 1280 from L3).
+// passes; 8 KiB for the streamed, DRAM-sized spans): their two input streams
+// plus the output ran below the forward's bandwidth (GELU VAE: 50 vs 67 GB/s,
+// GEGLU 1024 x 1280 from L3). Measured in session 7 (docs/kernels-ops.md).
 constexpr int64_t kVjpPrefetchAhead = 512;
 
 template <Activation A, bool kStream>
 void vjp_span(const float* x, const float* dy, float* dx, int64_t n) {
   constexpr int W = Simd::kW;
+  constexpr int64_t ahead = kStream ? 4 * kVjpPrefetchAhead : kVjpPrefetchAhead;
   int64_t i = 0;
   for (; i + W <= n; i += W) {
-    __builtin_prefetch(x + i + kVjpPrefetchAhead);
-    __builtin_prefetch(dy + i + kVjpPrefetchAhead);
+    __builtin_prefetch(x + i + ahead);
+    __builtin_prefetch(dy + i + ahead);
     store_out<kStream>(dx + i, Simd::mul(Simd::load(dy + i), act_deriv(A, Simd::load(x + i))));
   }
   if (i < n)
