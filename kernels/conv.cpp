@@ -146,10 +146,10 @@ Result<Conv> Conv::create(const Tensor& weight_in, const Tensor& bias, ConvParam
       }
     }
     // The GEMM packs only where the forward may run the GEMM: the direct
-    // kernel handles every f32 forward it is prepared for, and 3-D bf16 ones
-    // (2-D bf16 outputs at most 8 wide fall back to the bf16 GEMM, see
-    // direct_on()).
-    if (cv.use_bf16_ && !(cv.use_direct_ && cv.spatial_ == 3)) {
+    // kernel handles every forward it is prepared for (2-D bf16 outputs at
+    // most 8 wide too, since session 7: its lane-rows mode in bf16 pairs,
+    // 1280 -> 1280 @8x8 3.1-3.3 ms vs the bf16 GEMM's 3.6-3.8).
+    if (cv.use_bf16_ && !cv.use_direct_) {
       GRASPRT_ASSIGN_OR_RETURN(cv.w16_, PackedBf16Operand::pack(w, PackedOperand::Side::kLeft));
     }
     if (!cv.use_direct_ && !cv.use_bf16_) {
@@ -264,18 +264,9 @@ ConvGeometry flipped(const ConvGeometry& g) {
 
 }  // namespace
 
-bool Conv::direct_on(const ConvGeometry& g, bool bf16) const {
-  // 2-D outputs at most 8 wide run the kernel's lane-rows mode (several
-  // output rows per vector), which has no bf16 variant: measured
-  // (docs/kernels-conv2d.md), the kernel with half its lanes idle loses to
-  // the im2col GEMM there (1280 -> 1280 @8x8: 10.2 vs 7.1 ms).
-  return spatial_ == 3 || g.ow > 8 || !bf16;
-}
-
 bool Conv::runs_direct(const Shape& input) const {
   auto out = output_shape(input);
-  return use_direct_ && out.is_ok() &&
-         direct_on(geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_), use_bf16_);
+  return use_direct_ && out.is_ok();
 }
 
 size_t Conv::scratch_bytes(const Shape& input) const {
@@ -284,7 +275,7 @@ size_t Conv::scratch_bytes(const Shape& input) const {
   if (!out.is_ok()) return 0;
   const ConvGeometry g = geometry(input, *out, spatial_, cout_, kd_, kh_, kw_, params_);
   size_t fwd = 0;
-  if (use_direct_ && direct_on(g, use_bf16_))
+  if (use_direct_)
     fwd = direct_.scratch_bytes(g);
   else if (use_bf16_)
     fwd = gemm_bf16_scratch_bytes(g.cout, g.p(), g.k(), true, false, num_threads());
@@ -329,7 +320,7 @@ Status Conv::forward(const Tensor& x, Tensor& y, ScratchArena* scratch) const {
     return Status::ok();
   }
   AlignedBuffer own;
-  if (use_direct_ && direct_on(g, use_bf16_)) {
+  if (use_direct_) {
     GRASPRT_ASSIGN_OR_RETURN(std::byte * dbuf,
                              scratch_ptr(direct_.scratch_bytes(g), scratch, &own));
     direct_.run(x.data<float>(), has_bias ? bias_.data<float>() : nullptr, y.data<float>(), n, g,

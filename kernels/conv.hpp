@@ -62,8 +62,7 @@ class Conv {
   bool uses_bf16() const { return use_bf16_; }
   // True when the direct kernel (conv3d_direct.hpp) is prepared for
   // forward() / vjp_input(): non-pointwise convs on AVX-512 (2-D: Cin >=
-  // 16). With bf16 weights, 2-D outputs at most 8 wide keep the GEMM, see
-  // runs_direct().
+  // 16), in f32 or bf16 pairs (2-D outputs at most 8 wide: lane rows).
   bool uses_direct() const { return use_direct_; }
   bool vjp_uses_direct() const { return vjp_direct_ || vjp_resident_direct_ || vjp_strided_; }
   // True when forward() on `input` runs the direct kernel.
@@ -86,7 +85,6 @@ class Conv {
   Status vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch = nullptr) const;
 
  private:
-  bool direct_on(const ConvGeometry& g, bool bf16) const;
   KernelPath path_ = KernelPath::kReference;
   int spatial_ = 2;
   ConvParams params_;

@@ -92,7 +92,7 @@ int64_t zero_elems(int64_t steps, Conv3dRows rows) {
 
 int64_t Conv3dDirect::lane_rows(const ConvGeometry& g) const {
   const bool two_d = g.kd == 1 && g.id == 1 && g.od == 1;
-  return two_d && !bf16_ && g.ow <= 8 && g.kh * g.kw <= kMaxTaps ? 16 / g.ow : 0;
+  return two_d && g.ow <= 8 && g.kh * g.kw <= kMaxTaps ? 16 / g.ow : 0;
 }
 
 bool Conv3dDirect::w_parity(const ConvGeometry& g) const {
@@ -111,8 +111,8 @@ Conv3dRows Conv3dDirect::forward_rows(const ConvGeometry& g) const {
 
 size_t Conv3dDirect::scratch_bytes(const ConvGeometry& g) const {
   if (const int64_t r = lane_rows(g)) {
-    const int64_t nvec = (g.oh + r - 1) / r;
-    return sizeof(float) * static_cast<size_t>(g.kh * g.kw * nvec * g.cin * 16);
+    const int64_t nvec = (g.oh + r - 1) / r, steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
+    return sizeof(float) * static_cast<size_t>(g.kh * g.kw * nvec * steps * 16);
   }
   return scratch_bytes(g, forward_rows(g));
 }
@@ -233,19 +233,27 @@ void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
   if (const int64_t r = lane_rows(g)) {
     const int64_t nvec = (g.oh + r - 1) / r, taps = g.kh * g.kw;
     const int64_t ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+    const int64_t steps = bf16_ ? (g.cin + 1) / 2 : g.cin;
     float* xp = reinterpret_cast<float*>(scratch);
     const int64_t tiles = conv3d_tiles(nvec);
     Conv3dDirectJob job{
-        &g, xp, w_.data(), bias,    nullptr, g.cin, tiles,    tiles >= 32 ? ncob : 1, r, nvec, 16,
+        &g, xp, w_.data(), bias,    nullptr, steps, tiles,    tiles >= 32 ? ncob : 1, r, nvec, 16,
         0,  0,  0,         nullptr, false,   1,     ci_block_};
     for (int64_t b = 0; b < n; ++b) {
       const float* xb = x + b * g.cin * g.in_plane();
       parallel_for(taps * nvec, [&](int64_t i0, int64_t i1) {
-        f32_pack_lane_rows_avx512(xb, g, r, nvec, i0, i1, xp);
+        if (bf16_)
+          bf16_pack_lane_rows_avx512bf16(xb, g, r, nvec, i0, i1, reinterpret_cast<uint32_t*>(xp));
+        else
+          f32_pack_lane_rows_avx512(xb, g, r, nvec, i0, i1, xp);
       });
       job.y = y + b * g.cout * g.p();
-      parallel_for(conv3d_items(job, ncob),
-                   [&](int64_t i0, int64_t i1) { f32_conv3d_direct_avx512(job, i0, i1); });
+      parallel_for(conv3d_items(job, ncob), [&](int64_t i0, int64_t i1) {
+        if (bf16_)
+          bf16_conv3d_direct_avx512bf16(job, i0, i1);
+        else
+          f32_conv3d_direct_avx512(job, i0, i1);
+      });
     }
     return;
   }

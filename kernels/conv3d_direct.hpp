@@ -128,6 +128,10 @@ void f32_conv3d_direct_avx512(const Conv3dDirectJob& job, int64_t i0, int64_t i1
 // and for lanes past r * OW or past the last row. Items [i0, i1) of t * nvec + q.
 void f32_pack_lane_rows_avx512(const float* x, const ConvGeometry& g, int64_t r, int64_t nvec,
                                int64_t i0, int64_t i1, float* dst);
+// The same in bf16 pairs of channels 2c, 2c+1 (zero past Cin, round to
+// nearest even): dst[(t * nvec + q)][c][l] as in bf16_pack_rows_avx512bf16.
+void bf16_pack_lane_rows_avx512bf16(const float* x, const ConvGeometry& g, int64_t r, int64_t nvec,
+                                    int64_t i0, int64_t i1, uint32_t* dst);
 void bf16_conv3d_direct_avx512bf16(const Conv3dDirectJob& job, int64_t i0, int64_t i1);
 // Repacks an image [Cin][D][H][W] into [D][H][Cin][Wp] rows (zero halo, see
 // Conv3dRows) for input planes [d0, d1): f32, or bf16 pairs of channels 2c,

@@ -52,7 +52,16 @@ GRASPRT_CONV3D_TARGET void bf16_pack_rows_avx512bf16(const float* src, int64_t c
         for (int64_t v = 0; v < rows.halo; ++v) row[v] = 0;
         for (int64_t v = rows.halo + w; v < rows.wp; ++v) row[v] = 0;
         uint32_t* o = row + rows.halo;
-        for (int64_t v = 0; v < w; v += 16) {
+        // Whole vectors unmasked: masked loads and stores cost ~3x here
+        // (32 x 64^3 at 2 threads: this pack 3.3-4.4 -> 1.7-2.3 ms).
+        int64_t v = 0;
+        for (; v + 16 <= w; v += 16) {
+          const __m512 a = _mm512_loadu_ps(s0 + v);
+          const __m512 b = s1 ? _mm512_loadu_ps(s1 + v) : _mm512_setzero_ps();
+          const __m512i ab = (__m512i)_mm512_cvtne2ps_pbh(b, a);
+          _mm512_storeu_si512(o + v, _mm512_permutexvar_epi16(interleave, ab));
+        }
+        for (; v < w; v += 16) {
           const __mmask16 m = lane_mask(v, w);
           const __m512 a = _mm512_maskz_loadu_ps(m, s0 + v);
           const __m512 b = s1 ? _mm512_maskz_loadu_ps(m, s1 + v) : _mm512_setzero_ps();

@@ -1,6 +1,7 @@
-// AVX-512 repack for the direct kernel's lane-rows mode (narrow 2-D
+// AVX-512 repacks for the direct kernel's lane-rows mode (narrow 2-D
 // outputs, see kernels/conv3d_direct.hpp): each 16-lane vector holds R whole
 // output rows of one tap's input pixels, so no lane idles on 8-wide planes.
+// The f32 pack and its bf16-pair variant (AVX-512 BF16) share the gather.
 #include <immintrin.h>
 
 #include <algorithm>
@@ -10,36 +11,81 @@
 namespace grasprt::kernels {
 
 #define GRASPRT_LANE_ROWS_TARGET __attribute__((target("avx512f,avx512bw,avx512vl")))
+#define GRASPRT_LANE_ROWS_BF16_TARGET \
+  __attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16")))
+
+namespace {
+
+// Tap t = (bb, c) of the kernel: its first input column and the lanes of an
+// output row's span inside the image.
+struct LaneRowsTap {
+  int64_t bb, iw0;
+  __mmask16 load;
+};
+
+GRASPRT_LANE_ROWS_TARGET inline LaneRowsTap lane_rows_tap(const ConvGeometry& g, int64_t t) {
+  const int64_t span = (g.ow - 1) * g.sw + 1;  // input columns one output row reads
+  LaneRowsTap tp;
+  tp.bb = t / g.kw;
+  tp.iw0 = t % g.kw - g.pw;
+  // Columns of the span inside the image: lanes k with 0 <= iw0 + k < W.
+  const int64_t lo = std::clamp<int64_t>(-tp.iw0, 0, span),
+                hi = std::clamp<int64_t>(g.iw - tp.iw0, lo, span);
+  tp.load = static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
+  return tp;
+}
+
+// Vector q of one input plane [H][W] at tap tp.
+GRASPRT_LANE_ROWS_TARGET inline __m512 lane_rows_vector(const float* plane, const ConvGeometry& g,
+                                                        const LaneRowsTap& tp, int64_t r,
+                                                        int64_t q) {
+  const __mmask16 row_lanes = static_cast<__mmask16>((1u << g.ow) - 1u);
+  __m512 v = _mm512_setzero_ps();
+  for (int64_t k = 0; k < r; ++k) {
+    const int64_t oh = q * r + k;
+    const int64_t ih = oh * g.sh + tp.bb - g.ph;
+    if (oh >= g.oh || ih < 0 || ih >= g.ih || tp.load == 0) continue;
+    // Lanes outside [lo, hi) are not read, so the base may sit before the row.
+    __m512 row = _mm512_maskz_loadu_ps(tp.load, plane + ih * g.iw + tp.iw0);
+    if (g.sw == 2) row = _mm512_maskz_compress_ps(0x5555, row);
+    v = _mm512_mask_expand_ps(v, static_cast<__mmask16>(row_lanes << (k * g.ow)), row);
+  }
+  return v;
+}
+
+}  // namespace
 
 GRASPRT_LANE_ROWS_TARGET void f32_pack_lane_rows_avx512(const float* x, const ConvGeometry& g,
                                                         int64_t r, int64_t nvec, int64_t i0,
                                                         int64_t i1, float* dst) {
-  const int64_t ow = g.ow, s = g.sw;
-  const int64_t span = (ow - 1) * s + 1;  // input columns one output row reads
-  const __mmask16 row_lanes = static_cast<__mmask16>((1u << ow) - 1u);
   for (int64_t i = i0; i < i1; ++i) {
-    const int64_t t = i / nvec, q = i % nvec;
-    const int64_t bb = t / g.kw, c = t % g.kw;
-    const int64_t iw0 = c - g.pw;
-    // Columns of the span inside the image: lanes k with 0 <= iw0 + k < W.
-    const int64_t lo = std::clamp<int64_t>(-iw0, 0, span),
-                  hi = std::clamp<int64_t>(g.iw - iw0, lo, span);
-    const __mmask16 load = static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
+    const LaneRowsTap tp = lane_rows_tap(g, i / nvec);
     float* out = dst + i * g.cin * 16;
-    for (int64_t ci = 0; ci < g.cin; ++ci) {
-      const float* plane = x + ci * g.ih * g.iw;
-      __m512 v = _mm512_setzero_ps();
-      for (int64_t k = 0; k < r; ++k) {
-        const int64_t oh = q * r + k;
-        const int64_t ih = oh * s + bb - g.ph;
-        if (oh >= g.oh || ih < 0 || ih >= g.ih || load == 0) continue;
-        // Lanes outside [lo, hi) are not read, so the base may sit before
-        // the row.
-        __m512 row = _mm512_maskz_loadu_ps(load, plane + ih * g.iw + iw0);
-        if (s == 2) row = _mm512_maskz_compress_ps(0x5555, row);
-        v = _mm512_mask_expand_ps(v, static_cast<__mmask16>(row_lanes << (k * ow)), row);
-      }
-      _mm512_storeu_ps(out + ci * 16, v);
+    for (int64_t ci = 0; ci < g.cin; ++ci)
+      _mm512_storeu_ps(out + ci * 16, lane_rows_vector(x + ci * g.ih * g.iw, g, tp, r, i % nvec));
+  }
+}
+
+GRASPRT_LANE_ROWS_BF16_TARGET void bf16_pack_lane_rows_avx512bf16(const float* x,
+                                                                  const ConvGeometry& g, int64_t r,
+                                                                  int64_t nvec, int64_t i0,
+                                                                  int64_t i1, uint32_t* dst) {
+  alignas(64) static constexpr uint16_t kIdx[32] = {0,  16, 1,  17, 2,  18, 3,  19, 4,  20, 5,
+                                                    21, 6,  22, 7,  23, 8,  24, 9,  25, 10, 26,
+                                                    11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
+  const __m512i interleave = _mm512_load_si512(kIdx);
+  const int64_t pairs = (g.cin + 1) / 2, plane = g.ih * g.iw;
+  for (int64_t i = i0; i < i1; ++i) {
+    const LaneRowsTap tp = lane_rows_tap(g, i / nvec);
+    const int64_t q = i % nvec;
+    uint32_t* out = dst + i * pairs * 16;
+    for (int64_t cp = 0; cp < pairs; ++cp) {
+      const __m512 a = lane_rows_vector(x + 2 * cp * plane, g, tp, r, q);
+      const __m512 b = 2 * cp + 1 < g.cin ? lane_rows_vector(x + (2 * cp + 1) * plane, g, tp, r, q)
+                                          : _mm512_setzero_ps();
+      // [a0..a15, b0..b15] in bf16 (round to nearest even), then a0 b0 a1 b1 ...
+      const __m512i ab = (__m512i)_mm512_cvtne2ps_pbh(b, a);
+      _mm512_storeu_si512(out + cp * 16, _mm512_permutexvar_epi16(interleave, ab));
     }
   }
 }

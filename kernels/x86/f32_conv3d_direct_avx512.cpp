@@ -83,7 +83,19 @@ GRASPRT_CONV3D_TARGET void f32_interleave_pairs_avx512(const float* even, const 
   const __m512i lo = _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
   const __m512i hi = _mm512_set_epi32(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8);
   const int64_t n0 = (n + 1) / 2, n1 = n / 2;  // even and odd counts
-  for (int64_t j = 0; j < n0; j += 16) {
+  // Whole 32-element blocks without masks: masked loads and stores cost ~3x
+  // here (see the parity pack above; 32 x 64^3: 4.5 -> 1.85 ms per call).
+  // Non-temporal stores measured no faster (1.9-2.5 ms).
+  int64_t j = 0;
+  if (even && odd) {
+    for (; j + 16 <= n1; j += 16) {
+      const __m512 e = _mm512_loadu_ps(even + j), o = _mm512_loadu_ps(odd + j);
+      const __m512 a = _mm512_permutex2var_ps(e, lo, o), b = _mm512_permutex2var_ps(e, hi, o);
+      _mm512_storeu_ps(out + 2 * j, a);
+      _mm512_storeu_ps(out + 2 * j + 16, b);
+    }
+  }
+  for (; j < n0; j += 16) {
     const __mmask16 m0 = lane_mask(j, n0), m1 = lane_mask(j, n1);
     const __m512 e = even ? _mm512_maskz_loadu_ps(m0, even + j) : _mm512_setzero_ps();
     const __m512 o = odd ? _mm512_maskz_loadu_ps(m1, odd + j) : _mm512_setzero_ps();

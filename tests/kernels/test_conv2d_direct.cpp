@@ -45,8 +45,11 @@ GRASPRT_OP_CASES(conv2d_direct_cases) {
 }
 
 GRASPRT_OP_CASES(conv2d_direct_bf16_cases) {
-  return conv2d_cases({table()[1], table()[2], table()[3], table()[10], table()[12]}, 9700, true,
-                      "direct2d");
+  // Session 7: bf16 lane rows too (7x5: 3 rows per vector; 1x1 image with
+  // 21 channels, the last pair half zero; stride 2 to 8x8; OW 5 unpadded).
+  return conv2d_cases({table()[1], table()[2], table()[3], table()[10], table()[12], table()[0],
+                       table()[5], table()[7], table()[8]},
+                      9700, true, "direct2d");
 }
 
 TEST(Conv2dDirect, TakenFor3x3ConvsOnAvx512) {
@@ -60,8 +63,8 @@ TEST(Conv2dDirect, TakenFor3x3ConvsOnAvx512) {
   EXPECT_FALSE(pw.uses_direct());  // pointwise: the GEMM reads x directly
   auto ref = kernels::Conv::create(w3, Tensor(), {1, 1}, KernelPath::kReference).value();
   EXPECT_FALSE(ref.uses_direct());
-  // Measured dispatch: Cin < 16 keeps im2col, and so do bf16 outputs at most
-  // 8 wide (the lane-rows mode is f32 only).
+  // Measured dispatch: Cin < 16 keeps im2col; bf16 outputs at most 8 wide
+  // run the lane-rows mode in bf16 pairs (session 7).
   EXPECT_EQ(k3.runs_direct(Shape{1, 16, 5, 9}), avx512());
   EXPECT_EQ(k3.runs_direct(Shape{1, 16, 9, 8}), avx512());    // lane rows
   EXPECT_EQ(s2.runs_direct(Shape{1, 16, 16, 16}), avx512());  // output 8x8
@@ -70,7 +73,7 @@ TEST(Conv2dDirect, TakenFor3x3ConvsOnAvx512) {
   auto b16 = kernels::Conv::create(w3, Tensor(), {1, 1}, KernelPath::kBest, false,
                                    kernels::WeightPrecision::kBf16)
                  .value();
-  EXPECT_FALSE(b16.runs_direct(Shape{1, 16, 8, 8}));
+  EXPECT_EQ(b16.runs_direct(Shape{1, 16, 8, 8}), avx512() && b16.uses_bf16());
   EXPECT_EQ(b16.runs_direct(Shape{1, 16, 8, 9}), avx512() && b16.uses_bf16());
 }
 

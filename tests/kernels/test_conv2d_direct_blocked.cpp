@@ -43,7 +43,9 @@ GRASPRT_OP_CASES(conv2d_blocked_cases) {
 }
 
 GRASPRT_OP_CASES(conv2d_blocked_bf16_cases) {
-  return conv2d_cases({table()[4], table()[5]}, 9950, true, "blocked2d");
+  // Session 7: bf16 lane rows over chunked pairs (68 = 64 + 4; stride 2,
+  // 72 = 64 + 8).
+  return conv2d_cases({table()[4], table()[5], table()[2], table()[6]}, 9950, true, "blocked2d");
 }
 
 TEST(Conv2dDirectBlocked, BandPathBitIdenticalAcrossThreadCounts) {
@@ -59,6 +61,17 @@ TEST(Conv2dDirectBlocked, LaneRowsChunkedBitIdenticalAcrossThreadCounts) {
   const Tensor wt = case_input({120, 136, 3, 3}, 16, 0.2f), b = case_input({120}, 17);
   const Tensor x = case_input({1, 136, 8, 8}, 18);
   auto conv = kernels::Conv::create(wt, b, {1, 1}).value();
+  expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
+}
+
+// The same in bf16 pairs (session 7: lane rows in bf16; the VJP stays f32).
+TEST(Conv2dDirectBlocked, Bf16LaneRowsBitIdenticalAcrossThreadCounts) {
+  const Tensor wt = case_input({120, 136, 3, 3}, 19, 0.2f), b = case_input({120}, 20);
+  const Tensor x = case_input({1, 136, 8, 8}, 21);
+  auto conv = kernels::Conv::create(wt, b, {1, 1}, kernels::KernelPath::kBest, true,
+                                    kernels::WeightPrecision::kBf16)
+                  .value();
+  ASSERT_EQ(conv.runs_direct(x.shape()), conv.uses_direct());
   expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
 }
 

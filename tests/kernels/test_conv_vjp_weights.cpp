@@ -60,6 +60,11 @@ TEST(VjpWeights, DirectConvVjpKeepsNoSecondPack) {
   if (avx512()) {
     EXPECT_EQ(b16.packed_bytes(), b16f.packed_bytes());
   }
+  if (b16f.uses_bf16() && b16f.uses_direct()) {
+    // One bf16 copy: the direct pack of 5 blocks x 12 channel pairs x 9 taps
+    // x 8 (no bf16 GEMM operand beside it since session 7).
+    EXPECT_EQ(b16f.packed_bytes(), sizeof(uint32_t) * 5 * 12 * 9 * 8);
+  }
 }
 
 // A pointwise conv's VJP gathers W^T from the forward's GEMM pack per call
