@@ -213,8 +213,12 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
   const int64_t bk = 64;  // the widest ISA's block; narrower ones need less
   const int64_t dk = q[2] / p.heads, dv = v[2] / p.heads, lk = padded(k[1], bk);
   if (!backward) {
-    // V rows for the paired P V (head dims <= x86::attn_pair_dim_max, whole-row keys)
-    const int64_t pairs = dv <= x86::attn_pair_dim_max && k[1] <= x86::attn_whole_row_keys
+    // V rows for the paired P V (head dims <= x86::attn_pair_dim_max or a
+    // half-vector tail on either ISA, whole-row keys)
+    const bool paired = dv <= x86::attn_pair_dim_max ||
+                        x86::attn_pair_tail(dv, x86::attn_pair_dim_max) ||
+                        x86::attn_pair_tail(dv, x86::attn_pair_dim_max / 2);
+    const int64_t pairs = paired && k[1] <= x86::attn_whole_row_keys
                               ? q[0] * p.heads * lk * x86::attn_pair_dim_max
                               : 0;
     return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
@@ -291,9 +295,13 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
         lse_own.take(scratch, static_cast<size_t>(d.b * d.h * d.lq) * sizeof(float)));
     lsep = lse_own.p;
   }
-  // head dims <= the pair width (the small config's 8): V rows two keys per vector
+  // head dims <= the pair width (the small config's 8): V rows two keys per
+  // vector; whole vectors + a half one (d 40 on AVX-512): the last pair_d
+  // channels so
   const int64_t pair_d = avx2 ? x86::avx2::attn_pair_dim() : x86::avx512::attn_pair_dim();
-  const bool pairs = d.dv <= pair_d && d.lk <= x86::attn_whole_row_keys;
+  const bool pairs =
+      (d.dv <= pair_d || x86::attn_pair_tail(d.dv, pair_d)) && d.lk <= x86::attn_whole_row_keys;
+  const int64_t pair_c0 = d.dv <= pair_d ? 0 : d.dv - pair_d;  // first paired channel
   Scratch vpack;
   if (pairs)
     GRASPRT_RETURN_IF_ERROR(
@@ -313,12 +321,12 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
       else
         x86::avx512::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst, 1.0f);
       if (pairs) {
-        const float* src = vp + b * d.lk * d.h * d.dv + h * d.dv;
+        const float* src = vp + b * d.lk * d.h * d.dv + h * d.dv + pair_c0;
         float* vdst = vpack.p + t * lkp * pair_d;
         if (avx2)
-          x86::avx2::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv, vdst);
+          x86::avx2::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv - pair_c0, vdst);
         else
-          x86::avx512::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv, vdst);
+          x86::avx512::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv - pair_c0, vdst);
       }
     }
   };

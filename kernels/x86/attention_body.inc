@@ -513,25 +513,26 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
       }
   }
   hsum_rows(sum, l);
-  Simd::V pv[4];  // head dims <= kPairD: the rows of P V, two keys per vector
-  if (vc) {
-    accumulate_pairs_whole(s, kend, vc, pv);
-  } else {
+  // vc: V's channels [dvr, dv) two keys per vector (head dims <= kPairD:
+  // all of them; attn_pair_tail: the last kPairD), pv their rows of P V;
+  // channels [0, dvr) row-wise into acc.
+  Simd::V pv[4];
+  const int64_t dvr = !vc ? a.dv : a.dv <= kPairD ? 0 : a.dv - kPairD;
+  if (vc) accumulate_pairs_whole(s, kend, vc, pv);
+  if (dvr > 0) {
     std::fill(acc, acc + 4 * a.dv, 0.0f);
     for (int64_t jb = 0; jb < blocks; ++jb) {
       const int64_t j0 = jb * BK;
-      accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, a.dv,
+      accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, dvr,
                       acc, a.dv);
     }
   }
   for (int64_t r = 0; r < rows; ++r) {
     const Simd::V inv = Simd::set1(1.0f / l[r]);
-    if (vc)
-      Simd::store(ob + (i0 + r) * ldv, Simd::mul(inv, pv[r]), a.dv);
-    else
-      for (int64_t c = 0; c < a.dv; c += W)
-        Simd::store(ob + (i0 + r) * ldv + c,
-                    Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)), a.dv - c);
+    if (vc) Simd::store(ob + (i0 + r) * ldv + dvr, Simd::mul(inv, pv[r]), a.dv - dvr);
+    for (int64_t c = 0; c < dvr; c += W)
+      Simd::store(ob + (i0 + r) * ldv + c, Simd::mul(inv, Simd::load(acc + r * a.dv + c, dvr - c)),
+                  dvr - c);
     // scores in base 2: lse = m2 ln 2 + ln l
     lse_row[r] = m[r] == __builtin_inff()
                      ? m[r]
@@ -632,6 +633,19 @@ void fwd_tile_online(const AttnDims& a, const float* qp, const float* kt, const 
 }
 }  // namespace
 
+namespace {
+// Touches every cache line of rows [i0, i1) x channels [0, d) (stride ld),
+// for reading (RW 0) or writing (RW 1).
+template <int RW = 0>
+inline void prefetch_rows(const float* src, int64_t ld, int64_t i0, int64_t i1, int64_t d) {
+  for (int64_t i = i0; i < i1; ++i) {
+    const float* r = src + i * ld;
+    for (int64_t c = 0; c < d; c += 16) __builtin_prefetch(r + c, RW);
+    __builtin_prefetch(r + d - 1, RW);
+  }
+}
+}  // namespace
+
 void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
                     int64_t h, int64_t i_begin, int64_t i_end, float* out, float* lse, float* probs,
                     float* head_probs, const float* vc) {
@@ -641,15 +655,27 @@ void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const fl
   const bool whole = a.lk <= kWholeRowKeys;
   // whole rows: scores in base 2 (exp2_v), log2 e folded into the q rows
   const float qmul = whole ? a.scale * kLog2e : a.scale;
+  const float* qb = q + b * a.lq * ldq + h * a.dk;
+  float* ob = out + b * a.lq * ldv + h * a.dv;
   for (int64_t i0 = i_begin; i0 < i_end; i0 += 4) {
-    const int64_t rows = load_rows(q + b * a.lq * ldq + h * a.dk, ldq, a.lq, a.dk, i0, qmul, qp);
+    // The next tile's q rows, one tile ahead: a head's d channels are a
+    // few cache lines of each H*d-channel row, read from L2 / L3 (perf
+    // annotate at 1024x77 d 40: the scaled copy's loads were ~20 % of this
+    // function). After the last tile, the next head's first rows (a task of
+    // query-tile groups runs the heads in order over the same rows).
+    // The tile's output rows likewise, for writing, before the tile's work.
+    if (i0 + 4 < i_end)
+      prefetch_rows(qb, ldq, i0 + 4, std::min(i_end, i0 + 8), a.dk);
+    else if (h + 1 < a.h)
+      prefetch_rows(qb + a.dk, ldq, i_begin, std::min(i_end, i_begin + 4), a.dk);
+    if (whole) prefetch_rows<1>(ob, ldv, i0, std::min(i_end, i0 + 4), a.dv);
+    const int64_t rows = load_rows(qb, ldq, a.lq, a.dk, i0, qmul, qp);
     if (whole)
       fwd_tile_whole_row(
-          a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
-          out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
-          probs ? probs + b * a.lq * a.lk : nullptr,
+          a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc, ob,
+          lse + (b * a.h + h) * a.lq + i0, probs ? probs + b * a.lq * a.lk : nullptr,
           head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr,
-          a.dv <= kPairD ? vc : nullptr);
+          vc);
     else
       fwd_tile_online(a, qp, kt, v, b, h, i0, rows, acc, out, lse);
   }
@@ -742,6 +768,15 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
     float* qpc = rows_buf;
     float* gpc = rows_buf + cn * a.dk;
     for (int64_t i0 = c0; i0 < c1; i0 += 4) {
+      // q, dO and O rows stream from L3 / DRAM (a head's few cache lines of
+      // each row; perf annotate at 1024x77 d 40: their loads were ~20 % of
+      // this function): prefetched two tiles ahead.
+      const int64_t p0 = std::min(c1, i0 + 8), p1 = std::min(c1, i0 + 12);
+      prefetch_rows(qb, ldk, p0, p1, a.dk);
+      if (gb) {
+        prefetch_rows(gb, ldv, p0, p1, a.dv);
+        prefetch_rows(ob, ldv, p0, p1, a.dv);
+      }
       load_rows(qb, ldk, c1, a.dk, i0, a.scale, qpc + (i0 - c0) * a.dk);
       if (gb)
         load_rows(gb, ldv, c1, a.dv, i0, 1.0f, gpc + (i0 - c0) * a.dv);
@@ -820,6 +855,12 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           if (!hpb) {
             dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, ps, nv);
             mask_tile(a, i0, j0, ps, nv);
+          } else if (i0 + 8 < c1) {
+            // saved P streams from DRAM (4 MiB at 1024x77 x 8 heads; its
+            // masked loads were ~28 % of this function): two tiles ahead
+            const float* pn = hpb + attn_saved_at(a.lq, i0 + 8, j0);
+            for (int r = 0; r < 4; ++r)
+              for (int u = 0; u < nv; ++u) __builtin_prefetch(pn + r * attn_saved_block + u * W);
           }
           dot_tile(gp, a.dv, vt + (j0 / BK) * a.dv * BK, dps, nv);
           for (int r = 0; r < 4; ++r) {

@@ -57,6 +57,14 @@ inline int64_t attn_bwd_rows_floats(int64_t rows, int64_t dk, int64_t dv) {
 // attn_pack_pairs writes a head's rows with attn_pair_dim() channels each
 // (zero past d), zero rows up to a whole key block; at most 8 floats a key.
 constexpr int64_t attn_pair_dim_max = 8;
+// Head dims of whole vectors plus half a vector (40 = 2.5 vectors on
+// AVX-512: the SD U-Net's 320-channel, 8-head level) run the forward's P V
+// for their last pair_d channels the same way (V's channels [dv - pair_d,
+// dv) packed by attn_pack_pairs): the half-empty last vector computed all
+// 16 lanes per key, ~1/6 of the P V FMAs at d 40 wasted.
+inline bool attn_pair_tail(int64_t dv, int64_t pair_d) {
+  return dv > 2 * pair_d && dv % (2 * pair_d) == pair_d;
+}
 
 struct AttnDims {
   int64_t b, h, lq, lk, dk, dv;
