@@ -221,9 +221,12 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
     const int64_t pairs = paired && k[1] <= x86::attn_whole_row_keys
                               ? q[0] * p.heads * lk * x86::attn_pair_dim_max
                               : 0;
+    // V in channel panels (x86::attn_pack_panels; whole-row keys)
+    const int64_t panels = k[1] <= x86::attn_whole_row_keys ? q[0] * p.heads * k[1] * dv : 0;
     return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
            static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64 +
-           (pairs ? static_cast<size_t>(pairs) * sizeof(float) + 64 : 0);
+           (pairs ? static_cast<size_t>(pairs) * sizeof(float) + 64 : 0) +
+           (panels ? static_cast<size_t>(panels) * sizeof(float) + 64 : 0);
   }
   // per thread: packed K and V, private dK/dV partials when heads are split,
   // and a chunk of scaled q / dO rows
@@ -306,6 +309,12 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   if (pairs)
     GRASPRT_RETURN_IF_ERROR(
         vpack.take(scratch, static_cast<size_t>(d.b * d.h * lkp * pair_d) * sizeof(float)));
+  // whole rows: V's channels not in vpack, in contiguous panels per head
+  const int64_t pan_d = d.lk <= x86::attn_whole_row_keys ? (pairs ? pair_c0 : d.dv) : 0;
+  Scratch vpan;
+  if (pan_d > 0)
+    GRASPRT_RETURN_IF_ERROR(
+        vpan.take(scratch, static_cast<size_t>(d.b * d.h * d.lk * pan_d) * sizeof(float)));
   const float* qp = q.data<float>();
   const float* kp_ = k.data<float>();
   const float* vp = v.data<float>();
@@ -328,16 +337,25 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
         else
           x86::avx512::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv - pair_c0, vdst);
       }
+      if (pan_d > 0) {
+        const float* src = vp + b * d.lk * d.h * d.dv + h * d.dv;
+        float* vdst = vpan.p + t * d.lk * pan_d;
+        if (avx2)
+          x86::avx2::attn_pack_panels(src, d.h * d.dv, d.lk, pan_d, vdst);
+        else
+          x86::avx512::attn_pack_panels(src, d.h * d.dv, d.lk, pan_d, vdst);
+      }
     }
   };
   const int64_t tiles = (d.lq + 3) / 4;
   auto fwd_tiles = [&](int64_t b, int64_t h, int64_t i0, int64_t i1, float* pp) {
     const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
     const float* vc = pairs ? vpack.p + (b * d.h + h) * lkp * pair_d : nullptr;
+    const float* vpn = pan_d > 0 ? vpan.p + (b * d.h + h) * d.lk * pan_d : nullptr;
     if (avx2)
-      x86::avx2::attn_fwd_tiles(xd, qp, kt, vp, b, h, i0, i1, op, lsep, pp, hpp, vc);
+      x86::avx2::attn_fwd_tiles(xd, qp, kt, vp, b, h, i0, i1, op, lsep, pp, hpp, vc, vpn);
     else
-      x86::avx512::attn_fwd_tiles(xd, qp, kt, vp, b, h, i0, i1, op, lsep, pp, hpp, vc);
+      x86::avx512::attn_fwd_tiles(xd, qp, kt, vp, b, h, i0, i1, op, lsep, pp, hpp, vc, vpn);
   };
   // Tasks: when one batch's q rows exceed kQStreamBytes (1024^2 x 8 heads:
   // 1.3 MB; heads interleave in channels, so a head reads 2.5 cache lines

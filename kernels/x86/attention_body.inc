@@ -151,6 +151,21 @@ inline int64_t key_end(const AttnDims& a, int64_t i0, int64_t rows) {
   return a.causal ? std::min(a.lk, i0 + rows) : a.lk;
 }
 
+// One key's FMAs of accumulate_rows_nv into the accumulator set o.
+template <int NV, bool Pin>
+[[gnu::always_inline]] inline void rows_step(const float* p, int64_t j, const float* vr,
+                                             int64_t last, Simd::V (&o)[4][NV]) {
+  Simd::V vv[NV];
+  for (int u = 0; u < NV; ++u) {
+    vv[u] = Simd::load(vr + u * W, u == NV - 1 ? last : W);
+    if constexpr (Pin) vv[u] = in_register(vv[u]);
+  }
+  for (int r = 0; r < 4; ++r) {
+    const Simd::V pb = Simd::set1(p[r * BK + j]);
+    for (int u = 0; u < NV; ++u) o[r][u] = Simd::fmadd(pb, vv[u], o[r][u]);
+  }
+}
+
 // acc[r][c0..c0+left) += sum_{j < n} p[r][j] * rows_[j][c0..c0+left), NV = ceil(left / W)
 // vectors: only live vectors are computed (head dim 40 = 2.5 vectors).
 template <int NV>
@@ -159,40 +174,31 @@ template <int NV>
                                                       float* acc, int64_t acc_ld) {
   const int64_t last = left - (NV - 1) * W;  // lanes of the last vector
   // One vector of channels (head dims <= W: the small diffusion config's 8 /
-  // 12 / 16) would leave 4 dependency chains: even and odd keys then go to
-  // two accumulator sets, added at the end.
-  constexpr int NC = NV == 1 ? 2 : 1;
-  Simd::V o[NC][4][NV];
+  // 12 / 16; the last 16 channels of d 80) would leave 4 dependency chains:
+  // odd keys then go to a second accumulator set e, added at the end. Two
+  // named sets: as one array indexed by a loop over the sets, GCC kept the
+  // second set on the stack (a store and reload per FMA; perf annotate at
+  // 256x77 d 80: that pass's hottest instructions).
+  constexpr bool two = NV == 1;
+  Simd::V o[4][NV], e[4][NV];
   for (int r = 0; r < 4; ++r)
     for (int u = 0; u < NV; ++u) {
-      o[0][r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
-      for (int x = 1; x < NC; ++x) o[x][r][u] = Simd::zero();
+      o[r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
+      e[r][u] = Simd::zero();
     }
   int64_t j = 0;
-  for (; j + NC <= n; j += NC)
-    for (int x = 0; x < NC; ++x) {
-      const float* vr = rows_ + (j + x) * ld + c0;
-      Simd::V vv[NV];
-      for (int u = 0; u < NV; ++u) {
-        vv[u] = in_register(Simd::load(vr + u * W, u == NV - 1 ? last : W));
-      }
-      for (int r = 0; r < 4; ++r) {
-        const Simd::V pb = Simd::set1(p[r * BK + j + x]);
-        for (int u = 0; u < NV; ++u) o[x][r][u] = Simd::fmadd(pb, vv[u], o[x][r][u]);
-      }
+  if constexpr (two) {
+    for (; j + 2 <= n; j += 2) {
+      rows_step<NV, true>(p, j, rows_ + j * ld + c0, last, o);
+      rows_step<NV, true>(p, j + 1, rows_ + (j + 1) * ld + c0, last, e);
     }
-  for (; j < n; ++j) {
-    const float* vr = rows_ + j * ld + c0;
-    for (int r = 0; r < 4; ++r) {
-      const Simd::V pb = Simd::set1(p[r * BK + j]);
-      for (int u = 0; u < NV; ++u)
-        o[0][r][u] = Simd::fmadd(pb, Simd::load(vr + u * W, u == NV - 1 ? last : W), o[0][r][u]);
-    }
+  } else {
+    for (; j + 1 <= n; ++j) rows_step<NV, true>(p, j, rows_ + j * ld + c0, last, o);
   }
+  for (; j < n; ++j) rows_step<NV, false>(p, j, rows_ + j * ld + c0, last, o);
   for (int r = 0; r < 4; ++r)
     for (int u = 0; u < NV; ++u) {
-      Simd::V t = o[0][r][u];
-      for (int x = 1; x < NC; ++x) t = Simd::add(t, o[x][r][u]);
+      const Simd::V t = two ? Simd::add(o[r][u], e[r][u]) : o[r][u];
       Simd::store(acc + r * acc_ld + c0 + u * W, t, u == NV - 1 ? last : W);
     }
 }
@@ -214,6 +220,31 @@ inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64
         break;
       default:
         accumulate_rows_nv<4>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        break;
+    }
+  }
+}
+
+// accumulate_rows over V in panels (attn_pack_panels; len rows per panel),
+// keys j0 .. j0 + n - 1: each pass reads one panel's rows contiguously.
+inline void accumulate_panels(const float* p, int64_t n, const float* pan, int64_t len, int64_t j0,
+                              int64_t d, float* acc, int64_t acc_ld) {
+  for (int64_t c0 = 0; c0 < d; c0 += 4 * W) {
+    const int64_t w = std::min<int64_t>(4 * W, d - c0);
+    // row j of the panel at rows + j * w + c0 (accumulate_rows_nv adds c0)
+    const float* rows = pan + c0 * len + j0 * w - c0;
+    switch ((w + W - 1) / W) {
+      case 1:
+        accumulate_rows_nv<1>(p, n, rows, w, c0, w, acc, acc_ld);
+        break;
+      case 2:
+        accumulate_rows_nv<2>(p, n, rows, w, c0, w, acc, acc_ld);
+        break;
+      case 3:
+        accumulate_rows_nv<3>(p, n, rows, w, c0, w, acc, acc_ld);
+        break;
+      default:
+        accumulate_rows_nv<4>(p, n, rows, w, c0, w, acc, acc_ld);
         break;
     }
   }
@@ -428,6 +459,16 @@ int64_t attn_pair_dim() {
   return kPairD;
 }
 
+void attn_pack_panels(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
+  for (int64_t c0 = 0; c0 < d; c0 += 4 * W) {
+    const int64_t w = std::min<int64_t>(4 * W, d - c0);
+    float* pan = dst + c0 * len;
+    for (int64_t j = 0; j < len; ++j)
+      for (int64_t c = 0; c < w; c += W)
+        Simd::store(pan + j * w + c, Simd::load(src + j * ld + c0 + c, w - c), w - c);
+  }
+}
+
 void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
   const int64_t padded = (len + BK - 1) / BK * BK;
   for (int64_t j = 0; j < padded; ++j)  // one masked load / store per key
@@ -474,7 +515,8 @@ namespace {
 // blocks, attn_saved_at; BK divides 64).
 void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, const float* vb,
                         int64_t ldv, int64_t rows, int64_t i0, int64_t h, float* acc, float* ob,
-                        float* lse_row, float* probs, float* hp, const float* vc) {
+                        float* lse_row, float* probs, float* hp, const float* vc,
+                        const float* vpan) {
   alignas(64) float s[(kWholeRowKeys / BK + 1) * 4 * BK];
   const int64_t kend = key_end(a, i0, rows);
   const int64_t blocks = (kend + BK - 1) / BK;
@@ -523,8 +565,12 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
     std::fill(acc, acc + 4 * a.dv, 0.0f);
     for (int64_t jb = 0; jb < blocks; ++jb) {
       const int64_t j0 = jb * BK;
-      accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, dvr,
-                      acc, a.dv);
+      if (vpan)
+        accumulate_panels(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vpan, a.lk, j0, dvr,
+                          acc, a.dv);
+      else
+        accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, dvr,
+                        acc, a.dv);
     }
   }
   for (int64_t r = 0; r < rows; ++r) {
@@ -648,7 +694,7 @@ inline void prefetch_rows(const float* src, int64_t ld, int64_t i0, int64_t i1, 
 
 void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
                     int64_t h, int64_t i_begin, int64_t i_end, float* out, float* lse, float* probs,
-                    float* head_probs, const float* vc) {
+                    float* head_probs, const float* vc, const float* vpan) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float acc[4 * kMaxD];
   const int64_t ldq = a.h * a.dk, ldv = a.h * a.dv;
@@ -675,7 +721,7 @@ void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const fl
           a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc, ob,
           lse + (b * a.h + h) * a.lq + i0, probs ? probs + b * a.lq * a.lk : nullptr,
           head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr,
-          vc);
+          vc, vpan);
     else
       fwd_tile_online(a, qp, kt, v, b, h, i0, rows, acc, out, lse);
   }

@@ -66,6 +66,13 @@ inline bool attn_pair_tail(int64_t dv, int64_t pair_d) {
   return dv > 2 * pair_d && dv % (2 * pair_d) == pair_d;
 }
 
+// Whole-row forward: V of one (batch, head), channels [0, d), packed in
+// panels of attn_block_keys() channels (the widths accumulate_rows passes
+// over): channels [c0, c0 + w) of all len rows contiguous at dst + c0 * len,
+// row j at + j * w. Read from the strided V rows, each pass's loads touched
+// a new cache line per key (perf annotate, 256x77 d 80: the last 16-channel
+// pass's V load was ~23 % of accumulate_rows).
+
 struct AttnDims {
   int64_t b, h, lq, lk, dk, dv;
   float scale;
@@ -77,9 +84,11 @@ struct AttnDims {
   void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst, float mul);   \
   int64_t attn_pair_dim();                                                                       \
   void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);        \
+  void attn_pack_panels(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);       \
   void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const float* v,        \
                       int64_t b, int64_t h, int64_t i_begin, int64_t i_end, float* out,          \
-                      float* lse, float* probs, float* head_probs, const float* vc);             \
+                      float* lse, float* probs, float* head_probs, const float* vc,              \
+                      const float* vpan);                                                        \
   void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,     \
                        int64_t b, int64_t h, int64_t i0, float* probs);                          \
   void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,          \

@@ -99,6 +99,13 @@ GRASPRT_OP_CASES(attention_cases) {
       // d 8 paired P V and the VJP's two-rows-per-vector dQ)
       {1, 10, 40, 4, 8, 8, false, false, "heads4_own_pack_d8"},
       {1, 10, 40, 3, 8, 8, false, false, "heads3_shared_pack_d8"},
+      // session 7: the forward's P V of a half-vector tail (dv = whole
+      // vectors + half a vector: 40 / 24 on AVX-512, 12 / 20 on AVX2) two keys
+      // per vector; dv one below and above it, around 77 keys, causal
+      {1, 21, 76, 2, 40, 39, true, true, "pair_tail_dv39_keys76_causal"},
+      {1, 21, 77, 2, 40, 40, true, true, "pair_tail_dv40_keys77_causal"},
+      {1, 21, 78, 2, 40, 41, false, true, "pair_tail_dv41_keys78"},
+      {1, 9, 77, 2, 20, 20, false, false, "pair_tail_dv20_fd"},
   };
   std::vector<OpCase> v;
   uint64_t seed = 7000;
