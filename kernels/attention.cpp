@@ -223,10 +223,12 @@ size_t attention_scratch_bytes(const Shape& q, const Shape& k, const Shape& v,
                               : 0;
     // V in channel panels (x86::attn_pack_panels; whole-row keys)
     const int64_t panels = k[1] <= x86::attn_whole_row_keys ? q[0] * p.heads * k[1] * dv : 0;
-    return static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
-           static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64 +
-           (pairs ? static_cast<size_t>(pairs) * sizeof(float) + 64 : 0) +
-           (panels ? static_cast<size_t>(panels) * sizeof(float) + 64 : 0);
+    // whole rows: one packed copy per thread (attention(): private packing)
+    const size_t copies = k[1] <= x86::attn_whole_row_keys ? static_cast<size_t>(num_threads()) : 1;
+    return copies * (static_cast<size_t>(q[0] * p.heads * dk * lk) * sizeof(float) + 64 +
+                     (pairs ? static_cast<size_t>(pairs) * sizeof(float) + 64 : 0) +
+                     (panels ? static_cast<size_t>(panels) * sizeof(float) + 64 : 0)) +
+           static_cast<size_t>(q[0] * p.heads * q[1]) * sizeof(float) + 64;
   }
   // per thread: packed K and V, private dK/dV partials when heads are split,
   // and a chunk of scaled q / dO rows
@@ -289,9 +291,17 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   const bool avx2 = kp == KernelPath::kAvx2;
   const int64_t bk = block_keys(kp), lkp = padded(d.lk, bk);
   float* hpp = head_probs ? head_probs->data<float>() : nullptr;
+  // Whole rows: when every rank reads every head (query-tile groups, the
+  // fused map), each rank packs all heads into its own copy (slot): with
+  // one shared copy, each rank's packing wrote lines the other core had
+  // read in the previous call and the tiles then read the other half from
+  // the other core's cache (perf, 256x77 d 80 maps on 2 threads: the
+  // barrier after the packing ~11 % of the samples against ~40 % in the
+  // kernel).
+  const int64_t slots = d.lk <= x86::attn_whole_row_keys ? std::max<int64_t>(1, num_threads()) : 1;
+  const int64_t k_slot = d.b * d.h * d.dk * lkp;
   Scratch pack, lse_own;
-  GRASPRT_RETURN_IF_ERROR(
-      pack.take(scratch, static_cast<size_t>(d.b * d.h * d.dk * lkp) * sizeof(float)));
+  GRASPRT_RETURN_IF_ERROR(pack.take(scratch, static_cast<size_t>(slots * k_slot) * sizeof(float)));
   float* lsep = lse ? lse->data<float>() : nullptr;
   if (!lsep) {
     GRASPRT_RETURN_IF_ERROR(
@@ -305,33 +315,35 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   const bool pairs =
       (d.dv <= pair_d || x86::attn_pair_tail(d.dv, pair_d)) && d.lk <= x86::attn_whole_row_keys;
   const int64_t pair_c0 = d.dv <= pair_d ? 0 : d.dv - pair_d;  // first paired channel
+  const int64_t vc_slot = d.b * d.h * lkp * pair_d;
   Scratch vpack;
   if (pairs)
     GRASPRT_RETURN_IF_ERROR(
-        vpack.take(scratch, static_cast<size_t>(d.b * d.h * lkp * pair_d) * sizeof(float)));
+        vpack.take(scratch, static_cast<size_t>(slots * vc_slot) * sizeof(float)));
   // whole rows: V's channels not in vpack, in contiguous panels per head
   const int64_t pan_d = d.lk <= x86::attn_whole_row_keys ? (pairs ? pair_c0 : d.dv) : 0;
+  const int64_t pan_slot = d.b * d.h * d.lk * pan_d;
   Scratch vpan;
   if (pan_d > 0)
     GRASPRT_RETURN_IF_ERROR(
-        vpan.take(scratch, static_cast<size_t>(d.b * d.h * d.lk * pan_d) * sizeof(float)));
+        vpan.take(scratch, static_cast<size_t>(slots * pan_slot) * sizeof(float)));
   const float* qp = q.data<float>();
   const float* kp_ = k.data<float>();
   const float* vp = v.data<float>();
   float* op = out.data<float>();
   const x86::AttnDims xd = x86_dims(d);
   const int64_t ld = d.h * d.dk;
-  auto pack_heads = [&](int64_t t0, int64_t t1) {
+  auto pack_heads = [&](int64_t t0, int64_t t1, int64_t slot) {
     for (int64_t t = t0; t < t1; ++t) {
       const int64_t b = t / d.h, h = t % d.h;
-      float* dst = pack.p + t * d.dk * lkp;
+      float* dst = pack.p + slot * k_slot + t * d.dk * lkp;
       if (avx2)
         x86::avx2::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst, 1.0f);
       else
         x86::avx512::attn_pack(kp_ + b * d.lk * ld + h * d.dk, ld, d.lk, d.dk, dst, 1.0f);
       if (pairs) {
         const float* src = vp + b * d.lk * d.h * d.dv + h * d.dv + pair_c0;
-        float* vdst = vpack.p + t * lkp * pair_d;
+        float* vdst = vpack.p + slot * vc_slot + t * lkp * pair_d;
         if (avx2)
           x86::avx2::attn_pack_pairs(src, d.h * d.dv, d.lk, d.dv - pair_c0, vdst);
         else
@@ -339,7 +351,7 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
       }
       if (pan_d > 0) {
         const float* src = vp + b * d.lk * d.h * d.dv + h * d.dv;
-        float* vdst = vpan.p + t * d.lk * pan_d;
+        float* vdst = vpan.p + slot * pan_slot + t * d.lk * pan_d;
         if (avx2)
           x86::avx2::attn_pack_panels(src, d.h * d.dv, d.lk, pan_d, vdst);
         else
@@ -348,10 +360,11 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     }
   };
   const int64_t tiles = (d.lq + 3) / 4;
-  auto fwd_tiles = [&](int64_t b, int64_t h, int64_t i0, int64_t i1, float* pp) {
-    const float* kt = pack.p + (b * d.h + h) * d.dk * lkp;
-    const float* vc = pairs ? vpack.p + (b * d.h + h) * lkp * pair_d : nullptr;
-    const float* vpn = pan_d > 0 ? vpan.p + (b * d.h + h) * d.lk * pan_d : nullptr;
+  auto fwd_tiles = [&](int64_t b, int64_t h, int64_t i0, int64_t i1, float* pp, int64_t slot) {
+    const float* kt = pack.p + slot * k_slot + (b * d.h + h) * d.dk * lkp;
+    const float* vc = pairs ? vpack.p + slot * vc_slot + (b * d.h + h) * lkp * pair_d : nullptr;
+    const float* vpn =
+        pan_d > 0 ? vpan.p + slot * pan_slot + (b * d.h + h) * d.lk * pan_d : nullptr;
     if (avx2)
       x86::avx2::attn_fwd_tiles(xd, qp, kt, vp, b, h, i0, i1, op, lsep, pp, hpp, vc, vpn);
     else
@@ -379,14 +392,14 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
       grouped ? std::clamp<int64_t>(units * tiles / (2 * num_threads()), 1, kGroupTiles) : 1;
   const int64_t groups = (tiles + group - 1) / group;
   const int64_t tasks = units * groups;
-  auto run_tiles = [&](int64_t t0, int64_t t1) {
+  auto run_tiles = [&](int64_t t0, int64_t t1, int64_t slot) {
     for (int64_t t = t0; t < t1; ++t) {
       const int64_t u = t / groups, i0 = (t % groups) * group * 4;
       const int64_t i1 = std::min(d.lq, i0 + group * 4);
       if (heads_outer)
-        fwd_tiles(u / d.h, u % d.h, i0, i1, map);
+        fwd_tiles(u / d.h, u % d.h, i0, i1, map, slot);
       else
-        for (int64_t h = 0; h < d.h; ++h) fwd_tiles(u, h, i0, i1, map);
+        for (int64_t h = 0; h < d.h; ++h) fwd_tiles(u, h, i0, i1, map, slot);
     }
   };
   // One parallel region: static shares of the K packing, a barrier, then
@@ -404,19 +417,23 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   };
   const int nt = static_cast<int>(std::min<int64_t>(num_threads(), tasks));
   if (nt <= 1) {
-    pack_heads(0, d.b * d.h);
-    run_tiles(0, tasks);
+    pack_heads(0, d.b * d.h, 0);
+    run_tiles(0, tasks, 0);
   } else {
     parallel_region(nt, [&](int c, int n) {
       const Range tr = static_chunk(tasks, c, n);
       if (own_heads(n)) {
-        pack_heads(tr.begin / groups, tr.end / groups);
+        pack_heads(tr.begin / groups, tr.end / groups, 0);
+        run_tiles(tr.begin, tr.end, 0);
+      } else if (!heads_outer && n <= slots) {  // every rank reads every head
+        pack_heads(0, d.b * d.h, c);
+        run_tiles(tr.begin, tr.end, c);
       } else {
         const Range pr = static_chunk(d.b * d.h, c, n);
-        pack_heads(pr.begin, pr.end);
+        pack_heads(pr.begin, pr.end, 0);
         team_barrier();
+        run_tiles(tr.begin, tr.end, 0);
       }
-      run_tiles(tr.begin, tr.end);
     });
   }
   if (fused_map) return Status::ok();
