@@ -805,6 +805,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   // bound). The sums keep their order: dK/dV over query rows, dQ over key
   // blocks. kChunk query rows per pass bound the row statistics.
   constexpr int64_t kChunk = attn_bwd_chunk_rows;
+  const bool small = attn_small_head(a.dk, a.dv);
   alignas(64) float lrs[kChunk], dds[kChunk];
   for (int64_t c0 = i_begin; c0 < i_end; c0 += kChunk) {
     const int64_t c1 = std::min(i_end, c0 + kChunk);
@@ -817,7 +818,9 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
       // q, dO and O rows stream from L3 / DRAM (a head's few cache lines of
       // each row; perf annotate at 1024x77 d 40: their loads were ~20 % of
       // this function): prefetched two tiles ahead.
-      const int64_t p0 = std::min(c1, i0 + 8), p1 = std::min(c1, i0 + 12);
+      // (Not for small heads, whose rows are in cache and whose tiles are so
+      // short that the prefetches cost: 256² d 8 saved-P VJP 0.92x.)
+      const int64_t p0 = std::min(c1, i0 + 8), p1 = small ? p0 : std::min(c1, i0 + 12);
       prefetch_rows(qb, ldk, p0, p1, a.dk);
       if (gb) {
         prefetch_rows(gb, ldv, p0, p1, a.dv);
@@ -901,7 +904,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           if (!hpb) {
             dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, ps, nv);
             mask_tile(a, i0, j0, ps, nv);
-          } else if (i0 + 8 < c1) {
+          } else if (!small && i0 + 8 < c1) {
             // saved P streams from DRAM (4 MiB at 1024x77 x 8 heads; its
             // masked loads were ~28 % of this function): two tiles ahead
             const float* pn = hpb + attn_saved_at(a.lq, i0 + 8, j0);
