@@ -151,6 +151,21 @@ inline int64_t key_end(const AttnDims& a, int64_t i0, int64_t rows) {
   return a.causal ? std::min(a.lk, i0 + rows) : a.lk;
 }
 
+// One key's FMAs of accumulate_rows_nv into the accumulator set o.
+template <int NV, bool Pin>
+[[gnu::always_inline]] inline void rows_step(const float* p, int64_t j, const float* vr,
+                                             int64_t last, Simd::V (&o)[4][NV]) {
+  Simd::V vv[NV];
+  for (int u = 0; u < NV; ++u) {
+    vv[u] = Simd::load(vr + u * W, u == NV - 1 ? last : W);
+    if constexpr (Pin) vv[u] = in_register(vv[u]);
+  }
+  for (int r = 0; r < 4; ++r) {
+    const Simd::V pb = Simd::set1(p[r * BK + j]);
+    for (int u = 0; u < NV; ++u) o[r][u] = Simd::fmadd(pb, vv[u], o[r][u]);
+  }
+}
+
 // acc[r][c0..c0+left) += sum_{j < n} p[r][j] * rows_[j][c0..c0+left), NV = ceil(left / W)
 // vectors: only live vectors are computed (head dim 40 = 2.5 vectors).
 template <int NV>
@@ -159,40 +174,31 @@ template <int NV>
                                                       float* acc, int64_t acc_ld) {
   const int64_t last = left - (NV - 1) * W;  // lanes of the last vector
   // One vector of channels (head dims <= W: the small diffusion config's 8 /
-  // 12 / 16) would leave 4 dependency chains: even and odd keys then go to
-  // two accumulator sets, added at the end.
-  constexpr int NC = NV == 1 ? 2 : 1;
-  Simd::V o[NC][4][NV];
+  // 12 / 16; the last 16 channels of d 80) would leave 4 dependency chains:
+  // odd keys then go to a second accumulator set e, added at the end. Two
+  // named sets: as one array indexed by a loop over the sets, GCC kept the
+  // second set on the stack (a store and reload per FMA; perf annotate at
+  // 256x77 d 80: that pass's hottest instructions).
+  constexpr bool two = NV == 1;
+  Simd::V o[4][NV], e[4][NV];
   for (int r = 0; r < 4; ++r)
     for (int u = 0; u < NV; ++u) {
-      o[0][r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
-      for (int x = 1; x < NC; ++x) o[x][r][u] = Simd::zero();
+      o[r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
+      e[r][u] = Simd::zero();
     }
   int64_t j = 0;
-  for (; j + NC <= n; j += NC)
-    for (int x = 0; x < NC; ++x) {
-      const float* vr = rows_ + (j + x) * ld + c0;
-      Simd::V vv[NV];
-      for (int u = 0; u < NV; ++u) {
-        vv[u] = in_register(Simd::load(vr + u * W, u == NV - 1 ? last : W));
-      }
-      for (int r = 0; r < 4; ++r) {
-        const Simd::V pb = Simd::set1(p[r * BK + j + x]);
-        for (int u = 0; u < NV; ++u) o[x][r][u] = Simd::fmadd(pb, vv[u], o[x][r][u]);
-      }
+  if constexpr (two) {
+    for (; j + 2 <= n; j += 2) {
+      rows_step<NV, true>(p, j, rows_ + j * ld + c0, last, o);
+      rows_step<NV, true>(p, j + 1, rows_ + (j + 1) * ld + c0, last, e);
     }
-  for (; j < n; ++j) {
-    const float* vr = rows_ + j * ld + c0;
-    for (int r = 0; r < 4; ++r) {
-      const Simd::V pb = Simd::set1(p[r * BK + j]);
-      for (int u = 0; u < NV; ++u)
-        o[0][r][u] = Simd::fmadd(pb, Simd::load(vr + u * W, u == NV - 1 ? last : W), o[0][r][u]);
-    }
+  } else {
+    for (; j + 1 <= n; ++j) rows_step<NV, true>(p, j, rows_ + j * ld + c0, last, o);
   }
+  for (; j < n; ++j) rows_step<NV, false>(p, j, rows_ + j * ld + c0, last, o);
   for (int r = 0; r < 4; ++r)
     for (int u = 0; u < NV; ++u) {
-      Simd::V t = o[0][r][u];
-      for (int x = 1; x < NC; ++x) t = Simd::add(t, o[x][r][u]);
+      const Simd::V t = two ? Simd::add(o[r][u], e[r][u]) : o[r][u];
       Simd::store(acc + r * acc_ld + c0 + u * W, t, u == NV - 1 ? last : W);
     }
 }
@@ -214,6 +220,31 @@ inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64
         break;
       default:
         accumulate_rows_nv<4>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        break;
+    }
+  }
+}
+
+// accumulate_rows over V in panels (attn_pack_panels; len rows per panel),
+// keys j0 .. j0 + n - 1: each pass reads one panel's rows contiguously.
+inline void accumulate_panels(const float* p, int64_t n, const float* pan, int64_t len, int64_t j0,
+                              int64_t d, float* acc, int64_t acc_ld) {
+  for (int64_t c0 = 0; c0 < d; c0 += 4 * W) {
+    const int64_t w = std::min<int64_t>(4 * W, d - c0);
+    // row j of the panel at rows + j * w + c0 (accumulate_rows_nv adds c0)
+    const float* rows = pan + c0 * len + j0 * w - c0;
+    switch ((w + W - 1) / W) {
+      case 1:
+        accumulate_rows_nv<1>(p, n, rows, w, c0, w, acc, acc_ld);
+        break;
+      case 2:
+        accumulate_rows_nv<2>(p, n, rows, w, c0, w, acc, acc_ld);
+        break;
+      case 3:
+        accumulate_rows_nv<3>(p, n, rows, w, c0, w, acc, acc_ld);
+        break;
+      default:
+        accumulate_rows_nv<4>(p, n, rows, w, c0, w, acc, acc_ld);
         break;
     }
   }
@@ -428,6 +459,16 @@ int64_t attn_pair_dim() {
   return kPairD;
 }
 
+void attn_pack_panels(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
+  for (int64_t c0 = 0; c0 < d; c0 += 4 * W) {
+    const int64_t w = std::min<int64_t>(4 * W, d - c0);
+    float* pan = dst + c0 * len;
+    for (int64_t j = 0; j < len; ++j)
+      for (int64_t c = 0; c < w; c += W)
+        Simd::store(pan + j * w + c, Simd::load(src + j * ld + c0 + c, w - c), w - c);
+  }
+}
+
 void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst) {
   const int64_t padded = (len + BK - 1) / BK * BK;
   for (int64_t j = 0; j < padded; ++j)  // one masked load / store per key
@@ -474,7 +515,8 @@ namespace {
 // blocks, attn_saved_at; BK divides 64).
 void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, const float* vb,
                         int64_t ldv, int64_t rows, int64_t i0, int64_t h, float* acc, float* ob,
-                        float* lse_row, float* probs, float* hp, const float* vc) {
+                        float* lse_row, float* probs, float* hp, const float* vc,
+                        const float* vpan) {
   alignas(64) float s[(kWholeRowKeys / BK + 1) * 4 * BK];
   const int64_t kend = key_end(a, i0, rows);
   const int64_t blocks = (kend + BK - 1) / BK;
@@ -513,25 +555,30 @@ void fwd_tile_whole_row(const AttnDims& a, const float* qp, const float* kt, con
       }
   }
   hsum_rows(sum, l);
-  Simd::V pv[4];  // head dims <= kPairD: the rows of P V, two keys per vector
-  if (vc) {
-    accumulate_pairs_whole(s, kend, vc, pv);
-  } else {
+  // vc: V's channels [dvr, dv) two keys per vector (head dims <= kPairD:
+  // all of them; attn_pair_tail: the last kPairD), pv their rows of P V;
+  // channels [0, dvr) row-wise into acc.
+  Simd::V pv[4];
+  const int64_t dvr = !vc ? a.dv : a.dv <= kPairD ? 0 : a.dv - kPairD;
+  if (vc) accumulate_pairs_whole(s, kend, vc, pv);
+  if (dvr > 0) {
     std::fill(acc, acc + 4 * a.dv, 0.0f);
     for (int64_t jb = 0; jb < blocks; ++jb) {
       const int64_t j0 = jb * BK;
-      accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, a.dv,
-                      acc, a.dv);
+      if (vpan)
+        accumulate_panels(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vpan, a.lk, j0, dvr,
+                          acc, a.dv);
+      else
+        accumulate_rows(s + jb * 4 * BK, std::min<int64_t>(BK, kend - j0), vb + j0 * ldv, ldv, dvr,
+                        acc, a.dv);
     }
   }
   for (int64_t r = 0; r < rows; ++r) {
     const Simd::V inv = Simd::set1(1.0f / l[r]);
-    if (vc)
-      Simd::store(ob + (i0 + r) * ldv, Simd::mul(inv, pv[r]), a.dv);
-    else
-      for (int64_t c = 0; c < a.dv; c += W)
-        Simd::store(ob + (i0 + r) * ldv + c,
-                    Simd::mul(inv, Simd::load(acc + r * a.dv + c, a.dv - c)), a.dv - c);
+    if (vc) Simd::store(ob + (i0 + r) * ldv + dvr, Simd::mul(inv, pv[r]), a.dv - dvr);
+    for (int64_t c = 0; c < dvr; c += W)
+      Simd::store(ob + (i0 + r) * ldv + c, Simd::mul(inv, Simd::load(acc + r * a.dv + c, dvr - c)),
+                  dvr - c);
     // scores in base 2: lse = m2 ln 2 + ln l
     lse_row[r] = m[r] == __builtin_inff()
                      ? m[r]
@@ -632,24 +679,49 @@ void fwd_tile_online(const AttnDims& a, const float* qp, const float* kt, const 
 }
 }  // namespace
 
+namespace {
+// Touches every cache line of rows [i0, i1) x channels [0, d) (stride ld),
+// for reading (RW 0) or writing (RW 1).
+template <int RW = 0>
+inline void prefetch_rows(const float* src, int64_t ld, int64_t i0, int64_t i1, int64_t d) {
+  for (int64_t i = i0; i < i1; ++i) {
+    const float* r = src + i * ld;
+    for (int64_t c = 0; c < d; c += 16) __builtin_prefetch(r + c, RW);
+    __builtin_prefetch(r + d - 1, RW);
+  }
+}
+}  // namespace
+
 void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const float* v, int64_t b,
                     int64_t h, int64_t i_begin, int64_t i_end, float* out, float* lse, float* probs,
-                    float* head_probs, const float* vc) {
+                    float* head_probs, const float* vc, const float* vpan) {
   alignas(64) float qp[4 * kMaxD];
   alignas(64) float acc[4 * kMaxD];
   const int64_t ldq = a.h * a.dk, ldv = a.h * a.dv;
   const bool whole = a.lk <= kWholeRowKeys;
   // whole rows: scores in base 2 (exp2_v), log2 e folded into the q rows
   const float qmul = whole ? a.scale * kLog2e : a.scale;
+  const float* qb = q + b * a.lq * ldq + h * a.dk;
+  float* ob = out + b * a.lq * ldv + h * a.dv;
   for (int64_t i0 = i_begin; i0 < i_end; i0 += 4) {
-    const int64_t rows = load_rows(q + b * a.lq * ldq + h * a.dk, ldq, a.lq, a.dk, i0, qmul, qp);
+    // The next tile's q rows, one tile ahead: a head's d channels are a
+    // few cache lines of each H*d-channel row, read from L2 / L3 (perf
+    // annotate at 1024x77 d 40: the scaled copy's loads were ~20 % of this
+    // function). After the last tile, the next head's first rows (a task of
+    // query-tile groups runs the heads in order over the same rows).
+    // The tile's output rows likewise, for writing, before the tile's work.
+    if (i0 + 4 < i_end)
+      prefetch_rows(qb, ldq, i0 + 4, std::min(i_end, i0 + 8), a.dk);
+    else if (h + 1 < a.h)
+      prefetch_rows(qb + a.dk, ldq, i_begin, std::min(i_end, i_begin + 4), a.dk);
+    if (whole) prefetch_rows<1>(ob, ldv, i0, std::min(i_end, i0 + 4), a.dv);
+    const int64_t rows = load_rows(qb, ldq, a.lq, a.dk, i0, qmul, qp);
     if (whole)
       fwd_tile_whole_row(
-          a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc,
-          out + b * a.lq * ldv + h * a.dv, lse + (b * a.h + h) * a.lq + i0,
-          probs ? probs + b * a.lq * a.lk : nullptr,
+          a, qp, kt, v + b * a.lk * ldv + h * a.dv, ldv, rows, i0, h, acc, ob,
+          lse + (b * a.h + h) * a.lq + i0, probs ? probs + b * a.lq * a.lk : nullptr,
           head_probs ? head_probs + (b * a.h + h) * attn_saved_head_floats(a.lq, a.lk) : nullptr,
-          a.dv <= kPairD ? vc : nullptr);
+          vc, vpan);
     else
       fwd_tile_online(a, qp, kt, v, b, h, i0, rows, acc, out, lse);
   }
@@ -733,6 +805,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   // bound). The sums keep their order: dK/dV over query rows, dQ over key
   // blocks. kChunk query rows per pass bound the row statistics.
   constexpr int64_t kChunk = attn_bwd_chunk_rows;
+  const bool small = attn_small_head(a.dk, a.dv);
   alignas(64) float lrs[kChunk], dds[kChunk];
   for (int64_t c0 = i_begin; c0 < i_end; c0 += kChunk) {
     const int64_t c1 = std::min(i_end, c0 + kChunk);
@@ -742,6 +815,17 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
     float* qpc = rows_buf;
     float* gpc = rows_buf + cn * a.dk;
     for (int64_t i0 = c0; i0 < c1; i0 += 4) {
+      // q, dO and O rows stream from L3 / DRAM (a head's few cache lines of
+      // each row; perf annotate at 1024x77 d 40: their loads were ~20 % of
+      // this function): prefetched two tiles ahead.
+      // (Not for small heads, whose rows are in cache and whose tiles are so
+      // short that the prefetches cost: 256² d 8 saved-P VJP 0.92x.)
+      const int64_t p0 = std::min(c1, i0 + 8), p1 = small ? p0 : std::min(c1, i0 + 12);
+      prefetch_rows(qb, ldk, p0, p1, a.dk);
+      if (gb) {
+        prefetch_rows(gb, ldv, p0, p1, a.dv);
+        prefetch_rows(ob, ldv, p0, p1, a.dv);
+      }
       load_rows(qb, ldk, c1, a.dk, i0, a.scale, qpc + (i0 - c0) * a.dk);
       if (gb)
         load_rows(gb, ldv, c1, a.dv, i0, 1.0f, gpc + (i0 - c0) * a.dv);
@@ -820,6 +904,12 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           if (!hpb) {
             dot_tile(qp, a.dk, kt + (j0 / BK) * a.dk * BK, ps, nv);
             mask_tile(a, i0, j0, ps, nv);
+          } else if (!small && i0 + 8 < c1) {
+            // saved P streams from DRAM (4 MiB at 1024x77 x 8 heads; its
+            // masked loads were ~28 % of this function): two tiles ahead
+            const float* pn = hpb + attn_saved_at(a.lq, i0 + 8, j0);
+            for (int r = 0; r < 4; ++r)
+              for (int u = 0; u < nv; ++u) __builtin_prefetch(pn + r * attn_saved_block + u * W);
           }
           dot_tile(gp, a.dv, vt + (j0 / BK) * a.dv * BK, dps, nv);
           for (int r = 0; r < 4; ++r) {

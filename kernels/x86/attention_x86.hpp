@@ -57,6 +57,21 @@ inline int64_t attn_bwd_rows_floats(int64_t rows, int64_t dk, int64_t dv) {
 // attn_pack_pairs writes a head's rows with attn_pair_dim() channels each
 // (zero past d), zero rows up to a whole key block; at most 8 floats a key.
 constexpr int64_t attn_pair_dim_max = 8;
+// Head dims of whole vectors plus half a vector (40 = 2.5 vectors on
+// AVX-512: the SD U-Net's 320-channel, 8-head level) run the forward's P V
+// for their last pair_d channels the same way (V's channels [dv - pair_d,
+// dv) packed by attn_pack_pairs): the half-empty last vector computed all
+// 16 lanes per key, ~1/6 of the P V FMAs at d 40 wasted.
+inline bool attn_pair_tail(int64_t dv, int64_t pair_d) {
+  return dv > 2 * pair_d && dv % (2 * pair_d) == pair_d;
+}
+
+// Whole-row forward: V of one (batch, head), channels [0, d), packed in
+// panels of attn_block_keys() channels (the widths accumulate_rows passes
+// over): channels [c0, c0 + w) of all len rows contiguous at dst + c0 * len,
+// row j at + j * w. Read from the strided V rows, each pass's loads touched
+// a new cache line per key (perf annotate, 256x77 d 80: the last 16-channel
+// pass's V load was ~23 % of accumulate_rows).
 
 struct AttnDims {
   int64_t b, h, lq, lk, dk, dv;
@@ -69,9 +84,11 @@ struct AttnDims {
   void attn_pack(const float* src, int64_t ld, int64_t len, int64_t d, float* dst, float mul);   \
   int64_t attn_pair_dim();                                                                       \
   void attn_pack_pairs(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);        \
+  void attn_pack_panels(const float* src, int64_t ld, int64_t len, int64_t d, float* dst);       \
   void attn_fwd_tiles(const AttnDims& a, const float* q, const float* kt, const float* v,        \
                       int64_t b, int64_t h, int64_t i_begin, int64_t i_end, float* out,          \
-                      float* lse, float* probs, float* head_probs, const float* vc);             \
+                      float* lse, float* probs, float* head_probs, const float* vc,              \
+                      const float* vpan);                                                        \
   void attn_probs_tile(const AttnDims& a, const float* q, const float* kt, const float* lse,     \
                        int64_t b, int64_t h, int64_t i0, float* probs);                          \
   void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const float* v,          \
