@@ -57,6 +57,18 @@ void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t k
   }
 }
 
+bool gemm_rows_in_place(const GemmUkernel& uk, int64_t ld) {
+  if (uk.fn_rows == nullptr) return false;
+  // L1: 64-byte lines, 64 sets (32 KiB, 8-way) on every AVX-512 part we run.
+  // Row starts' sets: at most MR / 2 rows may share one.
+  constexpr int64_t kLine = 64, kSets = 64;
+  int per_set[kSets] = {};
+  for (int i = 0; i < uk.mr; ++i)
+    if (++per_set[(i * ld * static_cast<int64_t>(sizeof(float)) / kLine) % kSets] > uk.mr / 2)
+      return false;
+  return true;
+}
+
 GemmBlocking gemm_blocking(int mr, int nr) {
   return {round_up(240, mr), round_up(1024, nr), kGemmKc};
 }
@@ -125,6 +137,7 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
   // packed: pack it then (into the buffer's first panel, which stays in
   // L1) instead of the whole nc x kc block first (a round trip through L2).
   const bool b_per_panel = !b.prepacked && b.per_panel && m1 - m0 <= mc_max;
+  const bool a_rows = !a.prepacked && a.rows != nullptr && uk.fn_rows != nullptr;
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < k; pc += bl.kc) {
@@ -137,10 +150,10 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
       }
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
-        const float* ablk;
+        const float* ablk = nullptr;
         if (a.prepacked) {
           ablk = prepacked_block(a, ic, pc, kc, MR);
-        } else {
+        } else if (!a_rows) {
           a.pack(a.ctx, ic, mc, pc, kc, MR, a_buf);
           ablk = a_buf;
         }
@@ -154,8 +167,13 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
             init.col_bias = c.col_bias ? c.col_bias + jc + jr : nullptr;
           }
           const float* bp = b_per_panel ? b_buf : bblk + (jr / NR) * kc * NR;
-          uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, c.data + (ic + ir) * c.ldc + jc + jr, c.ldc, mr,
-                nr, init);
+          float* ct = c.data + (ic + ir) * c.ldc + jc + jr;
+          if (a_rows) {
+            uk.fn_rows(kc, a.rows + (ic + ir) * a.rows_ld + pc, a.rows_ld, bp, ct, c.ldc, mr, nr,
+                       init);
+          } else {
+            uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, ct, c.ldc, mr, nr, init);
+          }
         };
         // The B micropanel (kc x NR, 32 KiB) stays in L1 across the A block.
         for (int64_t jr = 0; jr < nc; jr += NR) {

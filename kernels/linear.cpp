@@ -74,6 +74,14 @@ void pack_transposed_right(const void* ctx, int64_t x0, int64_t xc, int64_t k0, 
       const int rows = static_cast<int>(std::min<int64_t>(nr, k0 + kc - o));
       // Pack rows i >= n belong to the next panel (or lie past the pack): not read.
       transpose_region(*s->tk, tile, nr, n, rows, d + (o - k0) * w, w, w);
+      // The next panel's tile (i0 + nr) is the next nr x nr floats of the
+      // pack, but the tiles of one panel lie kcb * nr floats apart (a page
+      // or more), so the hardware prefetchers restart at every tile: fetch
+      // it now, a panel's compute ahead (-13 % at 1024 x 320 x 2560).
+      if (i0 + nr < kb0 + kcb) {
+        const float* next = tile + nr * nr;
+        for (int64_t l = 0; l < int64_t{nr} * rows; l += 16) __builtin_prefetch(next + l, 0, 3);
+      }
     }
   }
 }
@@ -185,17 +193,26 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
   GRASPRT_ASSIGN_OR_RETURN(std::byte * buf, take_scratch(scratch, need, &own, kOp));
   StridedX sx;
   const TransposedRightPack src{wt_.data(), wt_.padded_outer(), in_, uk.nr, uk.transpose};
-  // Both operands are packed per call: a split over N makes every thread pack
-  // all of dy (rows x out), one over M makes every thread transpose all of W
-  // (out x in); both are the same vector transpose now, so split the side
-  // that duplicates less (1024 x 320 x 2560: M; 64 x 1280 x 1280 and 1024^3:
-  // N). Sharing one transposed B block between the threads (team_barrier
-  // per block) measured no better within noise (docs/kernels.md, session 5).
-  const bool over_m = rows > in_;
+  // dy's rows run along K (out): the microkernel reads them in place where
+  // it can (no per-call transpose of dy into panels). Then only W is packed
+  // per call, so split N: no transpose is done by both threads. Where dy is
+  // packed too (no in-place kernel, or rows that share an L1 set): a split
+  // over N makes every thread pack all of dy (rows x out), one over M makes
+  // every thread transpose all of W (out x in); both are the same vector
+  // transpose, so split the side that duplicates less. Sharing one
+  // transposed B block between the threads (team_barrier per block)
+  // measured no better within noise (docs/kernels.md, session 5).
+  const bool in_place = gemm_rows_in_place(uk, out_);
+  const bool over_m = !in_place && rows > in_;
   const GemmThreadSplit split = gemm_thread_split(uk.mr, uk.nr, rows, in_, out_,
                                                   /*a_prepacked=*/!over_m, /*b_prepacked=*/over_m);
-  gemm_drive(uk, rows, in_, out_,
-             strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx, uk.transpose),
+  OperandSource a =
+      strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx, uk.transpose);
+  if (in_place) {
+    a.rows = dy.data<float>();
+    a.rows_ld = out_;
+  }
+  gemm_drive(uk, rows, in_, out_, a,
              OperandSource{nullptr, 0, pack_transposed_right, &src, /*per_panel=*/true},
              GemmOutput{dx.data<float>(), in_}, buf, split);
   return Status::ok();
