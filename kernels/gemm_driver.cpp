@@ -5,6 +5,7 @@
 
 #include "engine/threads.hpp"
 #include "kernels/gemm_transpose.hpp"
+#include "kernels/gemm_ukernel_rows.hpp"
 
 namespace grasprt::kernels {
 namespace {
@@ -55,18 +56,6 @@ void pack_strided(const void* ctx, int64_t x0, int64_t xc, int64_t k0, int64_t k
           d[k * w + i] = i < n ? src[i * s->x_stride + k * s->k_stride] : 0.0f;
     }
   }
-}
-
-bool gemm_rows_in_place(const GemmUkernel& uk, int64_t ld) {
-  if (uk.fn_rows == nullptr) return false;
-  // L1: 64-byte lines, 64 sets (32 KiB, 8-way) on every AVX-512 part we run.
-  // Row starts' sets: at most MR / 2 rows may share one.
-  constexpr int64_t kLine = 64, kSets = 64;
-  int per_set[kSets] = {};
-  for (int i = 0; i < uk.mr; ++i)
-    if (++per_set[(i * ld * static_cast<int64_t>(sizeof(float)) / kLine) % kSets] > uk.mr / 2)
-      return false;
-  return true;
 }
 
 GemmBlocking gemm_blocking(int mr, int nr) {
@@ -121,9 +110,18 @@ size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, in
   return per * static_cast<size_t>(std::max(threads, 1));
 }
 
-void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
-                      int64_t k, const OperandSource& a, const OperandSource& b,
-                      const GemmOutput& c, float* a_buf, float* b_buf) {
+namespace {
+
+// A read in place by `fn` (A(x, k) = data[x * ld + k]) when fn != null.
+struct InPlaceA {
+  GemmUkernelRowsFn fn = nullptr;
+  const float* data = nullptr;
+  int64_t ld = 0;
+};
+
+void drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
+                 const OperandSource& a, const InPlaceA& ra, const OperandSource& b,
+                 const GemmOutput& c, float* a_buf, float* b_buf) {
   if (m0 >= m1 || n0 >= n1) return;
   const GemmBlocking bl = gemm_blocking(uk);
   const int MR = uk.mr, NR = uk.nr;
@@ -137,7 +135,6 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
   // packed: pack it then (into the buffer's first panel, which stays in
   // L1) instead of the whole nc x kc block first (a round trip through L2).
   const bool b_per_panel = !b.prepacked && b.per_panel && m1 - m0 <= mc_max;
-  const bool a_rows = !a.prepacked && a.rows != nullptr && uk.fn_rows != nullptr;
   for (int64_t jc = n0; jc < n1; jc += nc_max) {
     const int64_t nc = std::min(nc_max, n1 - jc);
     for (int64_t pc = 0; pc < k; pc += bl.kc) {
@@ -151,9 +148,11 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
         const float* ablk = nullptr;
-        if (a.prepacked) {
+        if (ra.fn) {
+          // read in place by the tiles below
+        } else if (a.prepacked) {
           ablk = prepacked_block(a, ic, pc, kc, MR);
-        } else if (!a_rows) {
+        } else {
           a.pack(a.ctx, ic, mc, pc, kc, MR, a_buf);
           ablk = a_buf;
         }
@@ -168,9 +167,8 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
           }
           const float* bp = b_per_panel ? b_buf : bblk + (jr / NR) * kc * NR;
           float* ct = c.data + (ic + ir) * c.ldc + jc + jr;
-          if (a_rows) {
-            uk.fn_rows(kc, a.rows + (ic + ir) * a.rows_ld + pc, a.rows_ld, bp, ct, c.ldc, mr, nr,
-                       init);
+          if (ra.fn) {
+            ra.fn(kc, ra.data + (ic + ir) * ra.ld + pc, ra.ld, bp, ct, c.ldc, mr, nr, init);
           } else {
             uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, ct, c.ldc, mr, nr, init);
           }
@@ -186,6 +184,55 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
   }
 }
 
+void drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
+           const InPlaceA& ra, const OperandSource& b, const GemmOutput& c, std::byte* scratch,
+           const GemmThreadSplit& split) {
+  const GemmBlocking bl = gemm_blocking(uk);
+  const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
+  const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), uk.mr));
+  const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
+  // The scratch layout of gemm_driver_scratch_bytes(a_packed = a.prepacked),
+  // also when A is read in place (its share then goes unused).
+  const size_t a_bytes = a.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(mc * kc));
+  const size_t b_bytes = b.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(nc * kc));
+  gemm_for_each_thread(
+      split, uk.mr, uk.nr, m, n, [&](int64_t t, int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
+        std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);
+        drive_range(uk, m0, m1, n0, n1, k, a, ra, b, c, reinterpret_cast<float*>(mine),
+                    reinterpret_cast<float*>(mine + a_bytes));
+      });
+}
+
+}  // namespace
+
+void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
+                      int64_t k, const OperandSource& a, const OperandSource& b,
+                      const GemmOutput& c, float* a_buf, float* b_buf) {
+  drive_range(uk, m0, m1, n0, n1, k, a, InPlaceA{}, b, c, a_buf, b_buf);
+}
+
+GemmUkernelRowsFn gemm_ukernel_rows(const GemmUkernel& uk) {
+  return uk.fn == f32_gemm_12x32_avx512 ? f32_gemm_12x32_avx512_rows : nullptr;
+}
+
+bool gemm_rows_in_place(const GemmUkernel& uk, int64_t ld) {
+  if (gemm_ukernel_rows(uk) == nullptr) return false;
+  // L1: 64-byte lines, 64 sets (32 KiB, 8-way) on the AVX-512 parts we run.
+  constexpr int64_t kLine = 64, kSets = 64;
+  int per_set[kSets] = {};
+  for (int i = 0; i < uk.mr; ++i)
+    if (++per_set[(i * ld * static_cast<int64_t>(sizeof(float)) / kLine) % kSets] > uk.mr / 2)
+      return false;
+  return true;
+}
+
+void gemm_drive_rows(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const float* a,
+                     int64_t lda, const OperandSource& b, const GemmOutput& c, std::byte* scratch,
+                     const GemmThreadSplit& split) {
+  drive(uk, m, n, k, OperandSource{}, InPlaceA{gemm_ukernel_rows(uk), a, lda}, b, c, scratch,
+        split);
+}
+
 void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
                 const OperandSource& b, const GemmOutput& c, std::byte* scratch) {
   gemm_drive(
@@ -196,18 +243,7 @@ void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const Op
 void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
                 const OperandSource& b, const GemmOutput& c, std::byte* scratch,
                 const GemmThreadSplit& split) {
-  const GemmBlocking bl = gemm_blocking(uk);
-  const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
-  const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), uk.mr));
-  const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
-  const size_t a_bytes = a.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(mc * kc));
-  const size_t b_bytes = b.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(nc * kc));
-  gemm_for_each_thread(
-      split, uk.mr, uk.nr, m, n, [&](int64_t t, int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
-        std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);
-        gemm_drive_range(uk, m0, m1, n0, n1, k, a, b, c, reinterpret_cast<float*>(mine),
-                         reinterpret_cast<float*>(mine + a_bytes));
-      });
+  drive(uk, m, n, k, a, InPlaceA{}, b, c, scratch, split);
 }
 
 }  // namespace grasprt::kernels

@@ -31,11 +31,6 @@ struct OperandSource {
   // tiles (it stays in L1) instead of the whole nc x kc block first. For
   // packers whose cost is per element (no per-call set-up).
   bool per_panel = false;
-  // A only: X(x, k) = rows[x * rows_ld + k], read in place by a microkernel
-  // with fn_rows (no A packing, the same bits). Without fn_rows the driver
-  // packs A with `pack` as usual.
-  const float* rows = nullptr;
-  int64_t rows_ld = 0;
 };
 
 // X(x, k) = data[x * x_stride + k * k_stride]. With k_stride == 1 the
@@ -62,12 +57,6 @@ inline OperandSource strided_b(const MatrixView& b, StridedX* holder,
 inline OperandSource prepacked(const PackedOperand& p) {
   return {p.data(), p.padded_outer(), nullptr, nullptr};
 }
-
-// Whether uk reads A in place (OperandSource::rows) from rows `ld` floats
-// apart: it has fn_rows, and its MR rows do not all fall in one L1 set
-// (ld a multiple of 1024 floats: 12 lines per k step in an 8-way set, which
-// made 1024^3 20 % slower than packing).
-bool gemm_rows_in_place(const GemmUkernel& uk, int64_t ld);
 
 // Blocking for an mr x nr microkernel tile (f32 and bf16 drivers alike).
 struct GemmBlocking {

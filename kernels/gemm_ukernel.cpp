@@ -5,12 +5,8 @@
 namespace grasprt::kernels {
 namespace {
 
-const GemmUkernel kAvx512Uk{12,
-                            32,
-                            f32_gemm_12x32_avx512,
-                            "f32_gemm_12x32_avx512",
-                            &kTransposeAvx512,
-                            f32_gemm_12x32_avx512_rows};
+const GemmUkernel kAvx512Uk{12, 32, f32_gemm_12x32_avx512, "f32_gemm_12x32_avx512",
+                            &kTransposeAvx512};
 const GemmUkernel kAvx2Uk{6, 16, f32_gemm_6x16_avx2, "f32_gemm_6x16_avx2", &kTransposeAvx2};
 const GemmUkernel kScalarUk{4, 8, f32_gemm_4x8_scalar, "f32_gemm_4x8_scalar", &kTransposeScalar};
 

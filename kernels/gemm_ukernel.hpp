@@ -31,12 +31,6 @@ struct TileInit {
 // c[i * ldc + j] for i < mr <= MR, j < nr <= NR.
 using GemmUkernelFn = void (*)(int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
                                int mr, int nr, const TileInit& init);
-// The same tile with A read in place from k-contiguous rows: A(row i, k) =
-// a[i * lda + k] for i < mr (nothing past row mr - 1 is read). The same
-// arithmetic in the same order as GemmUkernelFn on the packed panel of
-// those rows, so the same bits.
-using GemmUkernelRowsFn = void (*)(int64_t kc, const float* a, int64_t lda, const float* b,
-                                   float* c, int64_t ldc, int mr, int nr, const TileInit& init);
 
 struct TransposeKernel;  // kernels/gemm_transpose.hpp
 
@@ -47,8 +41,6 @@ struct GemmUkernel {
   const char* name;
   // The same ISA's transpose, for packing panels from k-contiguous rows.
   const TransposeKernel* transpose;
-  // A in place (null where the ISA has none: the driver packs A instead).
-  GemmUkernelRowsFn fn_rows = nullptr;
 };
 
 // The microkernel for a concrete fast path (kScalar, kAvx2, kAvx512); kBest
@@ -61,8 +53,6 @@ const GemmUkernel& gemm_ukernel();
 // Per-ISA entry points (defined in kernels/x86/*.cpp and gemm_ukernel_scalar.cpp).
 void f32_gemm_12x32_avx512(int64_t kc, const float* a, const float* b, float* c, int64_t ldc,
                            int mr, int nr, const TileInit& init);
-void f32_gemm_12x32_avx512_rows(int64_t kc, const float* a, int64_t lda, const float* b, float* c,
-                                int64_t ldc, int mr, int nr, const TileInit& init);
 void f32_gemm_6x16_avx2(int64_t kc, const float* a, const float* b, float* c, int64_t ldc, int mr,
                         int nr, const TileInit& init);
 void f32_gemm_4x8_scalar(int64_t kc, const float* a, const float* b, float* c, int64_t ldc, int mr,

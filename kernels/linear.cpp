@@ -6,6 +6,7 @@
 #include "engine/threads.hpp"
 #include "kernels/gemm_driver.hpp"
 #include "kernels/gemm_transpose.hpp"
+#include "kernels/gemm_ukernel_rows.hpp"
 
 #include "kernels/tensor_args.hpp"
 
@@ -206,15 +207,15 @@ Status Linear::vjp_input(const Tensor& dy, Tensor& dx, ScratchArena* scratch) co
   const bool over_m = !in_place && rows > in_;
   const GemmThreadSplit split = gemm_thread_split(uk.mr, uk.nr, rows, in_, out_,
                                                   /*a_prepacked=*/!over_m, /*b_prepacked=*/over_m);
-  OperandSource a =
-      strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx, uk.transpose);
+  const OperandSource b{nullptr, 0, pack_transposed_right, &src, /*per_panel=*/true};
+  const GemmOutput c{dx.data<float>(), in_};
   if (in_place) {
-    a.rows = dy.data<float>();
-    a.rows_ld = out_;
+    gemm_drive_rows(uk, rows, in_, out_, dy.data<float>(), out_, b, c, buf, split);
+  } else {
+    gemm_drive(uk, rows, in_, out_,
+               strided_a(MatrixView::row_major(dy.data<float>(), rows, out_), &sx, uk.transpose), b,
+               c, buf, split);
   }
-  gemm_drive(uk, rows, in_, out_, a,
-             OperandSource{nullptr, 0, pack_transposed_right, &src, /*per_panel=*/true},
-             GemmOutput{dx.data<float>(), in_}, buf, split);
   return Status::ok();
 }
 

@@ -10,6 +10,7 @@
 #include <immintrin.h>
 
 #include "kernels/gemm_ukernel.hpp"
+#include "kernels/gemm_ukernel_rows.hpp"
 #include "kernels/x86/gemm_tile_12x32_avx512.hpp"
 
 namespace grasprt::kernels {
