@@ -5,6 +5,7 @@
 
 #include "engine/threads.hpp"
 #include "kernels/gemm_transpose.hpp"
+#include "kernels/gemm_ukernel_rows.hpp"
 
 namespace grasprt::kernels {
 namespace {
@@ -109,9 +110,18 @@ size_t gemm_driver_scratch_bytes(const GemmUkernel& uk, int64_t m, int64_t n, in
   return per * static_cast<size_t>(std::max(threads, 1));
 }
 
-void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
-                      int64_t k, const OperandSource& a, const OperandSource& b,
-                      const GemmOutput& c, float* a_buf, float* b_buf) {
+namespace {
+
+// A read in place by `fn` (A(x, k) = data[x * ld + k]) when fn != null.
+struct InPlaceA {
+  GemmUkernelRowsFn fn = nullptr;
+  const float* data = nullptr;
+  int64_t ld = 0;
+};
+
+void drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1, int64_t k,
+                 const OperandSource& a, const InPlaceA& ra, const OperandSource& b,
+                 const GemmOutput& c, float* a_buf, float* b_buf) {
   if (m0 >= m1 || n0 >= n1) return;
   const GemmBlocking bl = gemm_blocking(uk);
   const int MR = uk.mr, NR = uk.nr;
@@ -137,8 +147,10 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
       }
       for (int64_t ic = m0; ic < m1; ic += mc_max) {
         const int64_t mc = std::min(mc_max, m1 - ic);
-        const float* ablk;
-        if (a.prepacked) {
+        const float* ablk = nullptr;
+        if (ra.fn) {
+          // read in place by the tiles below
+        } else if (a.prepacked) {
           ablk = prepacked_block(a, ic, pc, kc, MR);
         } else {
           a.pack(a.ctx, ic, mc, pc, kc, MR, a_buf);
@@ -154,8 +166,12 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
             init.col_bias = c.col_bias ? c.col_bias + jc + jr : nullptr;
           }
           const float* bp = b_per_panel ? b_buf : bblk + (jr / NR) * kc * NR;
-          uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, c.data + (ic + ir) * c.ldc + jc + jr, c.ldc, mr,
-                nr, init);
+          float* ct = c.data + (ic + ir) * c.ldc + jc + jr;
+          if (ra.fn) {
+            ra.fn(kc, ra.data + (ic + ir) * ra.ld + pc, ra.ld, bp, ct, c.ldc, mr, nr, init);
+          } else {
+            uk.fn(kc, ablk + (ir / MR) * kc * MR, bp, ct, c.ldc, mr, nr, init);
+          }
         };
         // The B micropanel (kc x NR, 32 KiB) stays in L1 across the A block.
         for (int64_t jr = 0; jr < nc; jr += NR) {
@@ -168,6 +184,55 @@ void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0,
   }
 }
 
+void drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
+           const InPlaceA& ra, const OperandSource& b, const GemmOutput& c, std::byte* scratch,
+           const GemmThreadSplit& split) {
+  const GemmBlocking bl = gemm_blocking(uk);
+  const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
+  const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), uk.mr));
+  const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
+  // The scratch layout of gemm_driver_scratch_bytes(a_packed = a.prepacked),
+  // also when A is read in place (its share then goes unused).
+  const size_t a_bytes = a.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(mc * kc));
+  const size_t b_bytes = b.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(nc * kc));
+  gemm_for_each_thread(
+      split, uk.mr, uk.nr, m, n, [&](int64_t t, int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
+        std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);
+        drive_range(uk, m0, m1, n0, n1, k, a, ra, b, c, reinterpret_cast<float*>(mine),
+                    reinterpret_cast<float*>(mine + a_bytes));
+      });
+}
+
+}  // namespace
+
+void gemm_drive_range(const GemmUkernel& uk, int64_t m0, int64_t m1, int64_t n0, int64_t n1,
+                      int64_t k, const OperandSource& a, const OperandSource& b,
+                      const GemmOutput& c, float* a_buf, float* b_buf) {
+  drive_range(uk, m0, m1, n0, n1, k, a, InPlaceA{}, b, c, a_buf, b_buf);
+}
+
+GemmUkernelRowsFn gemm_ukernel_rows(const GemmUkernel& uk) {
+  return uk.fn == f32_gemm_12x32_avx512 ? f32_gemm_12x32_avx512_rows : nullptr;
+}
+
+bool gemm_rows_in_place(const GemmUkernel& uk, int64_t ld) {
+  if (gemm_ukernel_rows(uk) == nullptr) return false;
+  // L1: 64-byte lines, 64 sets (32 KiB, 8-way) on the AVX-512 parts we run.
+  constexpr int64_t kLine = 64, kSets = 64;
+  int per_set[kSets] = {};
+  for (int i = 0; i < uk.mr; ++i)
+    if (++per_set[(i * ld * static_cast<int64_t>(sizeof(float)) / kLine) % kSets] > uk.mr / 2)
+      return false;
+  return true;
+}
+
+void gemm_drive_rows(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const float* a,
+                     int64_t lda, const OperandSource& b, const GemmOutput& c, std::byte* scratch,
+                     const GemmThreadSplit& split) {
+  drive(uk, m, n, k, OperandSource{}, InPlaceA{gemm_ukernel_rows(uk), a, lda}, b, c, scratch,
+        split);
+}
+
 void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
                 const OperandSource& b, const GemmOutput& c, std::byte* scratch) {
   gemm_drive(
@@ -178,18 +243,7 @@ void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const Op
 void gemm_drive(const GemmUkernel& uk, int64_t m, int64_t n, int64_t k, const OperandSource& a,
                 const OperandSource& b, const GemmOutput& c, std::byte* scratch,
                 const GemmThreadSplit& split) {
-  const GemmBlocking bl = gemm_blocking(uk);
-  const int64_t kc = std::min(bl.kc, std::max<int64_t>(k, 1));
-  const int64_t mc = std::min(bl.mc, round_up(std::max<int64_t>(m, 1), uk.mr));
-  const int64_t nc = std::min(bl.nc, round_up(std::max<int64_t>(n, 1), uk.nr));
-  const size_t a_bytes = a.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(mc * kc));
-  const size_t b_bytes = b.prepacked ? 0 : align64(sizeof(float) * static_cast<size_t>(nc * kc));
-  gemm_for_each_thread(
-      split, uk.mr, uk.nr, m, n, [&](int64_t t, int64_t m0, int64_t m1, int64_t n0, int64_t n1) {
-        std::byte* mine = scratch + static_cast<size_t>(t) * (a_bytes + b_bytes);
-        gemm_drive_range(uk, m0, m1, n0, n1, k, a, b, c, reinterpret_cast<float*>(mine),
-                         reinterpret_cast<float*>(mine + a_bytes));
-      });
+  drive(uk, m, n, k, a, InPlaceA{}, b, c, scratch, split);
 }
 
 }  // namespace grasprt::kernels
