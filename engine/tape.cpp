@@ -64,7 +64,7 @@ void Tape::begin() {
   if (chunks_.size() > 1 || (!chunks_.empty() && chunks_.back().size() < saved_high_)) {
     chunks_.clear();
     saved_capacity_ = 0;
-    Result<AlignedBuffer> b = AlignedBuffer::allocate(std::max(kMinChunk, round64(saved_high_)));
+    Result<LargeBlock> b = LargeBlock::allocate(std::max(kMinChunk, round64(saved_high_)));
     if (b.is_ok()) {
       saved_capacity_ = b->size();
       chunks_.push_back(std::move(b).value());
@@ -110,7 +110,7 @@ Result<std::byte*> Tape::arena_take(size_t bytes) {
   if (chunks_.empty() || chunk_used_ + b > chunks_.back().size()) {
     const size_t want =
         std::max({b, kMinChunk, chunks_.empty() ? size_t{0} : 2 * chunks_.back().size()});
-    GRASPRT_ASSIGN_OR_RETURN(AlignedBuffer buf, AlignedBuffer::allocate(want));
+    GRASPRT_ASSIGN_OR_RETURN(LargeBlock buf, LargeBlock::allocate(want));
     ++allocations_;
     saved_capacity_ += buf.size();
     chunks_.push_back(std::move(buf));

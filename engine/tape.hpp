@@ -184,8 +184,8 @@ class Tape {
   std::vector<VarInfo> vars_;
   std::vector<Tensor> saved_views_;  // every node's saved tensors, in save order
   // saved-tensor arena
-  std::vector<AlignedBuffer> chunks_;
-  size_t chunk_used_ = 0;  // bytes used in chunks_.back()
+  std::vector<LargeBlock> chunks_;  // huge-page advised (workspace.hpp)
+  size_t chunk_used_ = 0;           // bytes used in chunks_.back()
   size_t saved_used_ = 0, saved_high_ = 0, saved_capacity_ = 0;
   // gradient plan (cached by key)
   std::vector<size_t> plan_key_;

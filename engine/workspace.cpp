@@ -3,12 +3,35 @@
 #include <algorithm>
 #include <numeric>
 
+#include <sys/mman.h>
+
 namespace grasprt {
 namespace {
 size_t align_up(size_t v) {
   return (v + kTensorAlignment - 1) / kTensorAlignment * kTensorAlignment;
 }
 }  // namespace
+
+Result<LargeBlock> LargeBlock::allocate(size_t bytes) {
+  LargeBlock b;
+  if (bytes < kLargeBlockMin) {
+    GRASPRT_ASSIGN_OR_RETURN(b.buf_, AlignedBuffer::allocate(bytes));
+    b.data_ = b.buf_.data();
+    b.size_ = bytes;
+    return b;
+  }
+  const size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+  if (rounded < bytes || rounded + kHugePage < rounded)
+    return make_error(ErrorCode::kOutOfMemory, "allocation size overflows");
+  // The slack holds a 2-MiB aligned start inside the 64-byte aligned buffer.
+  GRASPRT_ASSIGN_OR_RETURN(b.buf_, AlignedBuffer::allocate(rounded + kHugePage));
+  const auto at = reinterpret_cast<uintptr_t>(b.buf_.data());
+  b.data_ = b.buf_.data() + ((kHugePage - at % kHugePage) % kHugePage);
+  // Advice only: without THP the block is an ordinary one.
+  (void)madvise(b.data_, rounded, MADV_HUGEPAGE);
+  b.size_ = bytes;
+  return b;
+}
 
 Result<Tensor> Workspace::tensor(SlotId slot, const Shape& shape, DType dtype) {
   if (slot < 0 || static_cast<size_t>(slot) >= offsets_.size()) {
@@ -38,12 +61,16 @@ std::vector<size_t> WorkspacePlanner::assign(size_t* peak) const {
                    [&](size_t a, size_t b) { return requests_[a].bytes > requests_[b].bytes; });
   std::vector<size_t> offsets(requests_.size(), 0);
   std::vector<size_t> placed;
+  placed.reserve(requests_.size());
+  // Intervals [offset, offset+size) of placed buffers live at the same time
+  // as the request being placed (one vector for all: a plan of a taped U-Net
+  // pass has ~1000 requests).
+  std::vector<std::pair<size_t, size_t>> busy;
   *peak = 0;
   for (size_t i : order) {
     const Request& r = requests_[i];
     const size_t size = align_up(r.bytes);
-    // Intervals [offset, offset+size) of placed buffers that are live at the same time.
-    std::vector<std::pair<size_t, size_t>> busy;
+    busy.clear();
     for (size_t j : placed) {
       const Request& o = requests_[j];
       if (o.first <= r.last && r.first <= o.last)
@@ -78,7 +105,7 @@ Result<Workspace> WorkspacePlanner::build() const {
   size_t peak = 0;
   Workspace ws;
   ws.offsets_ = assign(&peak);
-  GRASPRT_ASSIGN_OR_RETURN(ws.buffer_, AlignedBuffer::allocate(peak));
+  GRASPRT_ASSIGN_OR_RETURN(ws.buffer_, LargeBlock::allocate(peak));
   for (const auto& r : requests_) {
     ws.sizes_.push_back(r.bytes);
     ws.names_.push_back(r.name);
@@ -87,7 +114,7 @@ Result<Workspace> WorkspacePlanner::build() const {
 }
 
 ScratchArena::ScratchArena(size_t bytes) {
-  auto b = AlignedBuffer::allocate(bytes);
+  auto b = LargeBlock::allocate(bytes);
   if (b.is_ok()) buffer_ = std::move(b).value();
 }
 

@@ -18,6 +18,32 @@ namespace grasprt {
 
 using SlotId = int32_t;
 
+// An uninitialised 64-byte aligned block for the big, long-lived memory of a
+// run (workspaces, arenas). From kLargeBlockMin bytes up it is 2-MiB aligned,
+// rounded up to 2 MiB and advised for transparent huge pages
+// (madvise(MADV_HUGEPAGE); nothing happens where THP is off), so its first
+// touch faults once per 2 MiB instead of once per 4-KiB page. On the
+// benchmark VM a 4-KiB fault of fresh memory costs ~13 us against ~0.3 us
+// per 4 KiB with huge pages: the first two guided steps of a one-shot DDIM
+// run paid ~55 ms of faults (docs/diffusion.md "Session 7"). size() is the
+// requested size.
+class LargeBlock {
+ public:
+  static constexpr size_t kHugePage = size_t{2} << 20;
+  static constexpr size_t kLargeBlockMin = size_t{1} << 20;
+  LargeBlock() = default;
+  // kOutOfMemory rather than throwing; one AlignedBuffer allocation.
+  static Result<LargeBlock> allocate(size_t bytes);
+  std::byte* data() { return data_; }
+  const std::byte* data() const { return data_; }
+  size_t size() const { return size_; }
+
+ private:
+  AlignedBuffer buf_;
+  std::byte* data_ = nullptr;
+  size_t size_ = 0;
+};
+
 class Workspace {
  public:
   Workspace() = default;
@@ -30,7 +56,7 @@ class Workspace {
 
  private:
   friend class WorkspacePlanner;
-  AlignedBuffer buffer_;
+  LargeBlock buffer_;
   std::vector<size_t> offsets_;
   std::vector<size_t> sizes_;
   std::vector<std::string> names_;
@@ -72,7 +98,7 @@ class ScratchArena {
   size_t capacity() const { return buffer_.size(); }
 
  private:
-  AlignedBuffer buffer_;
+  LargeBlock buffer_;
   size_t used_ = 0;
   size_t high_ = 0;
 };

@@ -10,10 +10,16 @@ namespace {
 // pages a kernel touches become resident; the plan keeps the high-water.
 constexpr size_t kRecordingScratch = size_t{512} << 20;
 constexpr int64_t kLiveToEnd = std::numeric_limits<int64_t>::max();
+// The recording region: reserved address space, only the pages the recording
+// touches become resident. It holds every buffer of a recording without reuse
+// (what the pass would need unplanned), so it is capped: a bigger pass (e.g.
+// SD-1.5's) takes the rest per op and its peak grows by at most this much.
+constexpr size_t kRecordingRegion = size_t{64} << 20;
 }  // namespace
 
 struct ActivationPlan::Holder {
-  AlignedBuffer buf;
+  AlignedBuffer buf;                   // a per-op buffer, or
+  std::shared_ptr<LargeBlock> region;  // the recording region the buffer lies in
   std::shared_ptr<Log> log;
   size_t index = 0;
   int64_t generation = 0;
@@ -38,6 +44,10 @@ Status ActivationPlan::begin(std::span<const int64_t> key) {
   ++log_->generation;
   log_->open = true;
   if (scratch_.capacity() < kRecordingScratch) scratch_ = ScratchArena(kRecordingScratch);
+  region_used_ = 0;
+  region_.reset();
+  if (Result<LargeBlock> r = LargeBlock::allocate(kRecordingRegion); r.is_ok())
+    region_ = std::make_shared<LargeBlock>(std::move(r).value());
   if (scratch_.capacity() == 0)
     return make_error(ErrorCode::kOutOfMemory, "activation plan: cannot reserve kernel scratch");
   return Status::ok();
@@ -57,14 +67,22 @@ Result<Tensor> ActivationPlan::buffer(const Shape& shape) {
     return ws_.tensor(slots_[k], shape, DType::kF32);
   }
   auto h = std::make_shared<Holder>();
-  GRASPRT_ASSIGN_OR_RETURN(h->buf, AlignedBuffer::allocate(std::max<size_t>(bytes, 64)));
+  const size_t take = (std::max<size_t>(bytes, 64) + 63) & ~size_t{63};
+  void* data = nullptr;
+  if (region_ && take <= region_->size() - region_used_) {
+    data = region_->data() + region_used_;
+    region_used_ += take;
+    h->region = region_;
+  } else {
+    GRASPRT_ASSIGN_OR_RETURN(h->buf, AlignedBuffer::allocate(take));
+    data = h->buf.data();
+  }
   h->log = log_;
   h->index = sizes_.size();
   h->generation = log_->generation;
   sizes_.push_back(bytes);
   log_->released_at.push_back(kLiveToEnd);
   ++log_->next;
-  void* data = h->buf.data();
   return Tensor::borrow(data, shape, DType::kF32, std::shared_ptr<const void>(std::move(h)));
 }
 
@@ -85,6 +103,7 @@ Status ActivationPlan::end() {
     return Status::ok();
   }
   log_->open = false;
+  region_.reset();  // views of the recording's buffers keep it while they live
   ++recordings_;
   const auto total = static_cast<int64_t>(sizes_.size());
   WorkspacePlanner planner;
@@ -97,7 +116,9 @@ Status ActivationPlan::end() {
   unshared_ = planner.unshared_bytes();
   GRASPRT_ASSIGN_OR_RETURN(ws_, planner.build());
   scratch_high_ = scratch_.high_water();
-  scratch_ = ScratchArena(std::max<size_t>(scratch_high_, 64));
+  // At least a huge-page block (LargeBlock): its first planned pass then
+  // faults once, not once per 4 KiB.
+  scratch_ = ScratchArena(std::max(scratch_high_, LargeBlock::kLargeBlockMin));
   key_ = recording_key_;
   plan_ready_ = true;
   return Status::ok();

@@ -64,6 +64,13 @@ class ActivationPlan {
   };
   struct Holder;
   std::vector<int64_t> key_, recording_key_;
+  // The recording pass's buffers, bump-allocated from one huge-page block
+  // (workspace.hpp LargeBlock) while it lasts, per-op allocations after:
+  // fresh 4-KiB pages cost ~13 us a fault on the benchmark VM, and a per-op
+  // recording pass faulted ~3000 of them (docs/diffusion.md "Session 7").
+  // Shared with the buffers' views, which may outlive the pass.
+  std::shared_ptr<LargeBlock> region_;
+  size_t region_used_ = 0;
   std::vector<size_t> sizes_;
   std::vector<SlotId> slots_;
   std::shared_ptr<Log> log_;

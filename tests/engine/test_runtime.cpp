@@ -29,6 +29,25 @@ TEST(Workspace, DisjointLifetimesShareBytes) {
   EXPECT_EQ(ws.tensor(a, {251}, DType::kF32).status().code(), ErrorCode::kOutOfRange);
 }
 
+// Big blocks start on a 2-MiB boundary (huge pages can back them from the
+// first byte), small ones are plain 64-byte aligned buffers; both are one
+// engine allocation of at least the requested size, writable to the end.
+TEST(Workspace, LargeBlockIsHugePageAlignedFromOneMiB) {
+  for (const size_t bytes : {size_t{100}, LargeBlock::kLargeBlockMin - 64,
+                             LargeBlock::kLargeBlockMin, size_t{5} << 20}) {
+    const int64_t before = aligned_allocation_count();
+    LargeBlock b = LargeBlock::allocate(bytes).value();
+    EXPECT_EQ(aligned_allocation_count() - before, 1) << bytes;
+    EXPECT_EQ(b.size(), bytes);
+    const auto at = reinterpret_cast<uintptr_t>(b.data());
+    EXPECT_EQ(at % (bytes >= LargeBlock::kLargeBlockMin ? LargeBlock::kHugePage : 64), 0u) << bytes;
+    std::memset(b.data(), 0x5a, bytes);
+    EXPECT_EQ(static_cast<unsigned char>(b.data()[bytes - 1]), 0x5au);
+  }
+  EXPECT_EQ(LargeBlock::allocate(0).value().size(), 0u);
+  EXPECT_EQ(LargeBlock::allocate(~size_t{0} - 4096).status().code(), ErrorCode::kOutOfMemory);
+}
+
 TEST(Workspace, ScratchArenaExhausts) {
   ScratchArena arena(256);
   EXPECT_NE(arena.take(100), nullptr);

@@ -213,6 +213,36 @@ TEST(PlannedMemory, GuidedStepAllocatesNothingAfterWarmupAndIsBitIdentical) {
   EXPECT_EQ(news, 0);
 }
 
+// The recording step (fresh memory: the first guided step of every one-shot
+// ddim_run) takes its activations from one huge-page region, not one engine
+// buffer per request (each a run of fresh 4-KiB page faults), and gives the
+// unplanned path's bits.
+TEST(PlannedMemory, RecordingGuidedStepTakesItsActivationsFromOneRegion) {
+  Fixture& f = fixture();
+  ASSERT_TRUE(f.unet);
+  Tape tape;
+  auto ref = diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
+  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  for (const bool borrow : {false, true}) {
+    diffusion::GuidanceMemory mem;
+    mem.borrow_saves = borrow;
+    diffusion::GuidanceGrad g;
+    const int64_t before = aligned_allocation_count();
+    const Status st =
+        diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec, g);
+    const int64_t buffers = aligned_allocation_count() - before;
+    ASSERT_TRUE(st.is_ok()) << st.to_string();
+    EXPECT_EQ(std::memcmp(g.grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0) << borrow;
+    EXPECT_EQ(g.loss.loss, ref->loss.loss);
+    std::printf("recording guided step (borrow %d): %zu activation requests, %lld engine buffers\n",
+                borrow, mem.unet.plan.requests(), static_cast<long long>(buffers));
+    // Region, scratch, plan, tape arena and gradient plan, plus the ops' own
+    // temporaries; one per request would be > 1000.
+    EXPECT_GT(mem.unet.plan.requests(), 500u);
+    EXPECT_LT(buffers, 100);
+  }
+}
+
 // attention_loss with a reused scratch and value: the same bits as the
 // allocating form, and no allocation once warm.
 TEST(PlannedMemory, AttentionLossWithScratchAllocatesNothingWhenWarm) {
