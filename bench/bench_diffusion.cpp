@@ -9,11 +9,15 @@
 #include <benchmark/benchmark.h>
 
 #include <omp.h>
+#include <sys/resource.h>
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "bench/common/guidance_case.hpp"
 #include "engine/npy.hpp"
@@ -206,6 +210,112 @@ BENCHMARK(BM_DdimRun)
     ->ArgNames({"guided", "reused"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1)
+    ->UseRealTime();
+
+// The target's two one-shot runs in interleaved pairs (unguided, then
+// guided; fresh memory each, as one `grasprt grasp-sketch` pays), so a
+// drifting host moves both: counters are the medians of each and the median
+// of the per-pair ratios. 5 pairs, ~2.5 s.
+void BM_DdimRunOneShotPairs(benchmark::State& st) {
+  Fixture& f = fixture();
+  auto cfg = gd::DdimConfig{};
+  cfg.beta_start = 0.00085;
+  cfg.beta_end = 0.012;
+  cfg.beta_schedule = gd::BetaSchedule::kScaledLinear;
+  cfg.steps_offset = 1;
+  cfg.set_alpha_to_one = false;
+  cfg.clip_sample = false;
+  const auto sched = gd::DdimScheduler::create(cfg, 50).value();
+  const gd::GuidanceSpec g = grasprt::bench::guidance_case();
+  gd::DdimRunOptions plain, guided;
+  guided.guidance = &g;
+  std::vector<double> tu, tg, ratio, fu, fg;
+  auto ms = [&](const gd::DdimRunOptions& o, std::vector<double>& faults) {
+    rusage r0{}, r1{};
+    getrusage(RUSAGE_SELF, &r0);
+    const auto t0 = std::chrono::steady_clock::now();
+    benchmark::DoNotOptimize(gd::ddim_run(*f.unet, sched, f.z, f.cond, f.ctx, o));
+    const auto t1 = std::chrono::steady_clock::now();
+    getrusage(RUSAGE_SELF, &r1);
+    faults.push_back(static_cast<double>(r1.ru_minflt - r0.ru_minflt));
+    return std::chrono::duration<double, std::milli>(t1 - t0).count();
+  };
+  for (auto _ : st) {
+    tu.push_back(ms(plain, fu));
+    tg.push_back(ms(guided, fg));
+    ratio.push_back(tg.back() / tu.back());
+  }
+  // The first pair is what one CLI process pays (later runs find pages the
+  // allocator kept); the first guided run also warms what no run frees.
+  st.counters["first_ratio"] = ratio.front();
+  st.counters["first_guided_ms"] = tg.front();
+  st.counters["first_guided_flt"] = fg.front();
+  st.counters["first_unguided_flt"] = fu.front();
+  st.counters["later_guided_flt"] = fg.back();
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0.0 : v[v.size() / 2];
+  };
+  st.counters["unguided_ms"] = median(tu);
+  st.counters["guided_ms"] = median(tg);
+  st.counters["ratio"] = median(ratio);
+}
+BENCHMARK(BM_DdimRunOneShotPairs)->Unit(benchmark::kMillisecond)->Iterations(5)->UseRealTime();
+
+// The one-shot guided run's first steps, phase by phase, on fresh memory
+// (borrow:1/0 = GuidanceMemory::borrow_saves): the guided step that records
+// its plan, the forward that records its plan, the first planned forward
+// and guided step (their plans' fresh blocks), and one warm pass of each.
+// Counters: ms per phase and minor page faults per phase (getrusage).
+void BM_OneShotPhases(benchmark::State& st) {
+  Fixture& f = fixture();
+  const gd::GuidanceSpec g = grasprt::bench::guidance_case();
+  grasprt::Tensor out = f.unet->forward(f.sample, 333, f.ctx).value();
+  constexpr int kPhases = 6;
+  static const char* const kNames[kPhases] = {"g_rec",   "f_rec",  "f_plan1",
+                                              "g_plan1", "f_warm", "g_warm"};
+  double ms[kPhases] = {}, faults[kPhases] = {};
+  for (auto _ : st) {
+    gd::DdimMemory mem;
+    mem.guided.borrow_saves = st.range(0) != 0;
+    for (int p = 0; p < kPhases; ++p) {
+      rusage r0{}, r1{};
+      getrusage(RUSAGE_SELF, &r0);
+      const auto t0 = std::chrono::steady_clock::now();
+      const bool guided = p == 0 || p == 3 || p == 5;
+      if (guided) {
+        benchmark::DoNotOptimize(gd::attention_guidance_grad(*f.unet, mem.guided, f.z, f.cond, 981,
+                                                             f.ctx, g, mem.guided_step));
+      } else {
+        benchmark::DoNotOptimize(f.unet->forward(f.sample, 333, f.ctx, mem.unet, out));
+      }
+      const auto t1 = std::chrono::steady_clock::now();
+      getrusage(RUSAGE_SELF, &r1);
+      ms[p] += std::chrono::duration<double, std::milli>(t1 - t0).count();
+      faults[p] += static_cast<double>(r1.ru_minflt - r0.ru_minflt);
+    }
+  }
+  {
+    gd::DdimMemory mem;  // the guided plan's sizes (one more recording, untimed)
+    mem.guided.borrow_saves = st.range(0) != 0;
+    benchmark::DoNotOptimize(gd::attention_guidance_grad(*f.unet, mem.guided, f.z, f.cond, 981,
+                                                         f.ctx, g, mem.guided_step));
+    st.counters["g_plan_MiB"] = static_cast<double>(mem.guided.unet.plan.peak_bytes()) / (1 << 20);
+    st.counters["g_unshared_MiB"] =
+        static_cast<double>(mem.guided.unet.plan.unshared_bytes()) / (1 << 20);
+  }
+  const auto n = static_cast<double>(st.iterations());
+  for (int p = 0; p < kPhases; ++p) {
+    st.counters[std::string(kNames[p]) + "_ms"] = ms[p] / n;
+    st.counters[std::string(kNames[p]) + "_flt"] = faults[p] / n;
+  }
+}
+BENCHMARK(BM_OneShotPhases)
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("borrow")
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(0.5)
     ->UseRealTime();
 
 // One fork/join of a 2-thread team with a trivial body: the engine's pool

@@ -40,11 +40,12 @@ struct GuidanceGrad {
 // overload) allocates nothing (tests/models/test_planned_memory.cpp).
 struct GuidanceMemory {
   // The tape keeps views of the pass's buffers instead of copying what the
-  // VJPs read (Tape::set_borrow_saves): planned steps are ~13% faster at the
-  // 16x16 U-Net, but the recording step keeps every saved buffer alive and
-  // costs ~3x more (fresh pages: 64-69 ms against 18-21 ms measured). Worth
-  // it when the memory is reused for many steps or runs (DdimMemory); the
-  // one-shot ddim_run turns it off. Same gradients either way.
+  // VJPs read (Tape::set_borrow_saves): planned steps are ~10% faster at the
+  // 16x16 U-Net, for a bigger plan (8.5 vs 5.3 MiB there). Until session 7
+  // the recording step cost ~3x more this way (every saved buffer a fresh
+  // run of 4-KiB page faults); with the recording in one huge-page region
+  // (activation_plan.hpp) it costs about a copying one, so the one-shot
+  // ddim_run borrows too. Same gradients either way.
   bool borrow_saves = true;
   UNetMemory unet;
   Tape tape;

@@ -126,10 +126,11 @@ Result<Tensor> ddim_run(const UNet2DConditionModel& unet, const DdimScheduler& s
                         const Tensor& z0, const Tensor& cond, const Tensor& context,
                         const DdimRunOptions& opt, std::vector<Tensor>* trajectory,
                         std::vector<GuidedStepRecord>* records) {
+  // Borrowing saves (GuidanceMemory's default) here too: with the recording
+  // pass in one huge-page region its recording step is no dearer than a
+  // copying one, and its planned steps are faster (docs/diffusion.md
+  // "Session 7").
   DdimMemory memory;
-  // Used for this run only: a borrowing plan's recording step would cost
-  // more than its 2 planned guided steps save (attention_guidance.hpp).
-  memory.guided.borrow_saves = false;
   return ddim_run(unet, sched, z0, cond, context, opt, memory, trajectory, records);
 }
 

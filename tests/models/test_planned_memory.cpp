@@ -237,9 +237,9 @@ TEST(PlannedMemory, RecordingGuidedStepTakesItsActivationsFromOneRegion) {
     std::printf("recording guided step (borrow %d): %zu activation requests, %lld engine buffers\n",
                 borrow, mem.unet.plan.requests(), static_cast<long long>(buffers));
     // Region, scratch, plan, tape arena and gradient plan, plus the ops' own
-    // temporaries; one per request would be > 1000.
-    EXPECT_GT(mem.unet.plan.requests(), 500u);
-    EXPECT_LT(buffers, 100);
+    // temporaries (11 measured); one per request would be > 400.
+    EXPECT_GT(mem.unet.plan.requests(), 400u);
+    EXPECT_LT(buffers, 40);
   }
 }
 

@@ -216,6 +216,19 @@ TEST(UNetReference, ReusedDdimMemoryIsBitIdenticalToFreshMemory) {
   EXPECT_EQ(mem.unet.plan.recordings(), unet_rec);
   EXPECT_EQ(mem.guided.unet.plan.recordings(), guided_rec);
   EXPECT_EQ(mem.guided.tape.allocations(), tape_allocs);
+  // The one-shot run borrows the tape's saves (GuidanceMemory's default);
+  // memory that copies them gives the same bits.
+  diffusion::DdimMemory copying;
+  copying.guided.borrow_saves = false;
+  std::vector<diffusion::GuidedStepRecord> rec_c;
+  auto c =
+      diffusion::ddim_run(*r.unet, sched.value(), z0, cond, ctx, opt, copying, nullptr, &rec_c);
+  ASSERT_TRUE(c.is_ok()) << c.status().to_string();
+  EXPECT_EQ(std::memcmp(c->raw(), fresh->raw(), fresh->nbytes()), 0);
+  ASSERT_EQ(rec_c.size(), 2u);
+  for (size_t i = 0; i < 2; ++i)
+    EXPECT_EQ(std::memcmp(rec_c[i].grad.raw(), rec_fresh[i].grad.raw(), rec_fresh[i].grad.nbytes()),
+              0);
   // the guidance moved the result: the comparison is not between two no-ops
   diffusion::DdimRunOptions plain;
   auto unguided = diffusion::ddim_run(*r.unet, sched.value(), z0, cond, ctx, plain, mem);
