@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "engine/aligned_buffer.hpp"
@@ -32,6 +33,17 @@ class LargeBlock {
   static constexpr size_t kHugePage = size_t{2} << 20;
   static constexpr size_t kLargeBlockMin = size_t{1} << 20;
   LargeBlock() = default;
+  // A moved-from block is empty (size 0, no data), not a dangling view.
+  LargeBlock(LargeBlock&& o) noexcept
+      : buf_(std::move(o.buf_)),
+        data_(std::exchange(o.data_, nullptr)),
+        size_(std::exchange(o.size_, 0)) {}
+  LargeBlock& operator=(LargeBlock&& o) noexcept {
+    buf_ = std::move(o.buf_);
+    data_ = std::exchange(o.data_, nullptr);
+    size_ = std::exchange(o.size_, 0);
+    return *this;
+  }
   // kOutOfMemory rather than throwing; one AlignedBuffer allocation.
   static Result<LargeBlock> allocate(size_t bytes);
   std::byte* data() { return data_; }
