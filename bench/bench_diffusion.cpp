@@ -179,8 +179,8 @@ void BM_UNetForwardRecording(benchmark::State& st) {
 }
 BENCHMARK(BM_UNetForwardRecording)->Unit(benchmark::kMillisecond)->MinTime(0.5)->UseRealTime();
 
-void BM_DdimRun(benchmark::State& st) {
-  Fixture& f = fixture();
+// Stable Diffusion's DDIM configuration, 50 steps: the runs the target names.
+gd::DdimScheduler sd_ddim_50() {
   auto cfg = gd::DdimConfig{};
   cfg.beta_start = 0.00085;
   cfg.beta_end = 0.012;
@@ -188,7 +188,12 @@ void BM_DdimRun(benchmark::State& st) {
   cfg.steps_offset = 1;
   cfg.set_alpha_to_one = false;
   cfg.clip_sample = false;
-  const auto sched = gd::DdimScheduler::create(cfg, 50).value();
+  return gd::DdimScheduler::create(cfg, 50).value();
+}
+
+void BM_DdimRun(benchmark::State& st) {
+  Fixture& f = fixture();
+  const gd::DdimScheduler sched = sd_ddim_50();
   const gd::GuidanceSpec g = grasprt::bench::guidance_case();
   gd::DdimRunOptions opt;
   if (st.range(0)) opt.guidance = &g;
@@ -218,14 +223,7 @@ BENCHMARK(BM_DdimRun)
 // of the per-pair ratios. 5 pairs, ~2.5 s.
 void BM_DdimRunOneShotPairs(benchmark::State& st) {
   Fixture& f = fixture();
-  auto cfg = gd::DdimConfig{};
-  cfg.beta_start = 0.00085;
-  cfg.beta_end = 0.012;
-  cfg.beta_schedule = gd::BetaSchedule::kScaledLinear;
-  cfg.steps_offset = 1;
-  cfg.set_alpha_to_one = false;
-  cfg.clip_sample = false;
-  const auto sched = gd::DdimScheduler::create(cfg, 50).value();
+  const gd::DdimScheduler sched = sd_ddim_50();
   const gd::GuidanceSpec g = grasprt::bench::guidance_case();
   gd::DdimRunOptions plain, guided;
   guided.guidance = &g;
