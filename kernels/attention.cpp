@@ -310,7 +310,7 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
   }
   // head dims <= the pair width (the small config's 8): V rows two keys per
   // vector; whole vectors + a half one (d 40 on AVX-512): the last pair_d
-  // channels so
+  // channels two keys per vector, the others from the channel panels below
   const int64_t pair_d = avx2 ? x86::avx2::attn_pair_dim() : x86::avx512::attn_pair_dim();
   const bool pairs =
       (d.dv <= pair_d || x86::attn_pair_tail(d.dv, pair_d)) && d.lk <= x86::attn_whole_row_keys;

@@ -6,6 +6,7 @@
 #include <algorithm>
 
 #include "kernels/conv3d_direct.hpp"
+#include "kernels/x86/bf16_pairs_avx512bf16.hpp"
 
 namespace grasprt::kernels {
 
@@ -37,10 +38,7 @@ GRASPRT_CONV3D_TARGET void bf16_pack_rows_avx512bf16(const float* src, int64_t c
                                                      int64_t h, int64_t w, Conv3dRows rows,
                                                      int64_t d0, int64_t d1, int64_t c0, int64_t c1,
                                                      uint32_t* dst) {
-  alignas(64) static constexpr uint16_t kIdx[32] = {0,  16, 1,  17, 2,  18, 3,  19, 4,  20, 5,
-                                                    21, 6,  22, 7,  23, 8,  24, 9,  25, 10, 26,
-                                                    11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
-  const __m512i interleave = _mm512_load_si512(kIdx);
+  const __m512i interleave = x86::bf16_pair_interleave();
   const int64_t pairs = (cin + 1) / 2, plane = h * w, vol = d * plane;
   // Pairs [c0, c1) only.
   for (int64_t id = d0; id < d1; ++id)
@@ -58,16 +56,13 @@ GRASPRT_CONV3D_TARGET void bf16_pack_rows_avx512bf16(const float* src, int64_t c
         for (; v + 16 <= w; v += 16) {
           const __m512 a = _mm512_loadu_ps(s0 + v);
           const __m512 b = s1 ? _mm512_loadu_ps(s1 + v) : _mm512_setzero_ps();
-          const __m512i ab = (__m512i)_mm512_cvtne2ps_pbh(b, a);
-          _mm512_storeu_si512(o + v, _mm512_permutexvar_epi16(interleave, ab));
+          _mm512_storeu_si512(o + v, x86::bf16_pairs(a, b, interleave));
         }
         for (; v < w; v += 16) {
           const __mmask16 m = lane_mask(v, w);
           const __m512 a = _mm512_maskz_loadu_ps(m, s0 + v);
           const __m512 b = s1 ? _mm512_maskz_loadu_ps(m, s1 + v) : _mm512_setzero_ps();
-          // [a0..a15, b0..b15] in bf16, then interleaved to a0 b0 a1 b1 ...
-          const __m512i ab = (__m512i)_mm512_cvtne2ps_pbh(b, a);
-          _mm512_mask_storeu_epi32(o + v, m, _mm512_permutexvar_epi16(interleave, ab));
+          _mm512_mask_storeu_epi32(o + v, m, x86::bf16_pairs(a, b, interleave));
         }
       }
 }

@@ -7,6 +7,7 @@
 #include <algorithm>
 
 #include "kernels/conv3d_direct.hpp"
+#include "kernels/x86/bf16_pairs_avx512bf16.hpp"
 
 namespace grasprt::kernels {
 
@@ -70,10 +71,7 @@ GRASPRT_LANE_ROWS_BF16_TARGET void bf16_pack_lane_rows_avx512bf16(const float* x
                                                                   const ConvGeometry& g, int64_t r,
                                                                   int64_t nvec, int64_t i0,
                                                                   int64_t i1, uint32_t* dst) {
-  alignas(64) static constexpr uint16_t kIdx[32] = {0,  16, 1,  17, 2,  18, 3,  19, 4,  20, 5,
-                                                    21, 6,  22, 7,  23, 8,  24, 9,  25, 10, 26,
-                                                    11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
-  const __m512i interleave = _mm512_load_si512(kIdx);
+  const __m512i interleave = x86::bf16_pair_interleave();
   const int64_t pairs = (g.cin + 1) / 2, plane = g.ih * g.iw;
   for (int64_t i = i0; i < i1; ++i) {
     const LaneRowsTap tp = lane_rows_tap(g, i / nvec);
@@ -83,9 +81,7 @@ GRASPRT_LANE_ROWS_BF16_TARGET void bf16_pack_lane_rows_avx512bf16(const float* x
       const __m512 a = lane_rows_vector(x + 2 * cp * plane, g, tp, r, q);
       const __m512 b = 2 * cp + 1 < g.cin ? lane_rows_vector(x + (2 * cp + 1) * plane, g, tp, r, q)
                                           : _mm512_setzero_ps();
-      // [a0..a15, b0..b15] in bf16 (round to nearest even), then a0 b0 a1 b1 ...
-      const __m512i ab = (__m512i)_mm512_cvtne2ps_pbh(b, a);
-      _mm512_storeu_si512(out + cp * 16, _mm512_permutexvar_epi16(interleave, ab));
+      _mm512_storeu_si512(out + cp * 16, x86::bf16_pairs(a, b, interleave));
     }
   }
 }
