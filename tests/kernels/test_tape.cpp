@@ -348,7 +348,7 @@ TEST(Tape, ResidualAddSharesTheOutputGradientBufferWithSameBits) {
       if (want_t) num_t += std::pow(shared.gt.data<float>()[i] - xv, 2);
     }
     EXPECT_LE(std::sqrt(num / den), 1e-6) << want_t;
-    EXPECT_LE(num_t, 0.0) << want_t;  // dl/dt = x exactly (a copy of x through the mul's VJP)
+    EXPECT_EQ(num_t, 0.0) << want_t;  // dl/dt = x exactly (a copy of x through the mul's VJP)
   }
 }
 
