@@ -27,13 +27,16 @@ struct Isa {
   void (*span)(BinaryOp, const float*, int64_t, const float*, int64_t, float*, int64_t, bool);
   void (*copy)(const float*, float*, int64_t, bool);
   float (*sum)(const float*, int64_t);
+  float (*copy_sum)(const float*, float*, int64_t, bool);
 };
 Isa isa_for(KernelPath p) {
   if (p == KernelPath::kAvx512)
-    return {x86::avx512::f32_binary_span, x86::avx512::f32_copy, x86::avx512::f32_sum};
+    return {x86::avx512::f32_binary_span, x86::avx512::f32_copy, x86::avx512::f32_sum,
+            x86::avx512::f32_copy_sum};
   if (p == KernelPath::kAvx2)
-    return {x86::avx2::f32_binary_span, x86::avx2::f32_copy, x86::avx2::f32_sum};
-  return {nullptr, nullptr, nullptr};
+    return {x86::avx2::f32_binary_span, x86::avx2::f32_copy, x86::avx2::f32_sum,
+            x86::avx2::f32_copy_sum};
+  return {nullptr, nullptr, nullptr, nullptr};
 }
 
 // Output dims with per-operand element strides (0 where broadcast),
@@ -219,9 +222,13 @@ T row_sum(BinaryOp op, const T* g, const T* y, int64_t sy, int64_t n) {
 // along the contiguous last dim, dx rows x column chunks); every dx element
 // is summed by one thread over the reduced index space in a fixed order, so
 // results are bit-identical for any thread count.
+// copy_to (add only, x broadcast along the last dim, f32 on an AVX path:
+// see reduce_fuses_copy): the other operand's gradient, dout's copy, is
+// written in the same pass (each span of dout read once; stream: with
+// non-temporal stores).
 template <typename T>
-void fast_reduce_grad(BinaryOp op, const Plan& p, const T* y, const T* dout, T* dx,
-                      const Isa& isa) {
+void fast_reduce_grad(BinaryOp op, const Plan& p, const T* y, const T* dout, T* dx, const Isa& isa,
+                      T* copy_to = nullptr, bool stream = false) {
   const int last = p.rank - 1;
   std::array<int64_t, kMaxRank> so{};
   so[static_cast<size_t>(last)] = 1;
@@ -265,6 +272,10 @@ void fast_reduce_grad(BinaryOp op, const Plan& p, const T* y, const T* dout, T* 
               int64_t ro, ra, rb;
               red.offsets(r, &ro, &ra, &rb);
               if constexpr (std::is_same_v<T, float>) {
+                if (copy_to) {
+                  s += isa.copy_sum(dout + ko + ro, copy_to + ko + ro, len, stream);
+                  continue;
+                }
                 if (isa.sum && op == BinaryOp::kAdd) {
                   s += isa.sum(dout + ko + ro, len);
                   continue;
@@ -389,6 +400,31 @@ void grad_for(BinaryOp op, const Shape& os, const Tensor& x, const Tensor& y, co
   fast_reduce_grad(op, make_plan(os, x.shape(), y.shape()), y.data<T>(), g, d, isa);
 }
 
+// The add VJP with one operand of the output's shape (its gradient: a copy
+// of dout) and one broadcast along the output's last dim (the (1, C, 1, 1)
+// bias over H x W: a per-element sum of dout's spans), as one pass over
+// dout that writes the copy and sums each span (f32_copy_sum: the sums'
+// bits are those of the separate reduction). False where it does not apply
+// (the caller then runs the two gradients separately).
+bool fused_add_vjp(BinaryOp op, const Shape& os, const Tensor& a, const Tensor& b,
+                   const Tensor& dout, Tensor& da, Tensor& db, KernelPath p) {
+  const Isa isa = isa_for(p);
+  if (op != BinaryOp::kAdd || !isa.copy_sum || os.numel() == 0) return false;
+  const bool a_full = a.shape() == os, b_full = b.shape() == os;
+  if (a_full == b_full) return false;
+  const Tensor& full = a_full ? a : b;  // copy gets dout
+  const Tensor& red = a_full ? b : a;
+  Tensor& dfull = a_full ? da : db;
+  Tensor& dred = a_full ? db : da;
+  (void)full;
+  if (dfull.raw() == dout.raw()) return false;  // aliased: nothing to copy
+  const Plan plan = make_plan(os, red.shape(), full.shape());
+  if (plan.sa[static_cast<size_t>(plan.rank - 1)] != 0) return false;
+  fast_reduce_grad(op, plan, full.data<float>(), dout.data<float>(), dred.data<float>(), isa,
+                   dfull.data<float>(), stream_bytes(os.numel()));
+  return true;
+}
+
 // A gradient buffer that shares dout's storage is allowed only where the
 // VJP is the identity (add, operand of the output's shape): dx = dout there.
 Status check_alias(BinaryOp op, const char* name, const char* grad, const Tensor& x,
@@ -442,6 +478,8 @@ Status binary_vjp(BinaryOp op, const Tensor& a, const Tensor& b, const Tensor& d
   GRASPRT_RETURN_IF_ERROR(check_alias(op, name, "da", a, os, dout, da));
   GRASPRT_RETURN_IF_ERROR(check_alias(op, name, "db", b, os, dout, db));
   GRASPRT_ASSIGN_OR_RETURN(const KernelPath p, detail::path_for(a.dtype(), path));
+  if (a.dtype() == DType::kF32 && da && db && fused_add_vjp(op, os, a, b, dout, *da, *db, p))
+    return Status::ok();
   if (a.dtype() == DType::kF64) {
     if (da) grad_for<double>(op, os, a, b, dout, *da, p);
     if (db) grad_for<double>(op, os, b, a, dout, *db, p);

@@ -96,3 +96,43 @@ float f32_sum(const float* p, int64_t n) {
   for (; i < n; i += W) s0 = Simd::add(s0, Simd::load(p + i, std::min<int64_t>(W, n - i)));
   return Simd::hsum(Simd::add(Simd::add(s0, s1), Simd::add(s2, s3)));
 }
+
+namespace {
+
+template <bool kStream>
+int64_t copy_sum_body(const float* src, float* dst, int64_t n, Simd::V* s) {
+  constexpr int W = Simd::kW;
+  int64_t i = 0;
+  for (; i + 4 * W <= n; i += 4 * W) {
+    const Simd::V v0 = Simd::load(src + i), v1 = Simd::load(src + i + W);
+    const Simd::V v2 = Simd::load(src + i + 2 * W), v3 = Simd::load(src + i + 3 * W);
+    s[0] = Simd::add(s[0], v0);
+    s[1] = Simd::add(s[1], v1);
+    s[2] = Simd::add(s[2], v2);
+    s[3] = Simd::add(s[3], v3);
+    put<kStream>(dst + i, v0);
+    put<kStream>(dst + i + W, v1);
+    put<kStream>(dst + i + 2 * W, v2);
+    put<kStream>(dst + i + 3 * W, v3);
+  }
+  return i;
+}
+
+}  // namespace
+
+// f32_copy and f32_sum in one pass: dst = src, returns f32_sum(src, n)'s
+// bits (the same accumulators in the same order), so a copying VJP whose
+// other operand's gradient is the sum of this span reads src once.
+float f32_copy_sum(const float* src, float* dst, int64_t n, bool stream) {
+  constexpr int W = Simd::kW;
+  Simd::V s[4] = {Simd::zero(), Simd::zero(), Simd::zero(), Simd::zero()};
+  int64_t i = stream ? copy_sum_body<true>(src, dst, n, s) : copy_sum_body<false>(src, dst, n, s);
+  for (; i < n; i += W) {
+    const int64_t left = std::min<int64_t>(W, n - i);
+    const Simd::V v = Simd::load(src + i, left);
+    s[0] = Simd::add(s[0], v);
+    Simd::store(dst + i, v, left);
+  }
+  if (stream) Simd::store_fence();
+  return Simd::hsum(Simd::add(Simd::add(s[0], s[1]), Simd::add(s[2], s[3])));
+}

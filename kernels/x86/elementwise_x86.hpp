@@ -13,12 +13,14 @@ namespace grasprt::kernels::x86 {
 // aligned full vectors (outputs far larger than the caches), fenced before
 // returning; f32_binary_span streams only where one operand is broadcast
 // (measured: see elementwise_body.inc). f32_sum: sum of n floats, 4 vector accumulators in a fixed
-// order.
+// order. f32_copy_sum: f32_copy and f32_sum of src in one pass (f32_sum's
+// bits).
 #define GRASPRT_ELEMENTWISE_DECLS                                                           \
   void f32_binary_span(BinaryOp op, const float* a, int64_t sa, const float* b, int64_t sb, \
                        float* y, int64_t n, bool stream);                                   \
   void f32_copy(const float* src, float* dst, int64_t n, bool stream);                      \
-  float f32_sum(const float* p, int64_t n);
+  float f32_sum(const float* p, int64_t n);                                                 \
+  float f32_copy_sum(const float* src, float* dst, int64_t n, bool stream);
 namespace avx512 {
 GRASPRT_ELEMENTWISE_DECLS
 }

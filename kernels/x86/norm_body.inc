@@ -138,8 +138,11 @@ inline Simd::V silu_grad_v(Simd::V z) {
 // non-temporal stores for outputs far larger than the caches (no read for
 // ownership of y's lines, which would otherwise cost a third memory pass);
 // only for full vectors at 64-byte-aligned addresses, plain stores elsewhere.
+// pf (elements, 0: none): each line of x + pf is prefetched into L2 (the
+// team forward's next row, so its DRAM reads overlap this pass's SiLU).
 template <bool kStream>
-inline void affine_span(const float* x, float* y, int64_t n, Simd::V a, Simd::V b, bool silu) {
+inline void affine_span(const float* x, float* y, int64_t n, Simd::V a, Simd::V b, bool silu,
+                        int64_t pf = 0) {
   constexpr int W = Simd::kW;
   int64_t i = 0;
   if (kStream)
@@ -151,6 +154,8 @@ inline void affine_span(const float* x, float* y, int64_t n, Simd::V a, Simd::V 
   // 4 vectors per step: short spans (U-Net 8x8: 4 vectors per channel)
   // otherwise leave the divides of one channel waiting on loop overhead
   for (; i + 4 * W <= n; i += 4 * W) {
+    if (pf != 0)
+      for (int64_t k = 0; k < 4 * W; k += 16) __builtin_prefetch(x + pf + i + k, 0, 2);
     Simd::V z[4];
     for (int k = 0; k < 4; ++k) z[k] = Simd::fmadd(Simd::load(x + i + k * W), a, b);
     if (silu)
@@ -192,9 +197,10 @@ inline void affine_channels(const float* x, float* y, const float* gamma, const 
 // Elements [e0, e1) of one group-norm row (s > 1) given its statistics;
 // gamma/beta: this row's cg values or null. Channels last to first, as
 // norm_rows; the same per-element arithmetic, so the same bits.
+// pf: see affine_span.
 void affine_range(const float* xr, float* yr, const float* gamma, const float* beta, int64_t cg,
                   int64_t s, int64_t e0, int64_t e1, float mean, float rstd, bool silu,
-                  bool stream) {
+                  bool stream, int64_t pf) {
   (void)cg;
   if (e0 >= e1) return;
   for (int64_t c = (e1 - 1) / s; c >= e0 / s; --c) {
@@ -206,9 +212,9 @@ void affine_range(const float* xr, float* yr, const float* gamma, const float* b
       b *= Simd::kNegLog2e;
     }
     if (stream)
-      affine_span<true>(xr + lo, yr + lo, hi - lo, Simd::set1(a), Simd::set1(b), silu);
+      affine_span<true>(xr + lo, yr + lo, hi - lo, Simd::set1(a), Simd::set1(b), silu, pf);
     else
-      affine_span<false>(xr + lo, yr + lo, hi - lo, Simd::set1(a), Simd::set1(b), silu);
+      affine_span<false>(xr + lo, yr + lo, hi - lo, Simd::set1(a), Simd::set1(b), silu, pf);
   }
   if (stream) Simd::store_fence();
 }
@@ -417,6 +423,208 @@ inline SiluSums silu_vjp_pass1(const float* xr, const float* dyr, float* dxr, co
   return {static_cast<double>(Simd::hsum(sg)), static_cast<double>(Simd::hsum(sgx))};
 }
 
+// plain_vjp_sums_given and norm_rows_vjp's final pass for rows of s > 1
+// with s % (2 W) == 0 (every U-Net / 3-D U-Net group), without masks: the
+// same operations on the same operands in the same order (per row: one
+// f32 accumulator for A, two alternating ones for B, flushed to f64 every
+// kStatChunk elements and at the row's end), so the same bits. R rows are
+// summed side by side: each row's A is one serial chain of adds, which
+// bounded the one-row loop at the add latency (3-4 cycles per vector);
+// R independent chains keep the loads busy instead.
+template <int R>
+inline void given_sums_rows(const float* x, const float* dy, const float* gamma, int64_t r,
+                            int64_t groups, int64_t cg, int64_t s, const float* stats,
+                            GivenSums* out) {
+  constexpr int W = Simd::kW;
+  const int64_t m = cg * s;
+  Simd::V mv[R], sa[R], sb0[R], sb1[R];
+  double a[R], bc[R];
+  const float* g[R];
+#pragma GCC unroll 4
+  for (int j = 0; j < R; ++j) {
+    mv[j] = Simd::set1(stats[2 * (r + j)]);
+    sa[j] = sb0[j] = sb1[j] = Simd::zero();
+    a[j] = bc[j] = 0;
+    g[j] = gamma ? gamma + ((r + j) % groups) * cg : nullptr;
+  }
+  int64_t pending = 0;
+  for (int64_t c = 0; c < cg; ++c) {
+    Simd::V gb[R];
+#pragma GCC unroll 4
+    for (int j = 0; j < R; ++j) gb[j] = Simd::set1(g[j] ? g[j][c] : 1.0f);
+    const int64_t base = r * m + c * s;
+    for (int64_t i = 0; i < s; i += 2 * W) {
+#pragma GCC unroll 4
+      for (int j = 0; j < R; ++j) {
+        const float* xc = x + base + j * m + i;
+        const float* dc = dy + base + j * m + i;
+        for (int k = 0; k < 2 * W; k += 16) {
+          __builtin_prefetch(xc + k + kPrefetchAhead);
+          __builtin_prefetch(dc + k + kPrefetchAhead);
+        }
+        const Simd::V dv0 = Simd::sub(Simd::load(xc), mv[j]);
+        const Simd::V gd0 = Simd::mul(gb[j], Simd::load(dc));
+        const Simd::V dv1 = Simd::sub(Simd::load(xc + W), mv[j]);
+        const Simd::V gd1 = Simd::mul(gb[j], Simd::load(dc + W));
+        sa[j] = Simd::add(sa[j], gd0);
+        sb0[j] = Simd::fmadd(gd0, dv0, sb0[j]);
+        sa[j] = Simd::add(sa[j], gd1);
+        sb1[j] = Simd::fmadd(gd1, dv1, sb1[j]);
+      }
+      if ((pending += 2 * W) >= kStatChunk) {
+#pragma GCC unroll 4
+        for (int j = 0; j < R; ++j) {
+          a[j] += static_cast<double>(Simd::hsum(sa[j]));
+          bc[j] += static_cast<double>(Simd::hsum(Simd::add(sb0[j], sb1[j])));
+          sa[j] = sb0[j] = sb1[j] = Simd::zero();
+        }
+        pending = 0;
+      }
+    }
+  }
+  if (pending > 0)
+#pragma GCC unroll 4
+    for (int j = 0; j < R; ++j) {
+      a[j] += static_cast<double>(Simd::hsum(sa[j]));
+      bc[j] += static_cast<double>(Simd::hsum(Simd::add(sb0[j], sb1[j])));
+    }
+  for (int j = 0; j < R; ++j) out[j] = {a[j], bc[j]};
+}
+
+// dx = rstd gamma dy + kx (x - mean) + k0 over one channel span of n
+// elements (n % (2 W) == 0): norm_rows_vjp's per-element arithmetic.
+template <bool kStream>
+inline void plain_final_span(const float* xc, const float* dc, float* oc, int64_t n, Simd::V ab,
+                             Simd::V mv, Simd::V kx, Simd::V k0) {
+  constexpr int W = Simd::kW;
+  for (int64_t i = 0; i < n; i += 2 * W) {
+    const Simd::V t0 = Simd::fmadd(Simd::sub(Simd::load(xc + i), mv), kx, k0);
+    const Simd::V t1 = Simd::fmadd(Simd::sub(Simd::load(xc + i + W), mv), kx, k0);
+    const Simd::V v0 = Simd::fmadd(Simd::load(dc + i), ab, t0);
+    const Simd::V v1 = Simd::fmadd(Simd::load(dc + i + W), ab, t1);
+    if (kStream && reinterpret_cast<uintptr_t>(oc + i) % 64 == 0) Simd::store_stream(oc + i, v0);
+    else Simd::store(oc + i, v0);
+    if (kStream && reinterpret_cast<uintptr_t>(oc + i + W) % 64 == 0)
+      Simd::store_stream(oc + i + W, v1);
+    else Simd::store(oc + i + W, v1);
+  }
+}
+
+inline void plain_final_row(const float* xr, const float* dyr, float* dxr, const float* gamma,
+                            int64_t cg, int64_t s, float mean, float rstd_f, const GivenSums& t,
+                            bool stream) {
+  const double inv_m = 1.0 / static_cast<double>(cg * s);
+  const double rstd_d = rstd_f;
+  const double mg = t.a * inv_m, mgxh = t.bc * rstd_d * inv_m;
+  const Simd::V kx = Simd::set1(static_cast<float>(-rstd_d * rstd_d * mgxh));
+  const Simd::V k0 = Simd::set1(static_cast<float>(-rstd_d * mg));
+  const Simd::V mv = Simd::set1(mean);
+  const float rstd = static_cast<float>(rstd_d);
+  for (int64_t c = cg - 1; c >= 0; --c) {  // last to first, as norm_rows_vjp
+    const Simd::V ab = Simd::set1(rstd * (gamma ? gamma[c] : 1.0f));
+    const int64_t off = c * s;
+    if (stream)
+      plain_final_span<true>(xr + off, dyr + off, dxr + off, s, ab, mv, kx, k0);
+    else
+      plain_final_span<false>(xr + off, dyr + off, dxr + off, s, ab, mv, kx, k0);
+  }
+}
+
+// The plain VJP with saved statistics over rows [r0, r1), s % (2 W) == 0:
+// sums of R rows together, then their final passes (the rows' x and dy are
+// still in L1/L2).
+template <int R>
+inline int64_t plain_vjp_given_block(const float* x, const float* gamma, const float* dy, float* dx,
+                                     int64_t r, int64_t groups, int64_t cg, int64_t s, bool stream,
+                                     const float* stats) {
+  const int64_t m = cg * s;
+  GivenSums t[R];
+  given_sums_rows<R>(x, dy, gamma, r, groups, cg, s, stats, t);
+  for (int j = 0; j < R; ++j) {
+    const int64_t rr = r + j;
+    plain_final_row(x + rr * m, dy + rr * m, dx + rr * m,
+                    gamma ? gamma + (rr % groups) * cg : nullptr, cg, s, stats[2 * rr],
+                    stats[2 * rr + 1], t[j], stream);
+  }
+  return R;
+}
+
+inline void plain_vjp_given_rows(const float* x, const float* gamma, const float* dy, float* dx,
+                                 int64_t r0, int64_t r1, int64_t groups, int64_t cg, int64_t s,
+                                 bool stream, const float* stats) {
+  // 4 rows' accumulators (12 vectors + 4 gamma) need AVX-512's 32
+  // registers; rows side by side only while their x and dy stay in L2 for
+  // the final passes
+  constexpr int kRows = Simd::kW == 16 ? 4 : 2;
+  constexpr int64_t kSideBytes = int64_t{320} << 10;
+  const int64_t row_bytes = 2 * cg * s * static_cast<int64_t>(sizeof(float));
+  int64_t r = r0;
+  if (kRows * row_bytes <= kSideBytes)
+    while (r + kRows <= r1)
+      r += plain_vjp_given_block<kRows>(x, gamma, dy, dx, r, groups, cg, s, stream, stats);
+  if (2 * row_bytes <= kSideBytes)
+    while (r + 2 <= r1)
+      r += plain_vjp_given_block<2>(x, gamma, dy, dx, r, groups, cg, s, stream, stats);
+  while (r < r1) r += plain_vjp_given_block<1>(x, gamma, dy, dx, r, groups, cg, s, stream, stats);
+}
+
+// silu_vjp_pass1<false> for s % (2 W) == 0, without masks: the same
+// operations in the same order (so the same bits), two vectors a step.
+inline SiluSums silu_vjp_pass1_pairs(const float* xr, const float* dyr, float* dxr,
+                                     const float* gamma, const float* beta, int64_t cg, int64_t s,
+                                     float mean, float rstd) {
+  constexpr int W = Simd::kW;
+  const Simd::V mv = Simd::set1(mean);
+  Simd::V sg = Simd::zero(), sgx = Simd::zero();
+  for (int64_t c = 0; c < cg; ++c) {
+    const float gc = gamma ? gamma[c] : 1.0f;
+    const Simd::V gr = Simd::set1(gc * rstd);
+    const Simd::V b = Simd::set1(beta ? beta[c] : 0.0f);
+    Simd::V ah = Simd::zero(), bh = Simd::zero();
+    const float* xc = xr + c * s;
+    const float* dc = dyr + c * s;
+    float* hc = dxr + c * s;
+    for (int64_t i = 0; i < s; i += 2 * W) {
+      for (int k = 0; k < 2 * W; k += 16) {
+        __builtin_prefetch(xc + i + k + kPrefetchAhead);
+        __builtin_prefetch(dc + i + k + kPrefetchAhead);
+      }
+      const Simd::V dev0 = Simd::sub(Simd::load(xc + i), mv);
+      const Simd::V dev1 = Simd::sub(Simd::load(xc + i + W), mv);
+      const Simd::V h0 = Simd::mul(Simd::load(dc + i), silu_grad_v(Simd::fmadd(dev0, gr, b)));
+      const Simd::V h1 = Simd::mul(Simd::load(dc + i + W), silu_grad_v(Simd::fmadd(dev1, gr, b)));
+      ah = Simd::add(ah, h0);
+      bh = Simd::fmadd(h0, dev0, bh);
+      ah = Simd::add(ah, h1);
+      bh = Simd::fmadd(h1, dev1, bh);
+      Simd::store(hc + i, h0);
+      Simd::store(hc + i + W, h1);
+    }
+    sg = Simd::fmadd(Simd::set1(gc), ah, sg);
+    sgx = Simd::fmadd(Simd::set1(gc), bh, sgx);
+  }
+  return {static_cast<double>(Simd::hsum(sg)), static_cast<double>(Simd::hsum(sgx))};
+}
+
+// The SiLU VJP's final pass over one channel span (n % (2 W) == 0): dx
+// (holding h) = rv h + kx (x - mean) + k0, norm_rows_vjp's arithmetic.
+template <bool kStream>
+inline void silu_final_span(const float* xc, float* hc, int64_t n, Simd::V rv, Simd::V mv,
+                            Simd::V kx, Simd::V k0) {
+  constexpr int W = Simd::kW;
+  for (int64_t i = 0; i < n; i += 2 * W) {
+    const Simd::V t0 = Simd::fmadd(Simd::sub(Simd::load(xc + i), mv), kx, k0);
+    const Simd::V t1 = Simd::fmadd(Simd::sub(Simd::load(xc + i + W), mv), kx, k0);
+    const Simd::V v0 = Simd::fmadd(Simd::load(hc + i), rv, t0);
+    const Simd::V v1 = Simd::fmadd(Simd::load(hc + i + W), rv, t1);
+    if (kStream && reinterpret_cast<uintptr_t>(hc + i) % 64 == 0) Simd::store_stream(hc + i, v0);
+    else Simd::store(hc + i, v0);
+    if (kStream && reinterpret_cast<uintptr_t>(hc + i + W) % 64 == 0)
+      Simd::store_stream(hc + i + W, v1);
+    else Simd::store(hc + i + W, v1);
+  }
+}
+
 }  // namespace
 
 // dx for rows [r0, r1): with xhat = (x - mean) rstd, z = gamma xhat + beta,
@@ -436,6 +644,11 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
   const double inv_m = 1.0 / static_cast<double>(m);
   const int64_t span = s == 1 ? cg : s;  // elements sharing one gamma (s > 1) or vector of gammas (s == 1)
   const int64_t spans = s == 1 ? 1 : cg;
+  if (!silu && stats && s > 1 && s % (2 * W) == 0) {
+    plain_vjp_given_rows(x, gamma, dy, dx, r0, r1, groups, cg, s, stream, stats);
+    if (stream) Simd::store_fence();
+    return;
+  }
   for (int64_t r = r0; r < r1; ++r) {
     const float* xr = x + r * m;
     const float* dyr = dy + r * m;
@@ -465,7 +678,9 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
       const float* gr = gamma ? gamma + c0 : nullptr;
       const float* br = beta ? beta + c0 : nullptr;
       const SiluSums t = s == 1 ? silu_vjp_pass1<true>(xr, dyr, dxr, gr, br, cg, 1, mean, rstd)
-                                : silu_vjp_pass1<false>(xr, dyr, dxr, gr, br, cg, s, mean, rstd);
+                         : s % (2 * W) == 0
+                             ? silu_vjp_pass1_pairs(xr, dyr, dxr, gr, br, cg, s, mean, rstd)
+                             : silu_vjp_pass1<false>(xr, dyr, dxr, gr, br, cg, s, mean, rstd);
       mg = t.sg * inv_m;
       mgxh = t.sgx * rstd * inv_m;
       mean_d = mean;
@@ -478,6 +693,16 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
     const Simd::V mv = Simd::set1(static_cast<float>(mean_d));
     const float rstd = static_cast<float>(rstd_d);
     // the final pass goes over the spans last to first (see norm_rows)
+    if (silu && s > 1 && s % (2 * W) == 0) {
+      for (int64_t c = cg - 1; c >= 0; --c) {
+        const Simd::V rv = Simd::set1(rstd * (gamma ? gamma[c0 + c] : 1.0f));
+        if (stream)
+          silu_final_span<true>(xr + c * s, dxr + c * s, s, rv, mv, kx, k0);
+        else
+          silu_final_span<false>(xr + c * s, dxr + c * s, s, rv, mv, kx, k0);
+      }
+      continue;
+    }
     if (silu) {  // dx holds h (gamma applied already when s == 1)
       for (int64_t cr = 0; cr < spans; ++cr) {
         const int64_t c = spans - 1 - cr;

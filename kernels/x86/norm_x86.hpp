@@ -30,8 +30,8 @@ struct VjpChunkSums {
 // merge_chunks: folds n chunk statistics into acc, in order; finish_stats:
 // mean and rstd of a row of m from the merged statistics (row_stats's bits).
 // affine_range: y over elements [e0, e1) of a row (gamma/beta: the row's cg
-// values or null). vjp_given_chunk_sums / vjp_final_range: the plain VJP
-// with saved statistics, chunked (needs s % kNormStatChunk == 0);
+// values or null; pf != 0: prefetch x + pf's lines into L2 on the way). vjp_given_chunk_sums /
+// vjp_final_range: the plain VJP with saved statistics, chunked (needs s % kNormStatChunk == 0);
 // silu_vjp_chunk_pass1 / silu_vjp_final_range: the same for GN + SiLU.
 #define GRASPRT_NORM_DECLS                                                                         \
   void norm_rows(const float* x, float* y, const float* gamma, const float* beta, int64_t r0,      \
@@ -45,7 +45,7 @@ struct VjpChunkSums {
   void finish_stats(const ChanMerge& mg, int64_t m, float eps, float* mean, float* rstd);          \
   void affine_range(const float* xr, float* yr, const float* gamma, const float* beta, int64_t cg, \
                     int64_t s, int64_t e0, int64_t e1, float mean, float rstd, bool silu,          \
-                    bool stream);                                                                  \
+                    bool stream, int64_t pf);                                                      \
   void vjp_given_chunk_sums(const float* xr, const float* dyr, const float* gamma, int64_t s,      \
                             float mean, int64_t k0, int64_t k1, VjpChunkSums* out);                \
   void vjp_final_range(const float* xr, const float* dyr, float* dxr, const float* gamma,          \

@@ -203,6 +203,13 @@ TEST(Elementwise, StreamedLargeOutputsGiveThePlainStoreBits) {
     EXPECT_EQ(rel_l2_any(big, part), 0.0) << "path " << i;
     EXPECT_EQ(rel_l2_any(db0, db1), 0.0) << "path " << i;
     EXPECT_EQ(rel_l2_any(big, a2), 0.0) << "path " << i;  // da = dout
+    // the fused copy + sum gives the separate reduction's bits (db alone)
+    ASSERT_TRUE(kernels::binary_vjp(BinaryOp::kAdd, a, b, a2, nullptr, &db1, fast[i]).is_ok());
+    EXPECT_EQ(rel_l2_any(db0, db1), 0.0) << "path " << i;
+    // and so does the swapped order (the broadcast operand first)
+    ASSERT_TRUE(kernels::binary_vjp(BinaryOp::kAdd, b, a, a2, &db1, &part, fast[i]).is_ok());
+    EXPECT_EQ(rel_l2_any(db0, db1), 0.0) << "path " << i;
+    EXPECT_EQ(rel_l2_any(part, a2), 0.0) << "path " << i;
   }
 }
 

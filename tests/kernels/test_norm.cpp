@@ -205,7 +205,16 @@ TEST(Norm, SavedStatisticsGiveTheSameVjp) {
     Shape x;
     int64_t groups;
   };
-  for (const G& g : std::vector<G>{{{2, 6, 7, 5}, 3}, {{1, 2, 70, 70}, 2}, {{1, 8, 3, 3}, 8}})
+  // spans that are whole vector pairs (s % 32 == 0) take the unmasked
+  // plain VJP with rows side by side: 4, 2 and 1 at a time (row sizes
+  // 10 KiB, 96 KiB, 256 KiB of x + dy), odd row counts per thread
+  for (const G& g : std::vector<G>{{{2, 6, 7, 5}, 3},
+                                   {{1, 2, 70, 70}, 2},
+                                   {{1, 8, 3, 3}, 8},
+                                   {{2, 14, 8, 8}, 7},
+                                   {{1, 20, 16, 16}, 4},
+                                   {{1, 6, 64, 64}, 2},
+                                   {{1, 2, 128, 128}, 1}})
     for (bool silu : {false, true})
       for (KernelPath k :
            {KernelPath::kReference, KernelPath::kScalar, KernelPath::kAvx2, KernelPath::kAvx512}) {
