@@ -1,7 +1,6 @@
 #include "kernels/norm.hpp"
 
 #include <cmath>
-#include <cstdlib>
 #include <string>
 
 #include "engine/threads.hpp"
@@ -133,7 +132,6 @@ TeamFns team_fns(KernelPath p) {
 void team_forward(const TeamFns& f, const Layout& l, const float* x, float* y, const float* gamma,
                   const float* beta, float eps, bool silu, bool stream, float* stats) {
   const int64_t m = l.cg * l.s, nch = n_chunks(m);
-  static const bool prefetch = std::getenv("GRASPRT_GN_NOPF") == nullptr;  // TEMP A/B
   ChunkStat slots[2][kTeamMaxChunks];  // by row parity: no second barrier per row
   parallel_region(num_threads(), [&](int rank, int team) {
     const Range part = static_chunk(nch, rank, team);
@@ -153,7 +151,7 @@ void team_forward(const TeamFns& f, const Layout& l, const float* x, float* y, c
       const int64_t c0 = (r % l.groups) * l.cg;
       // the next row's part is prefetched during this pass: its DRAM reads
       // then overlap this pass's compute (the SiLU) instead of following it
-      const int64_t pf = r + 1 < l.rows && prefetch ? m : 0;
+      const int64_t pf = r + 1 < l.rows ? m : 0;
       f.affine_range(xr, y + r * m, gamma ? gamma + c0 : nullptr, beta ? beta + c0 : nullptr, l.cg,
                      l.s, part.begin * kNormStatChunk, std::min(m, part.end * kNormStatChunk), mean,
                      rstd, silu, stream, pf);
