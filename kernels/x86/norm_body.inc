@@ -549,7 +549,10 @@ inline int64_t plain_vjp_given_block(const float* x, const float* gamma, const f
   return R;
 }
 
-inline void plain_vjp_given_rows(const float* x, const float* gamma, const float* dy, float* dx,
+// noinline: kept out of norm_rows_vjp, whose other paths (layer norm)
+// measured slower with these bodies inlined into it
+__attribute__((noinline)) void plain_vjp_given_rows(const float* x, const float* gamma,
+                                                    const float* dy, float* dx,
                                  int64_t r0, int64_t r1, int64_t groups, int64_t cg, int64_t s,
                                  bool stream, const float* stats) {
   // 4 rows' accumulators (12 vectors + 4 gamma) need AVX-512's 32
@@ -625,6 +628,30 @@ inline void silu_final_span(const float* xc, float* hc, int64_t n, Simd::V rv, S
   }
 }
 
+// One GN + SiLU VJP row with given statistics, s % (2 W) == 0: pass 1 and
+// the final pass with norm_rows_vjp's coefficients (same bits); noinline
+// for the reason above.
+__attribute__((noinline)) void silu_vjp_row_pairs(const float* xr, const float* dyr, float* dxr,
+                                                  const float* gamma, const float* beta,
+                                                  int64_t cg, int64_t s, float mean, float rstd_f,
+                                                  bool stream) {
+  const double inv_m = 1.0 / static_cast<double>(cg * s);
+  const SiluSums t = silu_vjp_pass1_pairs(xr, dyr, dxr, gamma, beta, cg, s, mean, rstd_f);
+  const double mg = t.sg * inv_m, mgxh = t.sgx * rstd_f * inv_m;
+  const double rstd_d = rstd_f;
+  const Simd::V kx = Simd::set1(static_cast<float>(-rstd_d * rstd_d * mgxh));
+  const Simd::V k0 = Simd::set1(static_cast<float>(-rstd_d * mg));
+  const Simd::V mv = Simd::set1(static_cast<float>(static_cast<double>(mean)));
+  const float rstd = static_cast<float>(rstd_d);
+  for (int64_t c = cg - 1; c >= 0; --c) {
+    const Simd::V rv = Simd::set1(rstd * (gamma ? gamma[c] : 1.0f));
+    if (stream)
+      silu_final_span<true>(xr + c * s, dxr + c * s, s, rv, mv, kx, k0);
+    else
+      silu_final_span<false>(xr + c * s, dxr + c * s, s, rv, mv, kx, k0);
+  }
+}
+
 }  // namespace
 
 // dx for rows [r0, r1): with xhat = (x - mean) rstd, z = gamma xhat + beta,
@@ -677,10 +704,12 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
       }
       const float* gr = gamma ? gamma + c0 : nullptr;
       const float* br = beta ? beta + c0 : nullptr;
+      if (s > 1 && s % (2 * W) == 0) {
+        silu_vjp_row_pairs(xr, dyr, dxr, gr, br, cg, s, mean, rstd, stream);
+        continue;
+      }
       const SiluSums t = s == 1 ? silu_vjp_pass1<true>(xr, dyr, dxr, gr, br, cg, 1, mean, rstd)
-                         : s % (2 * W) == 0
-                             ? silu_vjp_pass1_pairs(xr, dyr, dxr, gr, br, cg, s, mean, rstd)
-                             : silu_vjp_pass1<false>(xr, dyr, dxr, gr, br, cg, s, mean, rstd);
+                                : silu_vjp_pass1<false>(xr, dyr, dxr, gr, br, cg, s, mean, rstd);
       mg = t.sg * inv_m;
       mgxh = t.sgx * rstd * inv_m;
       mean_d = mean;
@@ -693,16 +722,6 @@ void norm_rows_vjp(const float* x, const float* gamma, const float* beta, const 
     const Simd::V mv = Simd::set1(static_cast<float>(mean_d));
     const float rstd = static_cast<float>(rstd_d);
     // the final pass goes over the spans last to first (see norm_rows)
-    if (silu && s > 1 && s % (2 * W) == 0) {
-      for (int64_t c = cg - 1; c >= 0; --c) {
-        const Simd::V rv = Simd::set1(rstd * (gamma ? gamma[c0 + c] : 1.0f));
-        if (stream)
-          silu_final_span<true>(xr + c * s, dxr + c * s, s, rv, mv, kx, k0);
-        else
-          silu_final_span<false>(xr + c * s, dxr + c * s, s, rv, mv, kx, k0);
-      }
-      continue;
-    }
     if (silu) {  // dx holds h (gamma applied already when s == 1)
       for (int64_t cr = 0; cr < spans; ++cr) {
         const int64_t c = spans - 1 - cr;
