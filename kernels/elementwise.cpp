@@ -416,7 +416,6 @@ bool fused_add_vjp(BinaryOp op, const Shape& os, const Tensor& a, const Tensor& 
   const Tensor& red = a_full ? b : a;
   Tensor& dfull = a_full ? da : db;
   Tensor& dred = a_full ? db : da;
-  (void)full;
   if (dfull.raw() == dout.raw()) return false;  // aliased: nothing to copy
   const Plan plan = make_plan(os, red.shape(), full.shape());
   if (plan.sa[static_cast<size_t>(plan.rank - 1)] != 0) return false;
