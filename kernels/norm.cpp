@@ -149,9 +149,12 @@ void team_forward(const TeamFns& f, const Layout& l, const float* x, float* y, c
         stats[2 * r + 1] = rstd;
       }
       const int64_t c0 = (r % l.groups) * l.cg;
+      // the next row's part is prefetched during this pass: its DRAM reads
+      // then overlap this pass's compute (the SiLU) instead of following it
+      const int64_t pf = r + 1 < l.rows ? m : 0;
       f.affine_range(xr, y + r * m, gamma ? gamma + c0 : nullptr, beta ? beta + c0 : nullptr, l.cg,
                      l.s, part.begin * kNormStatChunk, std::min(m, part.end * kNormStatChunk), mean,
-                     rstd, silu, stream);
+                     rstd, silu, stream, pf);
     }
   });
 }
