@@ -98,10 +98,13 @@ Status attention_bwd(BackwardContext& c) {
 }
 
 // Short key sequences save the per-head probabilities so that the VJP reads P
-// instead of recomputing S = q k^T (4 passes instead of 5). Long ones keep
-// the O(L) policy: at 1024 x 1024 with 8 heads P would be 32 MiB, and reading
-// it back costs more than the recomputation saves.
-constexpr int64_t kSavedProbsMaxFloats = int64_t{4} << 20;  // 16 MiB
+// instead of recomputing S = q k^T (4 passes instead of 5). Longer ones keep
+// the O(L) policy. Session 8: up to 32 MiB, i.e. also 1024 x 1024 with 8
+// heads (SD's 32x32 self-attention): there the saved-P VJP is 1.2-1.3x
+// faster than the recomputing one and forward + VJP is faster in total
+// (docs/kernels-ops.md, "Attention, session 8"); SD-1.5's guided-step peak
+// stays below PyTorch's (re-measured there).
+constexpr int64_t kSavedProbsMaxFloats = int64_t{8} << 20;  // 32 MiB
 bool saves_head_probs(const Shape& ps, int64_t lk) {
   return lk <= kAttentionSavedProbsMaxKeys && ps.numel() <= kSavedProbsMaxFloats;
 }

@@ -6,6 +6,9 @@
 // and a long sequence; plus argument errors.
 #include <gtest/gtest.h>
 
+#include <cstring>
+
+#include "engine/threads.hpp"
 #include "kernels/attention.hpp"
 #include "tests/common/op_harness.hpp"
 
@@ -270,6 +273,58 @@ TEST(Attention, SavedHeadProbabilitiesPastTheKeyBoundAreRejected) {
       kernels::attention(q, k, v, {1, 0, false}, o, nullptr, nullptr, best, nullptr, &hp);
   EXPECT_EQ(st.code(), ErrorCode::kUnsupported);
   EXPECT_NE(st.message().find("need Lk <= 1024 keys, got 1025"), std::string::npos) << st.message();
+}
+
+// Session 8: with private packing (query-tile groups, the fused map) the
+// forward's tasks, and the VJP's (batch, head)s, are static shares with
+// stealing (StealingChunks in kernels/attention.cpp): what a task computes
+// does not depend on the rank that runs it, so every run on 2 threads and
+// the one-thread run give the same bits. Grouped (1025 x 64 x 2 heads: past
+// 512 KiB of q rows), fused map (256 x 77, 8 heads of d 8 / 40) and one
+// shared-packing case (heads outermost: no stealing) for contrast.
+TEST(Attention, StealingSharesGiveTheOneThreadBits) {
+  if (num_threads() < 2) GTEST_SKIP() << "one thread: no team";
+  struct S {
+    int64_t lq, lk, h, d;
+    bool probs;
+  };
+  auto f32 = [](const Shape& s) { return Tensor::empty(s, DType::kF32).value(); };
+  const int threads = num_threads();
+  for (const S& a : {S{1025, 9, 2, 64, false}, S{256, 77, 8, 8, true}, S{130, 77, 8, 40, true},
+                     S{64, 64, 8, 40, false}}) {
+    SCOPED_TRACE(::testing::Message() << a.lq << "x" << a.lk << " h " << a.h << " d " << a.d);
+    Tensor q = case_input({1, a.lq, a.h * a.d}, 41), k = case_input({1, a.lk, a.h * a.d}, 42),
+           v = case_input({1, a.lk, a.h * a.d}, 43), dout = case_input({1, a.lq, a.h * a.d}, 44),
+           dpr = case_input({1, a.lq, a.lk}, 45);
+    const AttentionParams p{a.h, 0, false};
+    constexpr int kRuns = 4;  // run 0 on one thread
+    Tensor o[kRuns], l[kRuns], pr[kRuns], g[kRuns][3];
+    for (int w = 0; w < kRuns; ++w) {
+      set_num_threads(w == 0 ? 1 : threads);
+      o[w] = f32(dout.shape());
+      l[w] = f32({1, a.h, a.lq});
+      pr[w] = f32(dpr.shape());
+      ASSERT_TRUE(
+          kernels::attention(q, k, v, p, o[w], &l[w], a.probs ? &pr[w] : nullptr, KernelPath::kBest)
+              .is_ok());
+      for (int i = 0; i < 3; ++i) g[w][i] = f32(i == 0 ? q.shape() : k.shape());
+      ASSERT_TRUE(kernels::attention_vjp(q, k, v, o[w], l[w], p, dout, Tensor(),
+                                         a.probs ? dpr : Tensor(), {&g[w][0], &g[w][1], &g[w][2]},
+                                         KernelPath::kBest)
+                      .is_ok());
+    }
+    set_num_threads(threads);
+    for (int w = 1; w < kRuns; ++w) {
+      EXPECT_EQ(std::memcmp(o[0].raw(), o[w].raw(), o[0].nbytes()), 0) << "out, run " << w;
+      EXPECT_EQ(std::memcmp(l[0].raw(), l[w].raw(), l[0].nbytes()), 0) << "lse, run " << w;
+      if (a.probs) {
+        EXPECT_EQ(std::memcmp(pr[0].raw(), pr[w].raw(), pr[0].nbytes()), 0) << "map, run " << w;
+      }
+      for (int i = 0; i < 3; ++i)
+        EXPECT_EQ(std::memcmp(g[0][i].raw(), g[w][i].raw(), g[0][i].nbytes()), 0)
+            << "grad " << i << ", run " << w;
+    }
+  }
 }
 
 }  // namespace
