@@ -1,7 +1,6 @@
 #include "kernels/attention.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -199,64 +198,6 @@ template <typename T>
 const T* opt(const Tensor& t) {
   return t.defined() && t.raw() != nullptr ? t.data<T>() : nullptr;
 }
-
-// Static chunks with stealing from the back: rank c runs its static chunk
-// static_chunk(total, c, n) front to back, then takes the last remaining
-// task of another rank's chunk, one at a time, until none is left. For
-// tasks whose results do not depend on the rank that runs them (see the
-// callers), so outputs are bit-identical for any assignment; the static
-// order keeps each rank's rows contiguous (claiming every task from one
-// counter interleaved neighbouring tiles' lse / map lines and heads' rows
-// over both cores: measured 5-10 % slower), while a rank on a slowed core
-// no longer holds the other at the join (the region profile: static halves
-// 5-20 % apart on equal work at 1024x77, 256x77 and 256^2 maps, either rank
-// the slower one between runs).
-class StealingChunks {
- public:
-  static constexpr int kMaxTeam = 16;
-  // False for teams too large for the fixed table (then: static chunks).
-  bool init(int64_t total, int n) {
-    if (n > kMaxTeam || total >= (int64_t{1} << 31)) return false;
-    n_ = n;
-    for (int c = 0; c < n; ++c) {
-      const Range r = static_chunk(total, c, n);
-      slot_[c].fb.store(pack(r.begin, r.end), std::memory_order_relaxed);
-    }
-    return true;
-  }
-  // The next task for rank c, or -1 when every chunk is done.
-  int64_t next(int c) {
-    if (c < n_) {
-      const int64_t t = take(slot_[c].fb, true);
-      if (t >= 0) return t;
-    }
-    for (int k = 1; k < n_; ++k) {
-      const int64_t t = take(slot_[(c + k) % n_].fb, false);
-      if (t >= 0) return t;
-    }
-    return -1;
-  }
-
- private:
-  static uint64_t pack(int64_t f, int64_t b) {
-    return static_cast<uint64_t>(f) | (static_cast<uint64_t>(b) << 32);
-  }
-  // The front (owner) or back (thief) task of one chunk, or -1 when empty.
-  static int64_t take(std::atomic<uint64_t>& fb, bool front) {
-    uint64_t v = fb.load(std::memory_order_relaxed);
-    for (;;) {
-      const int64_t f = static_cast<int64_t>(v & 0xffffffffu), b = static_cast<int64_t>(v >> 32);
-      if (f >= b) return -1;
-      const uint64_t w = front ? pack(f + 1, b) : pack(f, b - 1);
-      if (fb.compare_exchange_weak(v, w, std::memory_order_relaxed)) return front ? f : b - 1;
-    }
-  }
-  struct alignas(64) Slot {
-    std::atomic<uint64_t> fb{0};
-  };
-  Slot slot_[kMaxTeam];
-  int n_ = 0;
-};
 
 }  // namespace
 
@@ -475,13 +416,6 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
     return true;
   };
   const int nt = static_cast<int>(std::min<int64_t>(num_threads(), tasks));
-  // Private packing: each rank runs its static share, then steals
-  // (StealingChunks). A task's results (its output, lse and map rows) do
-  // not depend on which rank runs it (every rank's packed copy is the same,
-  // the heads of a task run in order), so the outputs stay bit-identical for
-  // any assignment.
-  StealingChunks steal;
-  const bool stealing = !heads_outer && nt > 1 && steal.init(tasks, nt);
   if (nt <= 1) {
     pack_heads(0, d.b * d.h, 0);
     run_tiles(0, tasks, 0);
@@ -493,11 +427,7 @@ Status attention(const Tensor& q, const Tensor& k, const Tensor& v, const Attent
         run_tiles(tr.begin, tr.end, 0);
       } else if (!heads_outer && n <= slots) {  // every rank reads every head
         pack_heads(0, d.b * d.h, c);
-        if (!stealing) {
-          run_tiles(tr.begin, tr.end, c);
-        } else {
-          for (int64_t t = steal.next(c); t >= 0; t = steal.next(c)) run_tiles(t, t + 1, c);
-        }
+        run_tiles(tr.begin, tr.end, c);
       } else {
         const Range pr = static_chunk(d.b * d.h, c, n);
         pack_heads(pr.begin, pr.end, 0);
@@ -616,24 +546,14 @@ Status attention_vjp(const Tensor& q, const Tensor& k, const Tensor& v, const Te
                                  i1, dkp, dvp, rows_buf, opt<float>(head_probs), dkv_t);
   };
   if (!split) {
-    // Each rank owns one scratch slice and runs its static share of the
-    // (batch, head)s, then steals (StealingChunks): a head's dQ / dK / dV
-    // (its own channels) do not depend on the rank that computes it.
+    // One chunk per thread so each thread owns one scratch slice.
     const int chunks = static_cast<int>(std::min<int64_t>(threads, tasks));
-    StealingChunks steal;
-    if (chunks <= 1 || !steal.init(tasks, chunks)) {
-      parallel_for(chunks, [&](int64_t c0, int64_t c1) {
-        for (int64_t c = c0; c < c1; ++c) {
-          const Range r = static_chunk(tasks, static_cast<int>(c), chunks);
-          for (int64_t t = r.begin; t < r.end; ++t)
-            run_head(t, buf.p + static_cast<size_t>(c) * per_thread, 0, d.lq, false);
-        }
-      });
-      return Status::ok();
-    }
-    parallel_region(chunks, [&](int c, int) {
-      float* slot = buf.p + static_cast<size_t>(c) * per_thread;
-      for (int64_t t = steal.next(c); t >= 0; t = steal.next(c)) run_head(t, slot, 0, d.lq, false);
+    parallel_for(chunks, [&](int64_t c0, int64_t c1) {
+      for (int64_t c = c0; c < c1; ++c) {
+        const Range r = static_chunk(tasks, static_cast<int>(c), chunks);
+        for (int64_t t = r.begin; t < r.end; ++t)
+          run_head(t, buf.p + static_cast<size_t>(c) * per_thread, 0, d.lq, false);
+      }
     });
     return Status::ok();
   }

@@ -275,14 +275,13 @@ TEST(Attention, SavedHeadProbabilitiesPastTheKeyBoundAreRejected) {
   EXPECT_NE(st.message().find("need Lk <= 1024 keys, got 1025"), std::string::npos) << st.message();
 }
 
-// Session 8: with private packing (query-tile groups, the fused map) the
-// forward's tasks, and the VJP's (batch, head)s, are static shares with
-// stealing (StealingChunks in kernels/attention.cpp): what a task computes
-// does not depend on the rank that runs it, so every run on 2 threads and
-// the one-thread run give the same bits. Grouped (1025 x 64 x 2 heads: past
-// 512 KiB of q rows), fused map (256 x 77, 8 heads of d 8 / 40) and one
-// shared-packing case (heads outermost: no stealing) for contrast.
-TEST(Attention, StealingSharesGiveTheOneThreadBits) {
+// Session 8: the forward's tasks (query-tile groups, the fused map, heads
+// outermost) and the VJP's (batch, head)s compute results that do not depend
+// on the task split (every rank's packed copy is the same, the heads of a
+// task run in order), so the one-thread run and every 2-thread run give the
+// same bits. Grouped (1025 x 64 x 2 heads: past 512 KiB of q rows), fused
+// map (256 x 77, 8 heads of d 8 / 40) and heads outermost (64^2 d 40).
+TEST(Attention, TwoThreadRunsGiveTheOneThreadBits) {
   if (num_threads() < 2) GTEST_SKIP() << "one thread: no team";
   struct S {
     int64_t lq, lk, h, d;
