@@ -171,7 +171,8 @@ template <int NV, bool Pin>
 template <int NV>
 [[gnu::always_inline]] inline void accumulate_rows_nv(const float* p, int64_t n, const float* rows_,
                                                       int64_t ld, int64_t c0, int64_t left,
-                                                      float* acc, int64_t acc_ld) {
+                                                      float* acc, int64_t acc_ld,
+                                                      bool init = false) {
   const int64_t last = left - (NV - 1) * W;  // lanes of the last vector
   // One vector of channels (head dims <= W: the small diffusion config's 8 /
   // 12 / 16; the last 16 channels of d 80) would leave 4 dependency chains:
@@ -183,7 +184,8 @@ template <int NV>
   Simd::V o[4][NV], e[4][NV];
   for (int r = 0; r < 4; ++r)
     for (int u = 0; u < NV; ++u) {
-      o[r][u] = Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
+      o[r][u] =
+          init ? Simd::zero() : Simd::load(acc + r * acc_ld + c0 + u * W, u == NV - 1 ? last : W);
       e[r][u] = Simd::zero();
     }
   int64_t j = 0;
@@ -204,22 +206,23 @@ template <int NV>
 }
 
 // acc[r][0..d) += sum_{j < n} p[r][j] * rows_[j][0..d)  (rows_ with stride ld).
+// init: acc starts from zero (its old contents are not read).
 inline void accumulate_rows(const float* p, int64_t n, const float* rows_, int64_t ld, int64_t d,
-                            float* acc, int64_t acc_ld) {
+                            float* acc, int64_t acc_ld, bool init = false) {
   for (int64_t c0 = 0; c0 < d; c0 += 4 * W) {
     const int64_t left = std::min<int64_t>(4 * W, d - c0);
     switch ((left + W - 1) / W) {
       case 1:
-        accumulate_rows_nv<1>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        accumulate_rows_nv<1>(p, n, rows_, ld, c0, left, acc, acc_ld, init);
         break;
       case 2:
-        accumulate_rows_nv<2>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        accumulate_rows_nv<2>(p, n, rows_, ld, c0, left, acc, acc_ld, init);
         break;
       case 3:
-        accumulate_rows_nv<3>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        accumulate_rows_nv<3>(p, n, rows_, ld, c0, left, acc, acc_ld, init);
         break;
       default:
-        accumulate_rows_nv<4>(p, n, rows_, ld, c0, left, acc, acc_ld);
+        accumulate_rows_nv<4>(p, n, rows_, ld, c0, left, acc, acc_ld, init);
         break;
     }
   }
@@ -256,12 +259,13 @@ inline void accumulate_panels(const float* p, int64_t n, const float* pan, int64
 template <int KJ, int NV>
 [[gnu::always_inline]] inline void rank_block(const float* w, int64_t nr, const float* rows_,
                                               int64_t d, int64_t j0, int64_t e, float* dst,
-                                              int64_t ld) {
+                                              int64_t ld, bool init) {
   const int64_t last = std::min<int64_t>(W, d - e - (NV - 1) * W);  // lanes of the last vector
   Simd::V acc[KJ][NV];
   for (int kk = 0; kk < KJ; ++kk)
     for (int u = 0; u < NV; ++u)
-      acc[kk][u] = Simd::load(dst + (j0 + kk) * ld + e + u * W, u == NV - 1 ? last : W);
+      acc[kk][u] = init ? Simd::zero()
+                        : Simd::load(dst + (j0 + kk) * ld + e + u * W, u == NV - 1 ? last : W);
   for (int64_t i = 0; i < nr; ++i) {
     Simd::V rv[NV];
     for (int u = 0; u < NV; ++u) {
@@ -279,20 +283,20 @@ template <int KJ, int NV>
 
 template <int KJ>
 inline void rank_keys(const float* w, int64_t nr, const float* rows_, int64_t d, int64_t j0,
-                      float* dst, int64_t ld) {
+                      float* dst, int64_t ld, bool init) {
   for (int64_t e = 0; e < d; e += 4 * W) {
     switch (std::min<int64_t>(4, (d - e + W - 1) / W)) {
       case 1:
-        rank_block<KJ, 1>(w, nr, rows_, d, j0, e, dst, ld);
+        rank_block<KJ, 1>(w, nr, rows_, d, j0, e, dst, ld, init);
         break;
       case 2:
-        rank_block<KJ, 2>(w, nr, rows_, d, j0, e, dst, ld);
+        rank_block<KJ, 2>(w, nr, rows_, d, j0, e, dst, ld, init);
         break;
       case 3:
-        rank_block<KJ, 3>(w, nr, rows_, d, j0, e, dst, ld);
+        rank_block<KJ, 3>(w, nr, rows_, d, j0, e, dst, ld, init);
         break;
       default:
-        rank_block<KJ, 4>(w, nr, rows_, d, j0, e, dst, ld);
+        rank_block<KJ, 4>(w, nr, rows_, d, j0, e, dst, ld, init);
         break;
     }
   }
@@ -300,11 +304,12 @@ inline void rank_keys(const float* w, int64_t nr, const float* rows_, int64_t d,
 
 // dst[j][0..d) += sum_{i < nr} w[i][j] * rows_[i][0..d) for the block's n
 // keys, rows i in order (the same summation order as one row at a time).
+// init: dst starts from zero (its old contents are not read).
 inline void rank_update(const float* w, int64_t nr, int64_t n, const float* rows_, int64_t d,
-                        float* dst, int64_t ld) {
+                        float* dst, int64_t ld, bool init = false) {
   int64_t j = 0;
-  for (; j + 4 <= n; j += 4) rank_keys<4>(w, nr, rows_, d, j, dst, ld);
-  for (; j < n; ++j) rank_keys<1>(w, nr, rows_, d, j, dst, ld);
+  for (; j + 4 <= n; j += 4) rank_keys<4>(w, nr, rows_, d, j, dst, ld, init);
+  for (; j < n; ++j) rank_keys<1>(w, nr, rows_, d, j, dst, ld, init);
 }
 
 // Small head dims (attn_small_head): dst^T[c][j] += sum_{i < nr} w[i][j] *
@@ -786,9 +791,15 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
   // head dims <= kPairD: K rows of kPairD channels for the paired dQ
   float* kc = dkv_t && dq && a.dk <= kPairD ? dkv_t + (a.dk + a.dv) * lkp : nullptr;
   if (kc) attn_pack_pairs(kb, ldk, a.lk, a.dk, kc);
+  // Without a causal mask every key block's first rank update (the head's
+  // first query group) and every query tile's first dQ update (key block 0)
+  // write all their rows: they start from zero instead of reading rows
+  // zeroed here (the zeroing stalled on the rows' cache misses: perf, 64^2
+  // d 160 saved-P VJP, memset 15 % of the samples).
+  const bool fresh = !a.causal && !dkv_t;
   if (dkv_t) {
     std::fill(dkv_t, dkv_t + (a.dk + a.dv) * lkp, 0.0f);
-  } else {
+  } else if (!fresh) {
     for (int64_t j = 0; j < a.lk; ++j) {
       if (dkb) std::fill(dkb + j * ldk_out, dkb + j * ldk_out + a.dk, 0.0f);
       if (dvb) std::fill(dvb + j * ldv_out, dvb + j * ldv_out + a.dv, 0.0f);
@@ -879,7 +890,7 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
     float* dqc = dqp ? dqp - c0 * a.dk : dqb;  // row i at dqc + i * ldq
     if (dqp)
       std::fill(dqp, dqp + cn * a.dk, 0.0f);
-    else if (dqb)
+    else if (dqb && !fresh)
       for (int64_t i = c0; i < c1; ++i) std::fill(dqb + i * ldk, dqb + i * ldk + a.dk, 0.0f);
     for (int64_t j0 = 0; j0 < a.lk; j0 += BK) {
       const int64_t nb = std::min<int64_t>(BK, a.lk - j0);
@@ -939,13 +950,14 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
           }
           if (kc) {  // dQ rows += dS K, two keys per vector (private rows: whole tiles)
             accumulate_pairs(dps, n, kc + j0 * kPairD, a.dk, dqc + i0 * ldq, ldq, 4);
-          } else if (dqb) {          // dQ rows += dS K (unscaled; scaled once at the end)
+          } else if (dqb) {  // dQ rows += dS K (unscaled; scaled once at the end)
+            const bool q_first = fresh && j0 == 0;
             if (rows == 4 || dqp) {  // (the private rows are whole tiles)
-              accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqc + i0 * ldq, ldq);
+              accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqc + i0 * ldq, ldq, q_first);
             } else {  // partial tile: the rows past it belong to others
               for (int r = 0; r < 4; ++r)
                 for (int64_t e = 0; e < a.dk; ++e)
-                  dqt[r * a.dk + e] = r < rows ? dqb[(i0 + r) * ldk + e] : 0.0f;
+                  dqt[r * a.dk + e] = r < rows && !q_first ? dqb[(i0 + r) * ldk + e] : 0.0f;
               accumulate_rows(dps, n, kb + j0 * ldk, ldk, a.dk, dqt, a.dk);
               for (int64_t r = 0; r < rows; ++r)
                 std::copy(dqt + r * a.dk, dqt + (r + 1) * a.dk, dqb + (i0 + r) * ldk);
@@ -956,18 +968,19 @@ void attn_bwd_head(const AttnDims& a, const float* q, const float* k, const floa
         // over the group's live queries at once: the accumulators stay in registers.
         if (first < nr) {
           const int64_t g0 = h0 - c0 + first;
+          const bool init = fresh && c0 == i_begin && h0 == c0;  // the block's first update
           if (dvt)
             rank_update_t(pc + first * BK, nr - first, nb, gpc + g0 * a.dv, a.dv,
                           dvt + (j0 / BK) * a.dv * BK);
           else if (dvb)
             rank_update(pc + first * BK, nr - first, nb, gpc + g0 * a.dv, a.dv, dvb + j0 * ldv_out,
-                        ldv_out);
+                        ldv_out, init);
           if (dkt)
             rank_update_t(dsc + first * BK, nr - first, nb, qpc + g0 * a.dk, a.dk,
                           dkt + (j0 / BK) * a.dk * BK);
           else if (dkb)
             rank_update(dsc + first * BK, nr - first, nb, qpc + g0 * a.dk, a.dk, dkb + j0 * ldk_out,
-                        ldk_out);
+                        ldk_out, init);
         }
       }
     }

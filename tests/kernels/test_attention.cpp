@@ -109,6 +109,11 @@ GRASPRT_OP_CASES(attention_cases) {
       {1, 21, 77, 2, 40, 40, true, true, "pair_tail_dv40_keys77_causal"},
       {1, 21, 78, 2, 40, 41, false, true, "pair_tail_dv41_keys78"},
       {1, 9, 77, 2, 20, 20, false, false, "pair_tail_dv20_fd"},
+      // session 8: without a causal mask the VJP's first dK / dV update and
+      // first dQ update start from zero (no zeroed rows): two VJP chunks of
+      // query rows (2048 + 2), partial tiles, causal for contrast
+      {1, 2050, 9, 2, 24, 24, false, false, "vjp_fresh_chunks_2050"},
+      {1, 2050, 9, 2, 24, 24, true, false, "vjp_zeroed_chunks_2050_causal"},
   };
   std::vector<OpCase> v;
   uint64_t seed = 7000;
