@@ -100,7 +100,7 @@ Status attention_bwd(BackwardContext& c) {
 // Short key sequences save the per-head probabilities so that the VJP reads P
 // instead of recomputing S = q k^T (4 passes instead of 5). Longer ones keep
 // the O(L) policy. Session 8: up to 32 MiB, i.e. also 1024 x 1024 with 8
-// heads (SD's 32x32 self-attention): there the saved-P VJP is 1.2-1.3x
+// heads (SD's 32x32 self-attention): there the saved-P VJP is 1.15-1.2x
 // faster than the recomputing one and forward + VJP is faster in total
 // (docs/kernels-ops.md, "Attention, session 8"); SD-1.5's guided-step peak
 // stays below PyTorch's (re-measured there).
