@@ -101,7 +101,7 @@ Status attention_bwd(BackwardContext& c) {
 // instead of recomputing S = q k^T (4 passes instead of 5). Longer ones keep
 // the O(L) policy. Session 8: up to 32 MiB, i.e. also 1024 x 1024 with 8
 // heads (SD's 32x32 self-attention): there the saved-P VJP is 1.15-1.2x
-// faster than the recomputing one and forward + VJP is faster in total
+// faster than the recomputing one and forward + VJP is no slower in total
 // (docs/kernels-ops.md, "Attention, session 8"); SD-1.5's guided-step peak
 // stays below PyTorch's (re-measured there).
 constexpr int64_t kSavedProbsMaxFloats = int64_t{8} << 20;  // 32 MiB
