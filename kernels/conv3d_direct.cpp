@@ -166,7 +166,7 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             w_parity(g),
                             sc.band,
                             ci_block_};
-  parallel_for(conv3d_items(job, ncob), [&](int64_t i0, int64_t i1) {
+  for_items_claimed(conv3d_items(job, ncob), [&](int64_t i0, int64_t i1) {
     if (bf16_)
       bf16_conv3d_direct_avx512bf16(job, i0, i1);
     else

@@ -5,7 +5,8 @@
 // Cout not a multiple of 8, D/H/W = 1, 7x5x3, stride 1 and 2, padding 0 and
 // 1 (the stride-1 VJP then runs the kernel with padding 2 and 1), bias on and
 // off, batch 2; bf16 variants. Plus: the path is really taken, and results
-// are bit-identical across thread counts.
+// are bit-identical across thread counts (also with items taken over from
+// another thread's share, session 8).
 #include <gtest/gtest.h>
 
 #include "engine/cpu_features.hpp"
@@ -65,6 +66,9 @@ const std::vector<Case3>& table() {
       {2, 17, 24, 3, 3, 16, 3, 1, 1, true},   // W 16, batch 2; VJP Cout' = 17
       {1, 16, 8, 2, 2, 2, 3, 1, 2, true},     // padding 2 (> k/2): rows of padding only
       {1, 20, 16, 2, 2, 65, 3, 2, 1, false},  // stride 2, W 65: VJP interleave 2 x 32 + 1
+      // Session 8: 7 planes x 37 tiles = 259 items (shares of 130 + 129,
+      // the tail of one taken by the other thread when it is done first).
+      {1, 16, 20, 7, 111, 5, 3, 1, 1, true},
   };
   return t;
 }
@@ -96,6 +100,15 @@ TEST(Conv3dDirect, TakenForNonPointwise3dConvsOnAvx512) {
 TEST(Conv3dDirect, BitIdenticalAcrossThreadCounts) {
   const Tensor w = case_input({12, 9, 3, 3, 3}, 4, 0.2f), b = case_input({12}, 5);
   const Tensor x = case_input({1, 9, 6, 7, 21}, 6);
+  auto conv = kernels::Conv::create(w, b, {1, 1}).value();
+  expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
+}
+
+// Session 8: a thread that is done takes items from the back of the other's
+// share (for_items_claimed): the same bits whichever thread runs an item.
+TEST(Conv3dDirect, ClaimedItemsBitIdenticalAcrossThreadCounts) {
+  const Tensor w = case_input({20, 16, 3, 3, 3}, 7, 0.2f), b = case_input({20}, 8);
+  const Tensor x = case_input({1, 16, 7, 111, 5}, 9);
   auto conv = kernels::Conv::create(w, b, {1, 1}).value();
   expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
 }
