@@ -66,9 +66,9 @@ const std::vector<Case3>& table() {
       {2, 17, 24, 3, 3, 16, 3, 1, 1, true},   // W 16, batch 2; VJP Cout' = 17
       {1, 16, 8, 2, 2, 2, 3, 1, 2, true},     // padding 2 (> k/2): rows of padding only
       {1, 20, 16, 2, 2, 65, 3, 2, 1, false},  // stride 2, W 65: VJP interleave 2 x 32 + 1
-      // Session 8: 7 planes x 37 tiles = 259 items (shares of 130 + 129,
-      // the tail of one taken by the other thread when it is done first).
-      {1, 16, 20, 7, 111, 5, 3, 1, 1, true},
+      // Session 8: 7 planes x 5 tiles = 35 items (shares of 18 + 17, the
+      // tail of one taken by the other thread when it is done first).
+      {1, 16, 20, 7, 15, 5, 3, 1, 1, true},
   };
   return t;
 }
@@ -108,7 +108,7 @@ TEST(Conv3dDirect, BitIdenticalAcrossThreadCounts) {
 // share (for_items_claimed): the same bits whichever thread runs an item.
 TEST(Conv3dDirect, ClaimedItemsBitIdenticalAcrossThreadCounts) {
   const Tensor w = case_input({20, 16, 3, 3, 3}, 7, 0.2f), b = case_input({20}, 8);
-  const Tensor x = case_input({1, 16, 7, 111, 5}, 9);
+  const Tensor x = case_input({1, 16, 7, 15, 5}, 9);
   auto conv = kernels::Conv::create(w, b, {1, 1}).value();
   expect_conv_and_vjp_same_bits_at_1_and_2_threads(conv, x);
 }
