@@ -19,10 +19,11 @@
 // rounded to bf16, channel pairs interleaved in the repack ([D][H][Cin/2][Wp][2]) and multiplied
 // with vdpbf16ps: one instruction per pair of input channels.
 //
-// Threads: a static split of the (image, output plane, tile) items; each
+// Threads: a static split of the (image, output plane, tile) items, whose
+// tails a thread that is done first takes over (for_items_claimed); each
 // output element is summed by one thread in a fixed order (bias, then taps in
 // (a, b, c) order, input channels inside), so results are bit-identical for
-// every thread count.
+// every thread count and timing.
 #pragma once
 
 #include <algorithm>
