@@ -230,4 +230,17 @@ class Conv3dDirect {
   bool bf16_ = false;
 };
 
+// The stride-1 lane-rows VJP read from the forward's f32 pack in place
+// (Conv3dDirect::run_flipped; no flipped slab): items i = b * tiles + tile
+// of 8-channel dx blocks b and the plane's row tiles (conv3d_tiles(nvec)).
+struct Conv2dLaneRowsFlipJob {
+  const ConvGeometry* f;  // the VJP's geometry: cin = the forward's Cout, cout = its Cin
+  const float* xp;        // dy lane-rows pack [taps][nvec][f.cin][16]
+  const float* w;         // the forward's f32 pack [f.cin / kCb][chunks][taps][...][kCb]
+  float* dx;              // [f.cout][oh][ow] of one image
+  int64_t lane_rows, nvec, tiles;
+  int64_t w_ci_block;  // input steps per chunk of the forward's pack
+};
+void f32_conv2d_lane_rows_flip_avx512(const Conv2dLaneRowsFlipJob& j, int64_t i0, int64_t i1);
+
 }  // namespace grasprt::kernels

@@ -134,6 +134,7 @@ void Conv3dDirect::repack_flipped(int64_t b0, int64_t b1, float* slab) const {
 }
 
 size_t Conv3dDirect::flipped_scratch_bytes(const ConvGeometry& f) const {
+  if (f32_lane_rows(f) && !bf16_) return align64(dy_pack_bytes(f));  // read in place
   const size_t slabs = flip_shared(f) ? 1 : static_cast<size_t>(std::max(num_threads(), 1));
   return align64(dy_pack_bytes(f)) + slabs * slab_bytes(f, flip_group_blocks(f));
 }
@@ -176,6 +177,22 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
       parallel_for(f.kh * f.kw * nvec, [&](int64_t i0, int64_t i1) {
         f32_pack_lane_rows_avx512(dyb, f, r, nvec, i0, i1, xp);
       });
+      if (!bf16_) {
+        // An f32 pack is read in place (its scalar broadcasts take any
+        // stride): the per-call slab re-pack read the 59 MB of 1280 -> 1280
+        // in 2 KB runs, 38 % of that VJP's samples (session 7).
+        const Conv2dLaneRowsFlipJob fj{&f,
+                                       xp,
+                                       reinterpret_cast<const float*>(w_.data()),
+                                       dx + b * f.cout * f.p(),
+                                       r,
+                                       nvec,
+                                       job.tiles,
+                                       ci_block_};
+        parallel_for(ncob * job.tiles,
+                     [&](int64_t i0, int64_t i1) { f32_conv2d_lane_rows_flip_avx512(fj, i0, i1); });
+        continue;
+      }
     } else {
       for_pack_items(f.id, f.cin, [&](int64_t d0, int64_t d1, int64_t c0, int64_t c1) {
         f32_pack_rows(dyb, f.cin, f.id, f.ih, f.iw, rows, d0, d1, c0, c1, xp);
