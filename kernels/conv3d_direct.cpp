@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cstring>
 
+#include <sys/mman.h>
+
 #include "engine/dtype.hpp"
 #include "engine/threads.hpp"
 
@@ -47,6 +49,20 @@ int64_t conv3d_ci_block(int64_t kd, int64_t steps) {
   return std::max<int64_t>(1, std::min(cb, steps));
 }
 
+namespace {
+// Large packs (1280 -> 1280 3x3: 59 MB) on transparent huge pages: the
+// lane-rows VJP reads them in 256-byte runs a page apart, and the 2-MiB
+// aligned interior of the block is advised before its first touch (advice
+// only; the edges keep 4-KiB pages, so nothing is rounded up).
+void advise_huge_pages(void* p, size_t bytes) {
+  constexpr size_t kHuge = size_t{2} << 20, kMin = size_t{8} << 20;
+  if (bytes < kMin) return;
+  const auto a = reinterpret_cast<uintptr_t>(p);
+  const uintptr_t lo = (a + kHuge - 1) / kHuge * kHuge, hi = (a + bytes) / kHuge * kHuge;
+  if (hi > lo) (void)madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);
+}
+}  // namespace
+
 Result<Conv3dDirect> Conv3dDirect::create(const float* w, int64_t cout, int64_t cin, int64_t kd,
                                           int64_t kh, int64_t kw, bool bf16) {
   Conv3dDirect d;
@@ -59,7 +75,9 @@ Result<Conv3dDirect> Conv3dDirect::create(const float* w, int64_t cout, int64_t 
   const int64_t steps = bf16 ? (cin + 1) / 2 : cin;
   d.ci_block_ = conv3d_ci_block(kd, steps);
   const size_t elems = static_cast<size_t>(ncob * d.taps_ * steps * kConv3dCb);
-  GRASPRT_ASSIGN_OR_RETURN(d.w_, AlignedBuffer::allocate_zeroed(elems * 4));
+  GRASPRT_ASSIGN_OR_RETURN(d.w_, AlignedBuffer::allocate(elems * 4));
+  advise_huge_pages(d.w_.data(), elems * 4);
+  std::memset(d.w_.data(), 0, elems * 4);
   // w [co][ci][tap] -> [co / Cb][ci chunk][tap][ci (or pair)][co % Cb]
   for (int64_t co = 0; co < cout; ++co)
     for (int64_t ci = 0; ci < cin; ++ci)
@@ -228,6 +246,58 @@ int64_t Conv3dDirect::tiles(const ConvGeometry& g) {
   return conv3d_tiles(g.oh) * ((g.ow + 15) / 16);
 }
 
+bool Conv3dDirect::run_parity_slabs(const float* x, const float* bias, float* y, int64_t n,
+                                    const ConvGeometry& g, Conv3dRows rows,
+                                    std::byte* scratch) const {
+  // kParitySlab output planes at a time: their input planes are packed,
+  // then their tiles run while the pack is still in cache. The whole-image
+  // pack (32 -> 64 @64^3: 34 MB) went to memory and came back.
+  // Measured (32 -> 64 @64^3 s2, min of 20, 7 rounds, noisy host): 4
+  // planes 12.3-14.4 ms vs whole image 13.0-15.3; 2 planes 15.3-16.3, 8
+  // 13.1-14.1, 16 14.3-14.9.
+  constexpr int64_t kParitySlab = 4;
+  const int64_t steps = g.cin, ncob = (g.cout + kConv3dCb - 1) / kConv3dCb;
+  const Conv3dSchedule sc = schedule(g, rows);
+  const int64_t span = (kParitySlab - 1) * g.sd + g.kd;  // input planes of a slab, at most
+  // One chunk of blocks: a slab's items (chunk, plane, band) are then one
+  // contiguous range. The slab buffer, its tail and zero rows fit the
+  // whole-image scratch when span <= D.
+  if (sc.chunk < ncob || g.od <= kParitySlab || span > g.id) return false;
+  const int64_t ps = g.ih * steps * rows.wp;  // elements of one packed plane
+  float* buf = reinterpret_cast<float*>(scratch);
+  float* zero = buf + span * ps + 64;
+  std::memset(buf + span * ps, 0,
+              sizeof(float) * static_cast<size_t>(64 + zero_elems(steps, rows)));
+  Conv3dDirectJob job{&g,       nullptr,   w_.data(), bias, nullptr, steps,
+                      tiles(g), sc.chunk,  0,         0,    rows.wp, steps * rows.wp,
+                      ps,       rows.halo, zero,      true, sc.band, ci_block_};
+  const int64_t nb = (job.tiles + job.band - 1) / job.band;
+  const int64_t parts = std::clamp<int64_t>(steps / 8, 1, 16);
+  for (int64_t b = 0; b < n; ++b) {
+    const float* xb = x + b * g.cin * g.in_plane();
+    job.y = y + b * g.cout * g.p();
+    for (int64_t od0 = 0; od0 < g.od; od0 += kParitySlab) {
+      const int64_t od1 = std::min(g.od, od0 + kParitySlab);
+      const int64_t lo = std::max<int64_t>(0, od0 * g.sd - g.pd);
+      const int64_t hi = std::min(g.id, (od1 - 1) * g.sd - g.pd + g.kd);
+      // Plane lo sits at buf: the pack and the tiles index planes absolutely.
+      float* base = buf - lo * ps;
+      parallel_for((hi - lo) * parts, [&](int64_t i0, int64_t i1) {
+        for (int64_t i = i0; i < i1; ++i) {
+          const int64_t d = lo + i / parts, p = i % parts;
+          f32_pack_rows_parity_avx512(xb, g.cin, g.id, g.ih, g.iw, rows, d, d + 1,
+                                      steps * p / parts, steps * (p + 1) / parts, base);
+        }
+      });
+      job.x = base;
+      parallel_for((od1 - od0) * nb, [&](int64_t i0, int64_t i1) {
+        f32_conv3d_direct_avx512(job, od0 * nb + i0, od0 * nb + i1);
+      });
+    }
+  }
+  return true;
+}
+
 void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
                        const ConvGeometry& g, std::byte* scratch) const {
   if (const int64_t r = lane_rows(g)) {
@@ -258,6 +328,7 @@ void Conv3dDirect::run(const float* x, const float* bias, float* y, int64_t n,
     return;
   }
   const Conv3dRows rows = forward_rows(g);
+  if (w_parity(g) && run_parity_slabs(x, bias, y, n, g, rows, scratch)) return;
   for (int64_t b = 0; b < n; ++b) {
     pack(x + b * g.cin * g.in_plane(), g, rows, scratch);
     run_packed(scratch, rows, bias, y + b * g.cout * g.p(), g);

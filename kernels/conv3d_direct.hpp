@@ -219,6 +219,10 @@ class Conv3dDirect {
   // run_packed() follow w_parity(g) too (the VJP's phases are stride 1).
   bool w_parity(const ConvGeometry& g) const;
   Conv3dRows forward_rows(const ConvGeometry& g) const;
+  // The w_parity forward in slabs of output planes, each packing only the
+  // input planes it reads (false: not taken, run() packs the whole image).
+  bool run_parity_slabs(const float* x, const float* bias, float* y, int64_t n,
+                        const ConvGeometry& g, Conv3dRows rows, std::byte* scratch) const;
   // dx blocks per re-packed group in run_flipped (1 on few-tile planes).
   int64_t flip_group_blocks(const ConvGeometry& f) const;
   // run_flipped re-packs into one slab shared by the threads (large weights

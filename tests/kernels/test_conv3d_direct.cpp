@@ -65,6 +65,8 @@ const std::vector<Case3>& table() {
       {2, 17, 24, 3, 3, 16, 3, 1, 1, true},   // W 16, batch 2; VJP Cout' = 17
       {1, 16, 8, 2, 2, 2, 3, 1, 2, true},     // padding 2 (> k/2): rows of padding only
       {1, 20, 16, 2, 2, 65, 3, 2, 1, false},  // stride 2, W 65: VJP interleave 2 x 32 + 1
+      {1, 8, 16, 12, 5, 20, 3, 2, 1, true},   // stride 2, OD 6: parity slabs of 4 + 2 planes
+      {1, 5, 9, 11, 4, 9, 3, 2, 0, false},    // stride 2, no padding, OD 5: slabs 4 + 1
   };
   return t;
 }
