@@ -274,6 +274,10 @@ class Conv3dDirect {
   // run_packed() follow w_parity(g) too (the VJP's phases are stride 1).
   bool w_parity(const ConvGeometry& g) const;
   Conv3dRows forward_rows(const ConvGeometry& g) const;
+  // The w_parity forward in slabs of output planes, each packing only the
+  // input planes it reads (false: not taken, run() packs the whole image).
+  bool run_parity_slabs(const float* x, const float* bias, float* y, int64_t n,
+                        const ConvGeometry& g, Conv3dRows rows, std::byte* scratch) const;
   // dx blocks per re-packed group in run_flipped (1 on few-tile planes).
   int64_t flip_group_blocks(const ConvGeometry& f) const;
   // run_flipped re-packs into one slab shared by the threads (large weights
@@ -284,5 +288,18 @@ class Conv3dDirect {
   int64_t cout_ = 0, cin_ = 0, kd_ = 1, taps_ = 0, ci_block_ = 0;
   bool bf16_ = false;
 };
+
+// The stride-1 lane-rows VJP read from the forward's f32 pack in place
+// (Conv3dDirect::run_flipped; no flipped slab): items i = b * tiles + tile
+// of 8-channel dx blocks b and the plane's row tiles (conv3d_tiles(nvec)).
+struct Conv2dLaneRowsFlipJob {
+  const ConvGeometry* f;  // the VJP's geometry: cin = the forward's Cout, cout = its Cin
+  const float* xp;        // dy lane-rows pack [taps][nvec][f.cin][16]
+  const float* w;         // the forward's f32 pack [f.cin / kCb][chunks][taps][...][kCb]
+  float* dx;              // [f.cout][oh][ow] of one image
+  int64_t lane_rows, nvec, tiles;
+  int64_t w_ci_block;  // input steps per chunk of the forward's pack
+};
+void f32_conv2d_lane_rows_flip_avx512(const Conv2dLaneRowsFlipJob& j, int64_t i0, int64_t i1);
 
 }  // namespace grasprt::kernels
