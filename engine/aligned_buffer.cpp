@@ -6,6 +6,8 @@
 #include <new>
 #include <string>
 
+#include <sys/mman.h>
+
 namespace grasprt {
 namespace {
 std::atomic<int64_t> g_allocations{0};
@@ -40,6 +42,13 @@ Result<AlignedBuffer> AlignedBuffer::allocate_zeroed(size_t bytes) {
   GRASPRT_ASSIGN_OR_RETURN(AlignedBuffer b, allocate(bytes));
   if (bytes > 0) std::memset(b.data(), 0, bytes);
   return b;
+}
+
+void advise_huge_pages(void* p, size_t bytes) {
+  const auto a = reinterpret_cast<uintptr_t>(p);
+  const uintptr_t lo = (a + kHugePageBytes - 1) / kHugePageBytes * kHugePageBytes;
+  const uintptr_t hi = (a + bytes) / kHugePageBytes * kHugePageBytes;
+  if (hi > lo) (void)madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);
 }
 
 }  // namespace grasprt

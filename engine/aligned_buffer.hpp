@@ -22,6 +22,13 @@ struct AlignedFree {
 // nothing after warm-up.
 int64_t aligned_allocation_count();
 
+// Advises transparent huge pages (madvise(MADV_HUGEPAGE)) for the 2-MiB
+// aligned pages inside [p, p + bytes): the edges keep 4-KiB pages, so nothing
+// is rounded up. Advice only: a no-op where THP is off or the range holds no
+// whole huge page; call it before the first touch.
+void advise_huge_pages(void* p, size_t bytes);
+inline constexpr size_t kHugePageBytes = size_t{2} << 20;
+
 class AlignedBuffer {
  public:
   AlignedBuffer() = default;

@@ -3,9 +3,13 @@
 // (engine/thread_pool.hpp: ownership, lifetime, fork behaviour); the
 // partition depends only on the range and the thread count, never on
 // timing, so the same inputs and thread count give bit-identical results
-// (reductions combine partial results in thread order).
+// (reductions combine partial results in thread order). The one exception,
+// parallel_for_claimed, lets a thread that is done take another's items:
+// only for items whose results do not depend on who runs them.
 #pragma once
 
+#include <algorithm>
+#include <atomic>
 #include <cstdint>
 #include <type_traits>
 
@@ -101,6 +105,60 @@ void parallel_region(int t, Fn&& fn) {
         (*static_cast<std::remove_reference_t<Fn>*>(const_cast<void*>(ctx)))(rank, team);
       },
       &fn);
+}
+
+// Runs fn(i, i + 1) for every item of [0, total) on the thread team, for
+// work items whose results do not depend on which thread runs them: each thread walks its static
+// share front to back (as parallel_for would: consecutive items share input rows and weights in its
+// caches), and a thread that has finished takes single items from the back
+// of another's share. Every item writes its own outputs in a fixed
+// summation order whoever runs it, so results stay bit-identical for any
+// thread count and any timing; what changes is that a core slowed by
+// something outside the process (an interrupt, a neighbour's time slice,
+// the host) no longer holds the whole call at the join. Measured with the
+// static split (GRASPRT_REGION_PROFILE, the direct conv 512 -> 512 @64^2): rank 1 busy
+// 58.9 ms vs rank 0 52.2 ms per call in one run, 91.0 vs 58.1 in another
+// (docs/kernels-conv2d.md, session 8).
+template <class Fn>
+void parallel_for_claimed(int64_t total, const Fn& fn) {
+  constexpr int kMaxTeam = 64;
+  const int t = static_cast<int>(std::min<int64_t>(num_threads(), total));
+  if (t <= 1 || t > kMaxTeam || total >= (int64_t{1} << 31)) {
+    parallel_for(total, fn);
+    return;
+  }
+  // Share r is [front, back) packed as front << 32 | back, one cache line
+  // each: its owner takes the front item, thieves the back one.
+  struct alignas(64) Share {
+    std::atomic<uint64_t> fb;
+  };
+  Share share[kMaxTeam];
+  for (int r = 0; r < t; ++r) {
+    const Range c = static_chunk(total, r, t);
+    share[r].fb.store(static_cast<uint64_t>(c.begin) << 32 | static_cast<uint64_t>(c.end),
+                      std::memory_order_relaxed);
+  }
+  auto take = [&](int r, bool front, int64_t* item) {
+    uint64_t v = share[r].fb.load(std::memory_order_relaxed);
+    for (;;) {
+      const uint64_t f = v >> 32, b = v & 0xffffffffu;
+      if (f >= b) return false;
+      const uint64_t w = front ? (f + 1) << 32 | b : f << 32 | (b - 1);
+      if (share[r].fb.compare_exchange_weak(v, w, std::memory_order_relaxed)) {
+        *item = static_cast<int64_t>(front ? f : b - 1);
+        return true;
+      }
+    }
+  };
+  parallel_region(t, [&](int rank, int team) {
+    // A smaller team than t (nested: one thread) owns shares rank, rank +
+    // team, ...; then every thread empties what is left anywhere.
+    int64_t i = 0;
+    for (int r = rank; r < t; r += team)
+      while (take(r, true, &i)) fn(i, i + 1);
+    for (int k = 1; k <= t; ++k)
+      while (take((rank + k) % t, false, &i)) fn(i, i + 1);
+  });
 }
 
 // Pins the calling thread to the first `cores` CPUs of its affinity mask

@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <numeric>
 
-#include <sys/mman.h>
-
 namespace grasprt {
 namespace {
 size_t align_up(size_t v) {
@@ -28,7 +26,7 @@ Result<LargeBlock> LargeBlock::allocate(size_t bytes) {
   const auto at = reinterpret_cast<uintptr_t>(b.buf_.data());
   b.data_ = b.buf_.data() + ((kHugePage - at % kHugePage) % kHugePage);
   // Advice only: without THP the block is an ordinary one.
-  (void)madvise(b.data_, rounded, MADV_HUGEPAGE);
+  advise_huge_pages(b.data_, rounded);
   b.size_ = bytes;
   return b;
 }

@@ -30,7 +30,7 @@ using SlotId = int32_t;
 // requested size.
 class LargeBlock {
  public:
-  static constexpr size_t kHugePage = size_t{2} << 20;
+  static constexpr size_t kHugePage = kHugePageBytes;
   static constexpr size_t kLargeBlockMin = size_t{1} << 20;
   LargeBlock() = default;
   // A moved-from block is empty (size 0, no data), not a dangling view.

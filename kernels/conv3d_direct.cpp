@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <cstring>
 
-#include <sys/mman.h>
-
 #include "engine/dtype.hpp"
 #include "engine/threads.hpp"
 
@@ -49,20 +47,6 @@ int64_t conv3d_ci_block(int64_t kd, int64_t steps) {
   return std::max<int64_t>(1, std::min(cb, steps));
 }
 
-namespace {
-// Large packs (1280 -> 1280 3x3: 59 MB) on transparent huge pages: the
-// lane-rows VJP reads them in 256-byte runs a page apart, and the 2-MiB
-// aligned interior of the block is advised before its first touch (advice
-// only; the edges keep 4-KiB pages, so nothing is rounded up).
-void advise_huge_pages(void* p, size_t bytes) {
-  constexpr size_t kHuge = size_t{2} << 20, kMin = size_t{8} << 20;
-  if (bytes < kMin) return;
-  const auto a = reinterpret_cast<uintptr_t>(p);
-  const uintptr_t lo = (a + kHuge - 1) / kHuge * kHuge, hi = (a + bytes) / kHuge * kHuge;
-  if (hi > lo) (void)madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);
-}
-}  // namespace
-
 Result<Conv3dDirect> Conv3dDirect::create(const float* w, int64_t cout, int64_t cin, int64_t kd,
                                           int64_t kh, int64_t kw, bool bf16) {
   Conv3dDirect d;
@@ -76,7 +60,9 @@ Result<Conv3dDirect> Conv3dDirect::create(const float* w, int64_t cout, int64_t 
   d.ci_block_ = conv3d_ci_block(kd, steps);
   const size_t elems = static_cast<size_t>(ncob * d.taps_ * steps * kConv3dCb);
   GRASPRT_ASSIGN_OR_RETURN(d.w_, AlignedBuffer::allocate(elems * 4));
-  advise_huge_pages(d.w_.data(), elems * 4);
+  // Large packs (1280 -> 1280 3x3: 59 MB) on huge pages: the lane-rows VJP
+  // reads them in 256-byte runs a page apart.
+  if (elems * 4 >= (size_t{8} << 20)) advise_huge_pages(d.w_.data(), elems * 4);
   std::memset(d.w_.data(), 0, elems * 4);
   // w [co][ci][tap] -> [co / Cb][ci chunk][tap][ci (or pair)][co % Cb]
   for (int64_t co = 0; co < cout; ++co)
@@ -184,7 +170,7 @@ void Conv3dDirect::run_packed(const std::byte* xp, Conv3dRows rows, const float*
                             w_parity(g),
                             sc.band,
                             ci_block_};
-  for_items_claimed(conv3d_items(job, ncob), [&](int64_t i0, int64_t i1) {
+  parallel_for_claimed(conv3d_items(job, ncob), [&](int64_t i0, int64_t i1) {
     if (bf16_)
       bf16_conv3d_direct_avx512bf16(job, i0, i1);
     else

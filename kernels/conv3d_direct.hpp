@@ -20,14 +20,13 @@
 // with vdpbf16ps: one instruction per pair of input channels.
 //
 // Threads: a static split of the (image, output plane, tile) items, whose
-// tails a thread that is done first takes over (for_items_claimed); each
+// tails a thread that is done first takes over (parallel_for_claimed); each
 // output element is summed by one thread in a fixed order (bias, then taps in
 // (a, b, c) order, input channels inside), so results are bit-identical for
 // every thread count and timing.
 #pragma once
 
 #include <algorithm>
-#include <atomic>
 #include <cstddef>
 #include <cstdint>
 
@@ -158,59 +157,6 @@ void for_pack_items(int64_t planes, int64_t steps, const Fn& fn) {
       const int64_t d = i / parts, p = i % parts;
       fn(d, d + 1, steps * p / parts, steps * (p + 1) / parts);
     }
-  });
-}
-// Runs fn(i0, i1) over the work items [0, total) of a conv job on the
-// thread team: each thread walks its static share front to back (as
-// parallel_for would: consecutive items share input rows and weights in its
-// caches), and a thread that has finished takes single items from the back
-// of another's share. Every item writes its own outputs in a fixed
-// summation order whoever runs it, so results stay bit-identical for any
-// thread count and any timing; what changes is that a core slowed by
-// something outside the process (an interrupt, a neighbour's time slice,
-// the host) no longer holds the whole call at the join. Measured with the
-// static split (GRASPRT_REGION_PROFILE, 512 -> 512 @64^2): rank 1 busy
-// 58.9 ms vs rank 0 52.2 ms per call in one run, 91.0 vs 58.1 in another
-// (docs/kernels-conv2d.md, session 8).
-template <class Fn>
-void for_items_claimed(int64_t total, const Fn& fn) {
-  constexpr int kMaxTeam = 64;
-  const int t = static_cast<int>(std::min<int64_t>(num_threads(), total));
-  if (t <= 1 || t > kMaxTeam || total >= (int64_t{1} << 31)) {
-    parallel_for(total, fn);
-    return;
-  }
-  // Share r is [front, back) packed as front << 32 | back, one cache line
-  // each: its owner takes the front item, thieves the back one.
-  struct alignas(64) Share {
-    std::atomic<uint64_t> fb;
-  };
-  Share share[kMaxTeam];
-  for (int r = 0; r < t; ++r) {
-    const Range c = static_chunk(total, r, t);
-    share[r].fb.store(static_cast<uint64_t>(c.begin) << 32 | static_cast<uint64_t>(c.end),
-                      std::memory_order_relaxed);
-  }
-  auto take = [&](int r, bool front, int64_t* item) {
-    uint64_t v = share[r].fb.load(std::memory_order_relaxed);
-    for (;;) {
-      const uint64_t f = v >> 32, b = v & 0xffffffffu;
-      if (f >= b) return false;
-      const uint64_t w = front ? (f + 1) << 32 | b : f << 32 | (b - 1);
-      if (share[r].fb.compare_exchange_weak(v, w, std::memory_order_relaxed)) {
-        *item = static_cast<int64_t>(front ? f : b - 1);
-        return true;
-      }
-    }
-  };
-  parallel_region(t, [&](int rank, int team) {
-    // A smaller team than t (nested: one thread) owns shares rank, rank +
-    // team, ...; then every thread empties what is left anywhere.
-    int64_t i = 0;
-    for (int r = rank; r < t; r += team)
-      while (take(r, true, &i)) fn(i, i + 1);
-    for (int k = 1; k <= t; ++k)
-      while (take((rank + k) % t, false, &i)) fn(i, i + 1);
   });
 }
 // Stride-2 forward variant of f32_pack_rows: each padded row (rows.wp even)

@@ -226,8 +226,10 @@ void Conv3dDirect::run_flipped(const float* dy, float* dx, int64_t n, const Conv
                                                   sizeof(float) * static_cast<size_t>(block_elems));
         js.cob_chunk = sc.chunk;
         js.band = sc.band;
-        parallel_for(conv3d_items(js, b1 - b0),
-                     [&](int64_t i0, int64_t i1) { f32_conv3d_direct_avx512(js, i0, i1); });
+        // Claimed items as in run_packed: a core slowed from outside does
+        // not hold the call at the join (docs/kernels-conv2d.md, session 8).
+        parallel_for_claimed(conv3d_items(js, b1 - b0),
+                             [&](int64_t i0, int64_t i1) { f32_conv3d_direct_avx512(js, i0, i1); });
       }
       continue;
     }

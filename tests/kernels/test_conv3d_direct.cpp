@@ -69,8 +69,8 @@ const std::vector<Case3>& table() {
       // Session 8: 7 planes x 5 tiles = 35 items (shares of 18 + 17, the
       // tail of one taken by the other thread when it is done first).
       {1, 16, 20, 7, 15, 5, 3, 1, 1, true},
-      {1, 8, 16, 12, 5, 20, 3, 2, 1, true},   // stride 2, OD 6: parity slabs of 4 + 2 planes
-      {1, 5, 9, 11, 4, 9, 3, 2, 0, false},    // stride 2, no padding, OD 5: slabs 4 + 1
+      {1, 8, 16, 12, 5, 20, 3, 2, 1, true},  // stride 2, OD 6: parity slabs of 4 + 2 planes
+      {1, 5, 9, 11, 4, 9, 3, 2, 0, false},   // stride 2, no padding, OD 5: slabs 4 + 1
   };
   return t;
 }
@@ -107,7 +107,7 @@ TEST(Conv3dDirect, BitIdenticalAcrossThreadCounts) {
 }
 
 // Session 8: a thread that is done takes items from the back of the other's
-// share (for_items_claimed): the same bits whichever thread runs an item.
+// share (parallel_for_claimed): the same bits whichever thread runs an item.
 TEST(Conv3dDirect, ClaimedItemsBitIdenticalAcrossThreadCounts) {
   const Tensor w = case_input({20, 16, 3, 3, 3}, 7, 0.2f), b = case_input({20}, 8);
   const Tensor x = case_input({1, 16, 7, 15, 5}, 9);
