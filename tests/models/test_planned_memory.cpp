@@ -133,6 +133,31 @@ Fixture& fixture() {
   return f;
 }
 
+// The unplanned tape path's guided step at the fixture's inputs: the bits
+// every planned variant must give. Computed once; its tape lives as long, in
+// case the result views what the tape holds. Null (and a failure) on error.
+const diffusion::GuidanceGrad* guided_reference() {
+  static Tape tape;
+  static const Result<diffusion::GuidanceGrad> ref = [] {
+    Fixture& f = fixture();
+    if (!f.unet)
+      return Result<diffusion::GuidanceGrad>(make_error(ErrorCode::kInvalidArgument, "no U-Net"));
+    return diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
+  }();
+  EXPECT_TRUE(ref.is_ok()) << ref.status().to_string();
+  return ref.is_ok() ? &ref.value() : nullptr;
+}
+
+// g is the reference guided step bit for bit: dL/dz, the loss and its
+// maxima, the cross-attention map.
+void expect_same_guided_step(const diffusion::GuidanceGrad& g, const diffusion::GuidanceGrad& ref) {
+  EXPECT_EQ(std::memcmp(g.grad.raw(), ref.grad.raw(), ref.grad.nbytes()), 0);
+  EXPECT_EQ(g.loss.loss, ref.loss.loss);
+  EXPECT_EQ(g.loss.token_max, ref.loss.token_max);
+  EXPECT_EQ(g.loss.corner_max, ref.loss.corner_max);
+  EXPECT_EQ(std::memcmp(g.cross_map.raw(), ref.cross_map.raw(), ref.cross_map.nbytes()), 0);
+}
+
 TEST(PlannedMemory, UNetForwardAllocatesNothingAfterWarmupAndIsBitIdentical) {
   Fixture& f = fixture();
   ASSERT_TRUE(f.unet);
@@ -181,15 +206,14 @@ TEST(PlannedMemory, UNetForwardAllocatesNothingAfterWarmupAndIsBitIdentical) {
 TEST(PlannedMemory, GuidedStepAllocatesNothingAfterWarmupAndIsBitIdentical) {
   Fixture& f = fixture();
   ASSERT_TRUE(f.unet);
-  Tape tape;
-  auto ref = diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
-  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  const diffusion::GuidanceGrad* ref = guided_reference();
+  ASSERT_TRUE(ref);
   diffusion::GuidanceMemory mem;
   diffusion::GuidanceGrad g;  // reused across steps, as ddim_run does
   const Status warm =
       diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec, g);
   ASSERT_TRUE(warm.is_ok()) << warm.to_string();
-  EXPECT_EQ(std::memcmp(g.grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
+  expect_same_guided_step(g, *ref);
   int64_t news = 0, aligned = 0;
   {
     AllocWindow w;
@@ -198,11 +222,7 @@ TEST(PlannedMemory, GuidedStepAllocatesNothingAfterWarmupAndIsBitIdentical) {
     std::tie(news, aligned) = w.stop();
     ASSERT_TRUE(st.is_ok()) << st.to_string();
   }
-  EXPECT_EQ(std::memcmp(g.grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0);
-  EXPECT_EQ(g.loss.loss, ref->loss.loss);
-  EXPECT_EQ(g.loss.token_max, ref->loss.token_max);
-  EXPECT_EQ(g.loss.corner_max, ref->loss.corner_max);
-  EXPECT_EQ(std::memcmp(g.cross_map.raw(), ref->cross_map.raw(), ref->cross_map.nbytes()), 0);
+  expect_same_guided_step(g, *ref);
   std::printf(
       "guided step: %lld operator-new calls, %lld engine buffers; planned activations %zu B + "
       "scratch %zu B, tape saved %zu B, gradients %zu B\n",
@@ -220,9 +240,8 @@ TEST(PlannedMemory, GuidedStepAllocatesNothingAfterWarmupAndIsBitIdentical) {
 TEST(PlannedMemory, RecordingGuidedStepTakesItsActivationsFromOneRegion) {
   Fixture& f = fixture();
   ASSERT_TRUE(f.unet);
-  Tape tape;
-  auto ref = diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
-  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  const diffusion::GuidanceGrad* ref = guided_reference();
+  ASSERT_TRUE(ref);
   for (const bool borrow : {false, true}) {
     diffusion::GuidanceMemory mem;
     mem.borrow_saves = borrow;
@@ -232,8 +251,8 @@ TEST(PlannedMemory, RecordingGuidedStepTakesItsActivationsFromOneRegion) {
         diffusion::attention_guidance_grad(*f.unet, mem, f.z, f.cond, 981, f.ctx, f.spec, g);
     const int64_t buffers = aligned_allocation_count() - before;
     ASSERT_TRUE(st.is_ok()) << st.to_string();
-    EXPECT_EQ(std::memcmp(g.grad.raw(), ref->grad.raw(), ref->grad.nbytes()), 0) << borrow;
-    EXPECT_EQ(g.loss.loss, ref->loss.loss);
+    SCOPED_TRACE(borrow ? "borrowed saves" : "copied saves");
+    expect_same_guided_step(g, *ref);
     std::printf("recording guided step (borrow %d): %zu activation requests, %lld engine buffers\n",
                 borrow, mem.unet.plan.requests(), static_cast<long long>(buffers));
     // Region, scratch, plan, tape arena and gradient plan, plus the ops' own
@@ -248,9 +267,8 @@ TEST(PlannedMemory, RecordingGuidedStepTakesItsActivationsFromOneRegion) {
 TEST(PlannedMemory, AttentionLossWithScratchAllocatesNothingWhenWarm) {
   Fixture& f = fixture();
   ASSERT_TRUE(f.unet);
-  Tape tape;
-  auto ref = diffusion::attention_guidance_grad(*f.unet, tape, f.z, f.cond, 981, f.ctx, f.spec);
-  ASSERT_TRUE(ref.is_ok()) << ref.status().to_string();
+  const diffusion::GuidanceGrad* ref = guided_reference();
+  ASSERT_TRUE(ref);
   const size_t nc = static_cast<size_t>(ref->cross_map.numel());
   const size_t ns = static_cast<size_t>(ref->self_map.numel());
   const int n = static_cast<int>(ref->cross_map.dim(2));
